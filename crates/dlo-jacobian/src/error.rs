@@ -1,0 +1,90 @@
+//! The error type of every fallible operation in this crate.
+
+/// What went wrong in a window or an estimator.
+///
+/// Every variant names the field or stage, the offending value and the rule it broke,
+/// so a message can be shown to a user as it is.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum JacobianError {
+    /// A configuration parameter broke its rule.
+    #[error("invalid parameter `{field}` = {value}: {rule}")]
+    InvalidParameter {
+        /// The parameter's name, as in the config struct.
+        field: &'static str,
+        /// The value that was given, formatted.
+        value: String,
+        /// The rule it broke, e.g. "must be > 0".
+        rule: &'static str,
+    },
+    /// A slice or matrix had the wrong length.
+    #[error("dimension mismatch for `{field}`: expected {expected}, got {got}")]
+    DimensionMismatch {
+        /// Which input.
+        field: &'static str,
+        /// The length the window or estimator was built for.
+        expected: usize,
+        /// The length that was given.
+        got: usize,
+    },
+    /// An input held NaN or an infinity.
+    #[error("non-finite value in `{field}` at index {index}: {value}")]
+    NonFinite {
+        /// Which input.
+        field: &'static str,
+        /// Position of the first non-finite entry.
+        index: usize,
+        /// The entry itself.
+        value: f64,
+    },
+    /// The window holds fewer samples than the estimator needs.
+    #[error("not enough samples to fit: have {have}, need at least {need}")]
+    TooFewSamples {
+        /// Samples in the window.
+        have: usize,
+        /// Samples required.
+        need: usize,
+    },
+    /// The data do not determine the model: too few independent directions.
+    #[error(
+        "rank-deficient data: numerical rank {rank} < required {required} (condition number {condition:.3e})"
+    )]
+    RankDeficient {
+        /// Numerical rank found.
+        rank: usize,
+        /// Rank the estimator requires.
+        required: usize,
+        /// Condition number of the data (may be infinite).
+        condition: f64,
+    },
+    /// A factorisation or update produced a non-finite result.
+    #[error("numerical failure in {stage}: {detail}")]
+    Numerical {
+        /// Where it happened.
+        stage: &'static str,
+        /// What was seen.
+        detail: String,
+    },
+}
+
+/// Checks that `values` has length `expected` and only finite entries.
+pub(crate) fn check_vector(
+    field: &'static str,
+    values: &[f64],
+    expected: usize,
+) -> Result<(), JacobianError> {
+    if values.len() != expected {
+        return Err(JacobianError::DimensionMismatch {
+            field,
+            expected,
+            got: values.len(),
+        });
+    }
+    if let Some((index, &value)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        return Err(JacobianError::NonFinite {
+            field,
+            index,
+            value,
+        });
+    }
+    Ok(())
+}

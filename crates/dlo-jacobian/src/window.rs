@@ -1,0 +1,457 @@
+//! The sliding window of (dr, dc) samples.
+//!
+//! A *sample* is one executed gripper increment `dr` (length `m`, the actuated DOF)
+//! and the cable motion `dc` it caused (length `d = 3 N_t`, the tracking points
+//! flattened as `[x0, y0, z0, x1, ...]`). The window keeps the last `capacity`
+//! samples (`n_max` in the thesis) in ring buffers; once full, a push drops the
+//! oldest sample first (first in, first out, as in Algorithm 2, line 15).
+//!
+//! A push is O(m + d): it copies one sample into preallocated storage and never
+//! allocates once the window exists (storage for absolute configurations is
+//! allocated on the first [`SampleWindow::push_absolute`]).
+
+use crate::error::{JacobianError, check_vector};
+
+/// One sample, borrowed from the window or from the caller.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Sample<'a> {
+    /// Gripper increment, length `m`.
+    pub dr: &'a [f64],
+    /// Tracking-point increment, length `d`.
+    pub dc: &'a [f64],
+}
+
+/// What a push did.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct PushOutcome {
+    /// Whether the oldest sample was dropped to make room.
+    pub evicted: bool,
+    /// Number of samples in the window after the push.
+    pub len: usize,
+    /// Total pushes since the window was created or cleared.
+    pub pushes: u64,
+}
+
+/// A fixed-capacity FIFO window of samples, stored contiguously.
+///
+/// ```
+/// use dlo_jacobian::SampleWindow;
+/// let mut w = SampleWindow::new(2, 3, 2)?;
+/// w.push(&[1.0, 0.0], &[0.1, 0.2, 0.3])?;
+/// w.push(&[0.0, 1.0], &[0.4, 0.5, 0.6])?;
+/// let out = w.push(&[1.0, 1.0], &[0.7, 0.8, 0.9])?;
+/// assert!(out.evicted);
+/// assert_eq!(w.get(0).unwrap().dr, &[0.0, 1.0]); // the oldest went first
+/// # Ok::<(), dlo_jacobian::JacobianError>(())
+/// ```
+#[derive(Debug, Clone)]
+pub struct SampleWindow {
+    m: usize,
+    d: usize,
+    capacity: usize,
+    /// Ring of `capacity * m` values.
+    dr: Vec<f64>,
+    /// Ring of `capacity * d` values.
+    dc: Vec<f64>,
+    /// Slot of the oldest sample.
+    head: usize,
+    len: usize,
+    pushes: u64,
+    evictions: u64,
+    absolute: Option<Absolute>,
+}
+
+/// Absolute configurations that go with each sample, when pushed with
+/// [`SampleWindow::push_absolute`].
+#[derive(Debug, Clone)]
+struct Absolute {
+    /// Ring of `capacity * m`: the gripper configuration after each sample.
+    r: Vec<f64>,
+    /// Ring of `capacity * d`: the cable configuration after each sample.
+    c: Vec<f64>,
+    /// Whether slot `i` holds an absolute configuration.
+    present: Vec<bool>,
+    /// The last configuration seen, the anchor of the next difference.
+    last_r: Vec<f64>,
+    last_c: Vec<f64>,
+    anchored: bool,
+}
+
+impl SampleWindow {
+    /// A window for `m` gripper DOF and `d` cable coordinates holding at most
+    /// `capacity` samples.
+    ///
+    /// # Errors
+    /// [`JacobianError::InvalidParameter`] if any of the three is zero.
+    pub fn new(m: usize, d: usize, capacity: usize) -> Result<Self, JacobianError> {
+        for (field, value) in [("m", m), ("d", d), ("capacity", capacity)] {
+            if value == 0 {
+                return Err(JacobianError::InvalidParameter {
+                    field,
+                    value: value.to_string(),
+                    rule: "must be at least 1",
+                });
+            }
+        }
+        Ok(Self {
+            m,
+            d,
+            capacity,
+            dr: vec![0.0; capacity * m],
+            dc: vec![0.0; capacity * d],
+            head: 0,
+            len: 0,
+            pushes: 0,
+            evictions: 0,
+            absolute: None,
+        })
+    }
+
+    /// Gripper DOF `m`.
+    pub fn m(&self) -> usize {
+        self.m
+    }
+
+    /// Cable coordinates `d` (3 per tracking point).
+    pub fn d(&self) -> usize {
+        self.d
+    }
+
+    /// Maximum number of samples (`n_max`).
+    pub fn capacity(&self) -> usize {
+        self.capacity
+    }
+
+    /// Samples held now.
+    pub fn len(&self) -> usize {
+        self.len
+    }
+
+    /// Whether the window holds no sample.
+    pub fn is_empty(&self) -> bool {
+        self.len == 0
+    }
+
+    /// Whether the next push evicts.
+    pub fn is_full(&self) -> bool {
+        self.len == self.capacity
+    }
+
+    /// Pushes since creation or the last [`clear`](Self::clear).
+    pub fn pushes(&self) -> u64 {
+        self.pushes
+    }
+
+    /// Evictions since creation or the last [`clear`](Self::clear).
+    pub fn evictions(&self) -> u64 {
+        self.evictions
+    }
+
+    /// Checks a sample's lengths and finiteness without pushing it.
+    ///
+    /// # Errors
+    /// [`JacobianError::DimensionMismatch`] or [`JacobianError::NonFinite`].
+    pub fn validate(&self, dr: &[f64], dc: &[f64]) -> Result<(), JacobianError> {
+        check_vector("dr", dr, self.m)?;
+        check_vector("dc", dc, self.d)
+    }
+
+    /// Appends a sample, dropping the oldest one if the window is full.
+    ///
+    /// The sample carries no absolute configuration.
+    ///
+    /// # Errors
+    /// A wrong length or a non-finite entry; the window is then unchanged.
+    pub fn push(&mut self, dr: &[f64], dc: &[f64]) -> Result<PushOutcome, JacobianError> {
+        self.validate(dr, dc)?;
+        let slot = self.write_slot();
+        if let Some(abs) = &mut self.absolute {
+            abs.present[slot] = false;
+        }
+        Ok(self.commit(slot, dr, dc))
+    }
+
+    /// Records absolute configurations `r` (length `m`) and `c` (length `d`).
+    ///
+    /// The first call (or the first after [`clear`](Self::clear) or
+    /// [`reanchor`](Self::reanchor)) only sets the anchor and returns `Ok(None)`.
+    /// Each later call pushes the sample `(r - r_prev, c - c_prev)` and keeps `(r, c)`
+    /// beside it, readable with [`absolute`](Self::absolute).
+    ///
+    /// # Errors
+    /// A wrong length or a non-finite entry; the window is then unchanged.
+    pub fn push_absolute(
+        &mut self,
+        r: &[f64],
+        c: &[f64],
+    ) -> Result<Option<PushOutcome>, JacobianError> {
+        check_vector("r", r, self.m)?;
+        check_vector("c", c, self.d)?;
+        let (m, d, capacity) = (self.m, self.d, self.capacity);
+        let abs = self.absolute.get_or_insert_with(|| Absolute {
+            r: vec![0.0; capacity * m],
+            c: vec![0.0; capacity * d],
+            present: vec![false; capacity],
+            last_r: vec![0.0; m],
+            last_c: vec![0.0; d],
+            anchored: false,
+        });
+        if !abs.anchored {
+            abs.last_r.copy_from_slice(r);
+            abs.last_c.copy_from_slice(c);
+            abs.anchored = true;
+            return Ok(None);
+        }
+        let slot = self.write_slot();
+        let abs = self.absolute.as_mut().expect("allocated above");
+        // Differences go straight into the ring slot: no temporary allocation.
+        for k in 0..m {
+            self.dr[slot * m + k] = r[k] - abs.last_r[k];
+        }
+        for k in 0..d {
+            self.dc[slot * d + k] = c[k] - abs.last_c[k];
+        }
+        abs.r[slot * m..(slot + 1) * m].copy_from_slice(r);
+        abs.c[slot * d..(slot + 1) * d].copy_from_slice(c);
+        abs.present[slot] = true;
+        abs.last_r.copy_from_slice(r);
+        abs.last_c.copy_from_slice(c);
+        Ok(Some(self.advance()))
+    }
+
+    /// Forgets the anchor of [`push_absolute`](Self::push_absolute), so the next call
+    /// starts a new difference chain (e.g. after the plant was reset).
+    pub fn reanchor(&mut self) {
+        if let Some(abs) = &mut self.absolute {
+            abs.anchored = false;
+        }
+    }
+
+    /// Sample `i`, counted from the oldest (0) to the newest (`len - 1`).
+    pub fn get(&self, i: usize) -> Option<Sample<'_>> {
+        (i < self.len).then(|| self.sample_at(self.slot_of(i)))
+    }
+
+    /// The oldest sample: the one the next push evicts when the window is full.
+    pub fn oldest(&self) -> Option<Sample<'_>> {
+        self.get(0)
+    }
+
+    /// The newest sample.
+    pub fn newest(&self) -> Option<Sample<'_>> {
+        self.len.checked_sub(1).and_then(|i| self.get(i))
+    }
+
+    /// The absolute configurations `(r, c)` after sample `i`, if it was pushed with
+    /// [`push_absolute`](Self::push_absolute).
+    pub fn absolute(&self, i: usize) -> Option<(&[f64], &[f64])> {
+        let abs = self.absolute.as_ref()?;
+        if i >= self.len {
+            return None;
+        }
+        let slot = self.slot_of(i);
+        abs.present[slot].then(|| {
+            (
+                &abs.r[slot * self.m..(slot + 1) * self.m],
+                &abs.c[slot * self.d..(slot + 1) * self.d],
+            )
+        })
+    }
+
+    /// The samples from oldest to newest.
+    pub fn iter(&self) -> impl ExactSizeIterator<Item = Sample<'_>> + '_ {
+        (0..self.len).map(move |i| self.sample_at(self.slot_of(i)))
+    }
+
+    /// The stored samples as (at most) two contiguous row-major blocks, oldest first:
+    /// `[(dr_block, dc_block); 2]` where each block holds whole samples. Estimators
+    /// use this to stream the window without per-sample bounds checks.
+    pub fn as_blocks(&self) -> [(&[f64], &[f64]); 2] {
+        let first = (self.capacity - self.head).min(self.len);
+        let second = self.len - first;
+        let (m, d, h) = (self.m, self.d, self.head);
+        [
+            (
+                &self.dr[h * m..(h + first) * m],
+                &self.dc[h * d..(h + first) * d],
+            ),
+            (&self.dr[..second * m], &self.dc[..second * d]),
+        ]
+    }
+
+    /// Drops every sample and the absolute anchor; keeps the storage.
+    pub fn clear(&mut self) {
+        self.head = 0;
+        self.len = 0;
+        self.pushes = 0;
+        self.evictions = 0;
+        if let Some(abs) = &mut self.absolute {
+            abs.present.iter_mut().for_each(|p| *p = false);
+            abs.anchored = false;
+        }
+    }
+
+    fn slot_of(&self, i: usize) -> usize {
+        let s = self.head + i;
+        if s >= self.capacity {
+            s - self.capacity
+        } else {
+            s
+        }
+    }
+
+    fn sample_at(&self, slot: usize) -> Sample<'_> {
+        Sample {
+            dr: &self.dr[slot * self.m..(slot + 1) * self.m],
+            dc: &self.dc[slot * self.d..(slot + 1) * self.d],
+        }
+    }
+
+    /// The slot the next sample goes to (the oldest one's slot when full).
+    fn write_slot(&self) -> usize {
+        if self.len == self.capacity {
+            self.head
+        } else {
+            self.slot_of(self.len)
+        }
+    }
+
+    fn commit(&mut self, slot: usize, dr: &[f64], dc: &[f64]) -> PushOutcome {
+        self.dr[slot * self.m..(slot + 1) * self.m].copy_from_slice(dr);
+        self.dc[slot * self.d..(slot + 1) * self.d].copy_from_slice(dc);
+        self.advance()
+    }
+
+    fn advance(&mut self) -> PushOutcome {
+        let evicted = self.len == self.capacity;
+        if evicted {
+            self.head = if self.head + 1 == self.capacity {
+                0
+            } else {
+                self.head + 1
+            };
+            self.evictions += 1;
+        } else {
+            self.len += 1;
+        }
+        self.pushes += 1;
+        PushOutcome {
+            evicted,
+            len: self.len,
+            pushes: self.pushes,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn sample(k: usize) -> ([f64; 2], [f64; 3]) {
+        let x = k as f64;
+        ([x, -x], [x, 2.0 * x, 3.0 * x])
+    }
+
+    #[test]
+    fn rejects_zero_dimensions() {
+        for (m, d, c, field) in [(0, 3, 1, "m"), (2, 0, 1, "d"), (2, 3, 0, "capacity")] {
+            match SampleWindow::new(m, d, c) {
+                Err(JacobianError::InvalidParameter { field: f, .. }) => assert_eq!(f, field),
+                other => panic!("expected error for {field}, got {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn fifo_eviction_order() {
+        let mut w = SampleWindow::new(2, 3, 4).unwrap();
+        for k in 0..10 {
+            let (dr, dc) = sample(k);
+            let out = w.push(&dr, &dc).unwrap();
+            assert_eq!(out.evicted, k >= 4);
+            assert_eq!(out.len, (k + 1).min(4));
+        }
+        let seen: Vec<f64> = w.iter().map(|s| s.dr[0]).collect();
+        assert_eq!(seen, vec![6.0, 7.0, 8.0, 9.0]);
+        assert_eq!(w.oldest().unwrap().dr[0], 6.0);
+        assert_eq!(w.newest().unwrap().dc, &[9.0, 18.0, 27.0]);
+        assert_eq!(w.evictions(), 6);
+        assert_eq!(w.pushes(), 10);
+        // The blocks hold the same samples in the same order.
+        let blocks = w.as_blocks();
+        let from_blocks: Vec<f64> = blocks
+            .iter()
+            .flat_map(|(dr, _)| dr.chunks(2).map(|c| c[0]))
+            .collect();
+        assert_eq!(from_blocks, seen);
+    }
+
+    #[test]
+    fn capacity_one_keeps_only_the_newest() {
+        let mut w = SampleWindow::new(2, 3, 1).unwrap();
+        for k in 0..5 {
+            let (dr, dc) = sample(k);
+            w.push(&dr, &dc).unwrap();
+            assert_eq!(w.len(), 1);
+            assert_eq!(w.get(0).unwrap().dr[0], k as f64);
+            assert!(w.get(1).is_none());
+        }
+    }
+
+    #[test]
+    fn partially_filled_window() {
+        let mut w = SampleWindow::new(2, 3, 100).unwrap();
+        assert!(w.is_empty() && w.oldest().is_none() && w.newest().is_none());
+        for k in 0..3 {
+            let (dr, dc) = sample(k);
+            w.push(&dr, &dc).unwrap();
+        }
+        assert!(!w.is_full());
+        assert_eq!(w.iter().len(), 3);
+        let [(a, _), (b, _)] = w.as_blocks();
+        assert_eq!((a.len(), b.len()), (6, 0));
+    }
+
+    #[test]
+    fn bad_samples_leave_the_window_unchanged() {
+        let mut w = SampleWindow::new(2, 3, 2).unwrap();
+        w.push(&[1.0, 1.0], &[1.0, 1.0, 1.0]).unwrap();
+        assert!(matches!(
+            w.push(&[1.0], &[1.0, 1.0, 1.0]),
+            Err(JacobianError::DimensionMismatch {
+                field: "dr",
+                expected: 2,
+                got: 1
+            })
+        ));
+        assert!(matches!(
+            w.push(&[1.0, 1.0], &[1.0, f64::NAN, 1.0]),
+            Err(JacobianError::NonFinite {
+                field: "dc",
+                index: 1,
+                ..
+            })
+        ));
+        assert_eq!(w.len(), 1);
+        assert_eq!(w.pushes(), 1);
+    }
+
+    #[test]
+    fn absolute_configurations_give_differences() {
+        let mut w = SampleWindow::new(1, 3, 2).unwrap();
+        assert!(w.push_absolute(&[0.0], &[0.0, 0.0, 0.0]).unwrap().is_none());
+        w.push_absolute(&[1.0], &[1.0, 2.0, 3.0]).unwrap().unwrap();
+        w.push_absolute(&[3.0], &[2.0, 2.0, 2.0]).unwrap().unwrap();
+        let s = w.get(1).unwrap();
+        assert_eq!(s.dr, &[2.0]);
+        assert_eq!(s.dc, &[1.0, 0.0, -1.0]);
+        assert_eq!(w.absolute(1).unwrap().1, &[2.0, 2.0, 2.0]);
+        // A plain push overwrites a slot with no absolute configuration.
+        w.push(&[1.0], &[0.0, 0.0, 0.0]).unwrap();
+        assert!(w.absolute(1).is_none());
+        assert!(w.absolute(0).is_some());
+        w.reanchor();
+        assert!(w.push_absolute(&[9.0], &[9.0, 9.0, 9.0]).unwrap().is_none());
+        assert_eq!(w.len(), 2);
+    }
+}
