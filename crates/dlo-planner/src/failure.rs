@@ -1,0 +1,176 @@
+//! Why a run ended without reaching every goal.
+
+use serde::{Deserialize, Serialize};
+
+use crate::config::ObstacleId;
+
+/// Where an estimator call failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum EstimatorStage {
+    /// Taking in a sample (`Estimator::observe` via `record`).
+    Observe,
+    /// The fit after the initial motions (Algorithm 2, line 3).
+    InitialFit,
+    /// Computing a control decision `G (c_D - c_C)`.
+    Propose,
+}
+
+impl std::fmt::Display for EstimatorStage {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Observe => "observe",
+            Self::InitialFit => "initial fit",
+            Self::Propose => "propose",
+        })
+    }
+}
+
+/// Which plant call failed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum PlantOperation {
+    /// Reading an observation.
+    Observe,
+    /// Executing a commanded increment.
+    Apply,
+}
+
+impl std::fmt::Display for PlantOperation {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Self::Observe => "observe",
+            Self::Apply => "apply",
+        })
+    }
+}
+
+/// Why the planner stopped before reaching every goal. Every variant carries the
+/// numbers behind the decision. Sample counts are executed samples (increments).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, thiserror::Error)]
+pub enum Failure {
+    /// The goal used its whole sample budget (`max_samples_per_goal`).
+    #[error(
+        "goal {goal}: sample budget exhausted ({samples} samples, budget {budget}); MSE {mse:.6} still above eps {eps}"
+    )]
+    GoalBudgetExhausted {
+        /// Goal index.
+        goal: usize,
+        /// Samples spent on the goal.
+        samples: usize,
+        /// The budget.
+        budget: usize,
+        /// MSE to the goal now.
+        mse: f64,
+        /// The goal's threshold.
+        eps: f64,
+    },
+    /// The run used its whole sample budget (`max_samples_total`).
+    #[error(
+        "total sample budget exhausted ({samples} samples, budget {budget}) while working on goal {goal} (MSE {mse:.6})"
+    )]
+    TotalBudgetExhausted {
+        /// Samples in the run.
+        samples: usize,
+        /// The budget.
+        budget: usize,
+        /// The goal being worked on (0 during the initial motions).
+        goal: usize,
+        /// MSE to that goal now.
+        mse: f64,
+    },
+    /// No MSE progress over the stall window (a plateau or an oscillation).
+    #[error(
+        "goal {goal}: stalled: no MSE decrease of {min_relative_improvement} (relative) below {reference_mse:.6} in the last {window} samples (best {best_mse:.6}, now {mse:.6}, eps {eps})"
+    )]
+    Stalled {
+        /// Goal index.
+        goal: usize,
+        /// The stall window in samples.
+        window: usize,
+        /// Relative decrease that would have counted as progress.
+        min_relative_improvement: f64,
+        /// MSE at the last progress.
+        reference_mse: f64,
+        /// Best MSE seen on this goal.
+        best_mse: f64,
+        /// MSE now.
+        mse: f64,
+        /// The goal's threshold.
+        eps: f64,
+        /// Samples spent on the goal.
+        samples_in_goal: usize,
+    },
+    /// An observation held NaN or an infinity.
+    #[error("non-finite observation: `{field}`[{index}] = {value}")]
+    NonFiniteObservation {
+        /// `points` or `gripper`.
+        field: String,
+        /// Index of the first bad entry.
+        index: usize,
+        /// The entry.
+        value: f64,
+    },
+    /// An observation had the wrong length.
+    #[error("observation `{field}` has length {got}, expected {expected}")]
+    ObservationShape {
+        /// `points` or `gripper`.
+        field: String,
+        /// Length the planner was built for.
+        expected: usize,
+        /// Length received.
+        got: usize,
+    },
+    /// The plant reported an error (only [`Planner::run`](crate::Planner::run) or
+    /// [`Planner::report_plant_error`](crate::Planner::report_plant_error) set this).
+    #[error("plant error during {operation} after {samples} samples: {message}")]
+    Plant {
+        /// Which call failed.
+        operation: PlantOperation,
+        /// The plant error's message (with its sources, separated by ": ").
+        message: String,
+        /// Samples executed before the error.
+        samples: usize,
+    },
+    /// The cable touched an obstacle that is forbidden now.
+    #[error(
+        "forbidden contact with obstacle {obstacle} (goal {goal:?}, after {samples} samples, MSE {mse:.6})"
+    )]
+    ForbiddenContact {
+        /// The obstacle touched.
+        obstacle: ObstacleId,
+        /// The goal being tracked, `None` during the initial motions.
+        goal: Option<usize>,
+        /// Samples executed so far.
+        samples: usize,
+        /// MSE to the current goal.
+        mse: f64,
+    },
+    /// The estimator failed and there is no earlier good model to fall back on.
+    #[error(
+        "estimator `{estimator}` failed in {stage} with {window_len} samples in the window: {detail}"
+    )]
+    Estimator {
+        /// The estimator's name.
+        estimator: String,
+        /// Where it failed.
+        stage: EstimatorStage,
+        /// Samples in the window at the time.
+        window_len: usize,
+        /// The estimator's error message.
+        detail: String,
+    },
+    /// The model proposes no motion: the remaining error lies where, according to the
+    /// model, the grippers have no effect.
+    #[error(
+        "goal {goal}: the model proposes a zero step (norm {norm:.3e}) at MSE {mse:.6} above eps {eps}"
+    )]
+    ZeroStep {
+        /// Goal index.
+        goal: usize,
+        /// Norm of the proposal (scaled units).
+        norm: f64,
+        /// MSE now.
+        mse: f64,
+        /// The goal's threshold.
+        eps: f64,
+    },
+}

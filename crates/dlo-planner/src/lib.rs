@@ -1,0 +1,183 @@
+//! Model-free cable shaping: a sans-IO planner for Algorithms 1 and 2 of the thesis.
+//!
+//! This crate does one job: given observations of a cable (tracking points) and of
+//! the grippers holding it, it decides how to move the grippers so that the cable
+//! passes through a sequence of desired configurations. It learns the local
+//! deformation model online with any [`dlo_jacobian::Estimator`] and knows nothing
+//! of where observations come from: it drives a simulator and a real robot alike.
+//!
+//! # The algorithm (Algorithm 2; Algorithm 1 is the case of one goal)
+//!
+//! 1. Execute the initial motions `r_initial` ([`PlannerConfig::initial_paths`]:
+//!    paths of absolute gripper waypoints, driven along straight lines) while
+//!    recording samples.
+//! 2. Fit the model `G` (eq. 2.10) on the window.
+//! 3. For each goal `c_D,i` in order, while `mse(c_C, c_D,i) > eps_i` (eq. 2.13,
+//!    [`mse`]): command `dr = G (c_D,i - c_C)` (eq. 2.11), scaled down to norm `u`
+//!    if longer ([`PlannerConfig::step_bound`], eq. 2.12) and optionally up to a
+//!    minimum ([`PlannerConfig::min_step`], off by default); execute it and record
+//!    the samples; re-fit every `t_max` samples ([`PlannerConfig::t_max`]); keep at
+//!    most `n_max` samples ([`PlannerConfig::n_max`], oldest dropped first).
+//!
+//! Thresholds are in eq. 2.13 units (mean squared point distance, e.g. mm^2); the
+//! reference Python code's scikit-learn MSE is a third of that (see [`mse`]).
+//!
+//! Norms of `dr` are Euclidean, in scaled DOF units `dr_i / s_i` if
+//! [`PlannerConfig::dof_scales`] is set (use the estimator's scales). The goal test
+//! is made at the end of each control decision, as in the algorithm and the
+//! reference code. Per-DOF limits on the absolute configuration
+//! ([`PlannerConfig::limits`]) clamp every increment so `r + dr` stays inside; the
+//! trace lists the clamped DOF of each sample.
+//!
+//! # Persistent excitation of the initial motions
+//!
+//! A single straight initial path makes every initial increment parallel: the
+//! initial window's `dR` has rank 1, a forward least-squares fit is refused
+//! (`RankDeficient`) and an inverse one commands motion along that line only. The
+//! optional [`PlannerConfig::excitation`] ([`Excitation`], off by default) adds a
+//! deterministic dither `o_j(s) = a_j sin(pi n_j s)` per DOF to each initial segment
+//! (`s` the fraction of the segment, `a_j` absolute amplitudes, `n_j` distinct half
+//! cycle counts by default, see [`DEFAULT_HALF_CYCLES`]). The dither vanishes at both
+//! ends, so every waypoint is still reached; the increments stay within
+//! `sample_increment`, are aimed closed-loop at the next reference point, and
+//! respect the limits. The trace records the excitation
+//! ([`Trace::excitation`]) and each dithered segment ([`Event::ExcitedSegment`]).
+//!
+//! # What a sample is
+//!
+//! **A sample is one executed gripper increment and the cable motion it caused.** A
+//! control decision (norm up to `u`) is executed as `ceil(norm / sample_increment)`
+//! equal increments ([`PlannerConfig::sample_increment`], default 0.05), each one a
+//! sample, as the reference code records a sample at every simulator tick. Initial
+//! motions are executed the same way, in increments of at most `sample_increment`
+//! along the straight line from the observed configuration to each waypoint (or
+//! along the dithered path, with an excitation).
+//! **`t_max`, `n_max`, the budgets and the stall window all count samples**, not
+//! decisions. A sample is formed from two consecutive observations around a move,
+//! using the *observed* gripper configurations: `dr = r_new - r_old`,
+//! `dc = c_new - c_old`. A plant that executes something else than the command is
+//! therefore recorded truthfully.
+//!
+//! # The state machine
+//!
+//! [`Planner::step`] takes the current [`Observation`] and returns a [`Command`]:
+//! - [`Command::Move`]: move the grippers by the increment `dr`, then observe and
+//!   step again;
+//! - [`Command::GoalReached`]: goal `i` is reached; nothing to execute, step again
+//!   (with the same or a fresh observation) to go on with goal `i + 1`;
+//! - [`Command::Done`]: every goal is reached;
+//! - [`Command::Failed`]: the run failed, with a typed [`Failure`].
+//!
+//! The planner's [`Phase`] is `InitialMotion { path, waypoint }`, then
+//! `Tracking { goal }` for each goal, then `Done` or `Failed`;
+//! [`Planner::current_goal`] and [`Planner::current_mse`] expose the progress. For
+//! callers that want the loop done for them, [`Planner::run`] drives a [`Plant`]
+//! (observe, apply) and returns an [`Outcome`] with the [`Trace`].
+//!
+//! # Failures
+//!
+//! No run loops forever: every failure is a [`Failure`] carrying the numbers behind
+//! it.
+//! - [`Failure::GoalBudgetExhausted`], [`Failure::TotalBudgetExhausted`]: sample
+//!   budgets per goal and for the run ([`PlannerConfig::max_samples_per_goal`],
+//!   [`PlannerConfig::max_samples_total`]); no move beyond a budget is commanded.
+//! - [`Failure::Stalled`]: no relative MSE decrease of
+//!   [`StallConfig::min_relative_improvement`] within [`StallConfig::window`]
+//!   samples of a goal (plateau or oscillation).
+//! - [`Failure::NonFiniteObservation`], [`Failure::ObservationShape`]: a bad
+//!   observation.
+//! - [`Failure::Plant`]: the plant's error message (from [`Planner::run`] or
+//!   [`Planner::report_plant_error`]).
+//! - [`Failure::ForbiddenContact`]: the observation reports contact with an obstacle
+//!   forbidden globally ([`PlannerConfig::forbidden`]) or by the current goal
+//!   ([`Goal::forbidden`]).
+//! - [`Failure::Estimator`]: the estimator failed with no earlier good model (a
+//!   failed periodic refit just keeps the previous model and is logged in the trace).
+//! - [`Failure::ZeroStep`]: the model proposes no motion at all.
+//!
+//! # Trace
+//!
+//! The [`Trace`] records every sample ([`SampleRecord`]: index, stage, MSE to the
+//! current goal, commanded and observed `dr`, configuration, clamped DOF, window
+//! length, eviction) and the events between them ([`Event`]: fits with their
+//! [`FitReport`](dlo_jacobian::FitReport), failed fits, decisions, goal starts and
+//! ends). [`Trace::goal_rows`] and [`Trace::goal_table_markdown`] give thesis-style
+//! tables: MSE at the start of each goal (for goal 0, after the initial motions), at
+//! 1/3 and 2/3 of the goal's samples, at each refit, and at the end. `tracing`
+//! events: `info` at goal changes and fits, `debug` per decision, `trace` per
+//! sample, `warn` on failures.
+//!
+//! The planner uses no randomness: the same inputs give a bit-identical trace.
+//!
+//! # Invariant
+//!
+//! This crate depends on `dlo-jacobian`, `nalgebra`, `serde`, `thiserror` and
+//! `tracing` only; never on the simulator (`dlo-rod`) or on a geometry crate
+//! (`parry`). A test (`tests/dependencies.rs`) checks the resolved dependency graph.
+//!
+//! # Example: a user's own plant
+//!
+//! ```
+//! use dlo_jacobian::EstimatorConfig;
+//! use dlo_planner::{Goal, Observation, Planner, PlannerConfig, Plant};
+//!
+//! /// A toy "cable" of two tracking points that moves linearly with a 2-DOF gripper.
+//! struct ToyCable {
+//!     r: [f64; 2],
+//! }
+//!
+//! impl ToyCable {
+//!     fn points(r: [f64; 2]) -> [f64; 6] {
+//!         [r[0], r[1], 0.0, 0.5 * r[0], 0.5 * r[1] + 0.1 * r[0], 0.0]
+//!     }
+//! }
+//!
+//! impl Plant for ToyCable {
+//!     type Error = std::convert::Infallible;
+//!     fn observe(&mut self) -> Result<Observation, Self::Error> {
+//!         Ok(Observation::from_slices(&Self::points(self.r), &self.r))
+//!     }
+//!     fn apply(&mut self, dr: &[f64]) -> Result<(), Self::Error> {
+//!         self.r[0] += dr[0];
+//!         self.r[1] += dr[1];
+//!         Ok(())
+//!     }
+//! }
+//!
+//! // The desired configuration: the cable as it is with the gripper at (20, 10).
+//! let goal = Goal::new(ToyCable::points([20.0, 10.0]), 0.01);
+//! // Initial motion: one path of two waypoints, to excite both DOF.
+//! let initial = vec![vec![vec![1.0, 0.0], vec![1.0, 1.0]]];
+//! let mut config = PlannerConfig::new(vec![goal], initial);
+//! config.sample_increment = 0.5; // each sample: an increment of at most 0.5
+//! // Any dlo_jacobian::Estimator works; this is the thesis's inverse least squares.
+//! let estimator = EstimatorConfig::default().build(2, 6)?;
+//! let planner = Planner::new(config, estimator)?;
+//!
+//! let outcome = planner.run(&mut ToyCable { r: [0.0, 0.0] });
+//! assert!(outcome.is_done());
+//! let rows = outcome.trace.goal_rows();
+//! assert!(rows[0].reached && rows[0].final_mse.unwrap() <= 0.01);
+//! // From (1, 1) to (20, 10) is about 21: five decisions of at most u = 5.
+//! assert_eq!(rows[0].decisions, 5);
+//! println!("{}", outcome.trace.goal_table_markdown());
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+mod config;
+mod excitation;
+mod failure;
+mod observation;
+mod planner;
+mod plant;
+mod trace;
+
+pub use config::{
+    ConfigError, DEFAULT_HALF_CYCLES, DofLimit, Excitation, Goal, ObstacleId, PlannerConfig,
+    StallConfig,
+};
+pub use failure::{EstimatorStage, Failure, PlantOperation};
+pub use observation::{Observation, mse};
+pub use planner::{Command, Phase, Planner, ZERO_STEP_RELATIVE};
+pub use plant::{Outcome, Plant};
+pub use trace::{Event, GoalRow, SampleRecord, Stage, Trace};

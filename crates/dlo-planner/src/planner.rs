@@ -1,0 +1,906 @@
+//! The state machine of Algorithm 2.
+
+use dlo_jacobian::{Estimator, JacobianError, SampleWindow, record};
+use nalgebra::DVector;
+use serde::{Deserialize, Serialize};
+use tracing::{debug, info, trace, warn};
+
+use crate::config::{ConfigError, PlannerConfig};
+use crate::excitation::{Dither, project};
+use crate::failure::{EstimatorStage, Failure, PlantOperation};
+use crate::observation::{Observation, mse};
+use crate::plant::{Outcome, Plant};
+use crate::trace::{Event, SampleRecord, Stage, Trace};
+
+/// A proposal whose (scaled) norm is at most this fraction of the step bound is a
+/// zero step ([`Failure::ZeroStep`]).
+pub const ZERO_STEP_RELATIVE: f64 = 1e-12;
+
+/// Where the planner is in Algorithm 2.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Phase {
+    /// Driving the initial motions: moving towards waypoint `waypoint` of path `path`.
+    InitialMotion {
+        /// Path index in `initial_paths`.
+        path: usize,
+        /// Waypoint index within the path.
+        waypoint: usize,
+    },
+    /// Tracking goal `goal` (the while loop of Algorithm 2, lines 5-17).
+    Tracking {
+        /// Goal index.
+        goal: usize,
+    },
+    /// Every goal was reached.
+    Done,
+    /// The run failed; [`Planner::failure`] says why.
+    Failed,
+}
+
+/// The planner's answer to one observation.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Command {
+    /// Move the grippers by the increment `dr` (length `m`), then observe again.
+    Move {
+        /// The gripper increment.
+        dr: DVector<f64>,
+    },
+    /// Goal `goal` was reached with MSE `mse`. Nothing to execute: observe again (the
+    /// same observation may be passed) to continue with the next goal.
+    GoalReached {
+        /// Goal index.
+        goal: usize,
+        /// MSE at that moment.
+        mse: f64,
+    },
+    /// Every goal was reached; further steps keep answering `Done`.
+    Done,
+    /// The run failed; further steps keep answering the same failure.
+    Failed(Failure),
+}
+
+/// A commanded increment waiting for the observation that shows its effect.
+#[derive(Debug, Clone)]
+struct Issued {
+    commanded: Vec<f64>,
+    clamped: Vec<usize>,
+}
+
+/// The segment to an initial waypoint: a straight line, or the dithered reference
+/// of [`PlannerConfig::excitation`].
+#[derive(Debug, Clone)]
+struct Segment {
+    target: DVector<f64>,
+    remaining: usize,
+    dither: Option<Dither>,
+}
+
+/// The increments left of a control decision.
+#[derive(Debug, Clone)]
+struct Decision {
+    increment: DVector<f64>,
+    remaining: usize,
+}
+
+/// The sans-IO planner: Algorithm 2 of the thesis as a state machine.
+///
+/// Call [`step`](Self::step) with every new [`Observation`] and execute the
+/// [`Command`] it returns; or let [`run`](Self::run) do that loop over a [`Plant`].
+/// See the crate documentation for the algorithm and the protocol.
+#[derive(Debug)]
+pub struct Planner {
+    config: PlannerConfig,
+    estimator: Box<dyn Estimator>,
+    window: SampleWindow,
+    m: usize,
+    d: usize,
+    scales: Vec<f64>,
+    phase: Phase,
+    goal_started: bool,
+    segment: Option<Segment>,
+    decision: Option<Decision>,
+    issued: Option<Issued>,
+    last: Option<(DVector<f64>, DVector<f64>)>,
+    current_mse: Option<f64>,
+    samples_total: usize,
+    samples_in_goal: usize,
+    decisions_in_goal: usize,
+    since_refit: usize,
+    stall_reference: f64,
+    stall_reference_sample: usize,
+    best_mse: f64,
+    failure: Option<Failure>,
+    trace: Trace,
+}
+
+impl Planner {
+    /// A planner for `config` that learns its model with `estimator`.
+    ///
+    /// The dimensions `(m, d)` come from [`Estimator::dims`]. The estimator is used as
+    /// given: if it already holds a model, that model is the fallback should the
+    /// initial fit fail.
+    ///
+    /// # Errors
+    /// [`ConfigError`] if a parameter breaks its rule (see [`PlannerConfig`]).
+    pub fn new(config: PlannerConfig, estimator: Box<dyn Estimator>) -> Result<Self, ConfigError> {
+        let (m, d) = estimator.dims();
+        config.validate(m, d)?;
+        let window =
+            SampleWindow::new(m, d, config.n_max).map_err(|e| ConfigError::InvalidParameter {
+                field: "n_max".into(),
+                value: config.n_max.to_string(),
+                rule: match e {
+                    JacobianError::InvalidParameter { rule, .. } => rule,
+                    _ => "must be at least 1",
+                },
+            })?;
+        let scales = config
+            .dof_scales
+            .as_ref()
+            .map_or_else(|| vec![1.0; m], |s| s.as_slice().to_vec());
+        let phase = if config.initial_paths.is_empty() {
+            Phase::Tracking { goal: 0 }
+        } else {
+            Phase::InitialMotion {
+                path: 0,
+                waypoint: 0,
+            }
+        };
+        let trace = Trace {
+            estimator: estimator.name().to_owned(),
+            m,
+            d,
+            n_max: config.n_max,
+            t_max: config.t_max,
+            eps: config.goals.iter().map(|g| g.eps).collect(),
+            excitation: config.excitation.clone(),
+            samples: Vec::new(),
+            events: Vec::new(),
+        };
+        Ok(Self {
+            config,
+            estimator,
+            window,
+            m,
+            d,
+            scales,
+            phase,
+            goal_started: false,
+            segment: None,
+            decision: None,
+            issued: None,
+            last: None,
+            current_mse: None,
+            samples_total: 0,
+            samples_in_goal: 0,
+            decisions_in_goal: 0,
+            since_refit: 0,
+            stall_reference: f64::INFINITY,
+            stall_reference_sample: 0,
+            best_mse: f64::INFINITY,
+            failure: None,
+            trace,
+        })
+    }
+
+    /// A planner with a concrete estimator type (boxed for you).
+    ///
+    /// # Errors
+    /// As [`new`](Self::new).
+    pub fn with_estimator<E: Estimator + 'static>(
+        config: PlannerConfig,
+        estimator: E,
+    ) -> Result<Self, ConfigError> {
+        Self::new(config, Box::new(estimator))
+    }
+
+    /// Where the planner is.
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    /// The goal being tracked, if the planner is tracking one.
+    pub fn current_goal(&self) -> Option<usize> {
+        match self.phase {
+            Phase::Tracking { goal } => Some(goal),
+            _ => None,
+        }
+    }
+
+    /// The MSE of the last observation to the current goal (goal 0 during the initial
+    /// motions); `None` before the first observation.
+    pub fn current_mse(&self) -> Option<f64> {
+        self.current_mse
+    }
+
+    /// Samples executed so far.
+    pub fn samples(&self) -> usize {
+        self.samples_total
+    }
+
+    /// `(m, d)`: gripper DOF and cable coordinates.
+    pub fn dims(&self) -> (usize, usize) {
+        (self.m, self.d)
+    }
+
+    /// The configuration in use.
+    pub fn config(&self) -> &PlannerConfig {
+        &self.config
+    }
+
+    /// The estimator, e.g. to read the learned `G`.
+    pub fn estimator(&self) -> &dyn Estimator {
+        self.estimator.as_ref()
+    }
+
+    /// The sample window.
+    pub fn window(&self) -> &SampleWindow {
+        &self.window
+    }
+
+    /// The failure, once the planner has failed.
+    pub fn failure(&self) -> Option<&Failure> {
+        self.failure.as_ref()
+    }
+
+    /// The trace so far.
+    pub fn trace(&self) -> &Trace {
+        &self.trace
+    }
+
+    /// The trace, giving up the planner.
+    pub fn into_trace(self) -> Trace {
+        self.trace
+    }
+
+    /// Takes in the current observation and answers what to do next.
+    ///
+    /// If the previous answer was [`Command::Move`], the difference between this
+    /// observation and the previous one is recorded as a sample first. After any
+    /// other answer (and for the very first observation) nothing is recorded: the
+    /// observation only becomes the anchor of the next sample, so a plant that moves
+    /// between a [`Command::GoalReached`] and the next step does not pollute the model. Invalid
+    /// observations, forbidden contacts, exhausted budgets, stalls and estimator
+    /// failures end the run with [`Command::Failed`].
+    pub fn step(&mut self, obs: &Observation) -> Command {
+        match self.phase {
+            Phase::Done => return Command::Done,
+            Phase::Failed => {
+                return Command::Failed(
+                    self.failure
+                        .clone()
+                        .expect("a failed planner holds its failure"),
+                );
+            }
+            _ => {}
+        }
+        if let Err(f) = self.validate(obs) {
+            return self.fail(f);
+        }
+        let goal = self.mse_goal();
+        let current = mse(obs.points.as_slice(), &self.config.goals[goal].points);
+        self.current_mse = Some(current);
+        if let Some(issued) = self.issued.take()
+            && let Err(f) = self.record_sample(obs, issued, goal, current)
+        {
+            return self.fail(f);
+        }
+        match &mut self.last {
+            Some((r, c)) => {
+                r.copy_from(&obs.gripper);
+                c.copy_from(&obs.points);
+            }
+            None => self.last = Some((obs.gripper.clone(), obs.points.clone())),
+        }
+        if let Some(f) = self.forbidden_contact(obs, current) {
+            return self.fail(f);
+        }
+        self.advance(obs, current)
+    }
+
+    /// Drives `plant` until every goal is reached or the run fails, and returns the
+    /// outcome with the trace (and the estimator, which holds the last model).
+    ///
+    /// Each iteration observes the plant, calls [`step`](Self::step) and applies a
+    /// [`Command::Move`]. A plant error ends the run with [`Failure::Plant`] carrying
+    /// the error's message. The loop always ends: every goal and the whole run have a
+    /// sample budget.
+    pub fn run<P: Plant>(mut self, plant: &mut P) -> Outcome {
+        let result = self.run_loop(plant);
+        Outcome {
+            result,
+            trace: self.trace,
+            estimator: self.estimator,
+        }
+    }
+
+    fn run_loop<P: Plant>(&mut self, plant: &mut P) -> Result<(), Failure> {
+        loop {
+            let obs = match plant.observe() {
+                Ok(obs) => obs,
+                Err(e) => return Err(self.report_plant_error(PlantOperation::Observe, &e)),
+            };
+            match self.step(&obs) {
+                Command::Move { dr } => {
+                    if let Err(e) = plant.apply(dr.as_slice()) {
+                        return Err(self.report_plant_error(PlantOperation::Apply, &e));
+                    }
+                }
+                Command::GoalReached { .. } => {}
+                Command::Done => return Ok(()),
+                Command::Failed(f) => return Err(f),
+            }
+        }
+    }
+
+    /// Ends the run with [`Failure::Plant`] because the plant failed (for callers that
+    /// step the planner themselves). Returns the failure; if the planner had already
+    /// failed, that earlier failure is kept and returned.
+    pub fn report_plant_error(
+        &mut self,
+        operation: PlantOperation,
+        error: &dyn std::error::Error,
+    ) -> Failure {
+        if let Some(f) = &self.failure {
+            return f.clone();
+        }
+        let mut message = error.to_string();
+        let mut source = error.source();
+        while let Some(s) = source {
+            message.push_str(": ");
+            message.push_str(&s.to_string());
+            source = s.source();
+        }
+        let failure = Failure::Plant {
+            operation,
+            message,
+            samples: self.samples_total,
+        };
+        self.fail(failure.clone());
+        failure
+    }
+
+    // ----- internals -------------------------------------------------------------
+
+    /// The goal the MSE refers to now: the tracked goal, or goal 0 before tracking.
+    fn mse_goal(&self) -> usize {
+        match self.phase {
+            Phase::Tracking { goal } => goal,
+            _ => 0,
+        }
+    }
+
+    fn stage(&self) -> Stage {
+        match self.phase {
+            Phase::InitialMotion { path, waypoint } => Stage::InitialMotion { path, waypoint },
+            Phase::Tracking { goal } => Stage::Tracking { goal },
+            // A sample is recorded before the phase can change to Done or Failed.
+            Phase::Done | Phase::Failed => Stage::Tracking {
+                goal: self.mse_goal(),
+            },
+        }
+    }
+
+    fn validate(&self, obs: &Observation) -> Result<(), Failure> {
+        for (field, values, expected) in [
+            ("points", &obs.points, self.d),
+            ("gripper", &obs.gripper, self.m),
+        ] {
+            if values.len() != expected {
+                return Err(Failure::ObservationShape {
+                    field: field.into(),
+                    expected,
+                    got: values.len(),
+                });
+            }
+            if let Some((index, &value)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+                return Err(Failure::NonFiniteObservation {
+                    field: field.into(),
+                    index,
+                    value,
+                });
+            }
+        }
+        Ok(())
+    }
+
+    fn forbidden_contact(&self, obs: &Observation, current: f64) -> Option<Failure> {
+        let contacts = obs.contacts.as_ref()?;
+        let goal = self.current_goal();
+        let goal_list = goal.map_or(&[][..], |g| &self.config.goals[g].forbidden[..]);
+        contacts
+            .iter()
+            .find(|id| self.config.forbidden.contains(id) || goal_list.contains(id))
+            .map(|&obstacle| Failure::ForbiddenContact {
+                obstacle,
+                goal,
+                samples: self.samples_total,
+                mse: current,
+            })
+    }
+
+    fn record_sample(
+        &mut self,
+        obs: &Observation,
+        issued: Issued,
+        goal: usize,
+        current: f64,
+    ) -> Result<(), Failure> {
+        let (last_r, last_c) = self.last.as_ref().expect("a move follows an observation");
+        let dr = &obs.gripper - last_r;
+        let dc = &obs.points - last_c;
+        let pushed = record(
+            &mut self.window,
+            self.estimator.as_mut(),
+            dr.as_slice(),
+            dc.as_slice(),
+        )
+        .map_err(|e| self.estimator_failure(EstimatorStage::Observe, &e))?;
+        let tracking = matches!(self.phase, Phase::Tracking { .. });
+        let index = self.samples_total;
+        self.samples_total += 1;
+        trace!(
+            sample = index,
+            goal,
+            mse = current,
+            window = pushed.len,
+            evicted = pushed.evicted,
+            "sample"
+        );
+        self.trace.samples.push(SampleRecord {
+            index,
+            stage: self.stage(),
+            goal,
+            mse: current,
+            commanded: issued.commanded,
+            dr: dr.as_slice().to_vec(),
+            r: obs.gripper.as_slice().to_vec(),
+            clamped: issued.clamped,
+            window_len: pushed.len,
+            evicted: pushed.evicted,
+        });
+        if tracking {
+            self.samples_in_goal += 1;
+            self.best_mse = self.best_mse.min(current);
+            let rel = self
+                .config
+                .stall
+                .map_or(0.0, |s| s.min_relative_improvement);
+            if current < self.stall_reference * (1.0 - rel) {
+                self.stall_reference = current;
+                self.stall_reference_sample = self.samples_in_goal;
+            }
+            self.since_refit += 1;
+            if self.since_refit >= self.config.t_max {
+                self.since_refit = 0;
+                // A failed periodic fit keeps the previous model (recorded in the
+                // trace); with no model at all, the next decision fails.
+                self.refit(Some(goal), current).ok();
+            }
+        }
+        Ok(())
+    }
+
+    /// Fits the model on the window. `Err` only if it failed *and* no earlier model
+    /// is left to use.
+    fn refit(&mut self, goal: Option<usize>, current: f64) -> Result<(), JacobianError> {
+        match self.estimator.refit(&self.window) {
+            Ok(report) => {
+                info!(
+                    sample = self.samples_total,
+                    goal = ?goal,
+                    mse = current,
+                    window = self.window.len(),
+                    rank = report.rank,
+                    condition = report.condition_number,
+                    residual_rms = report.residual_rms,
+                    "model fitted"
+                );
+                self.trace.events.push(Event::Refit {
+                    sample: self.samples_total,
+                    goal,
+                    mse: current,
+                    report,
+                    window_len: self.window.len(),
+                });
+                Ok(())
+            }
+            Err(e) => {
+                let kept_previous = self.estimator.inverse().is_some();
+                warn!(
+                    sample = self.samples_total,
+                    goal = ?goal,
+                    error = %e,
+                    kept_previous,
+                    "model fit failed"
+                );
+                self.trace.events.push(Event::RefitFailed {
+                    sample: self.samples_total,
+                    goal,
+                    error: e.to_string(),
+                    kept_previous,
+                });
+                if kept_previous { Ok(()) } else { Err(e) }
+            }
+        }
+    }
+
+    fn estimator_failure(&self, stage: EstimatorStage, e: &dyn std::fmt::Display) -> Failure {
+        Failure::Estimator {
+            estimator: self.estimator.name().to_owned(),
+            stage,
+            window_len: self.window.len(),
+            detail: e.to_string(),
+        }
+    }
+
+    fn fail(&mut self, failure: Failure) -> Command {
+        warn!(sample = self.samples_total, %failure, "planner failed");
+        self.trace.events.push(Event::Failed {
+            sample: self.samples_total,
+            failure: failure.clone(),
+        });
+        self.failure = Some(failure.clone());
+        self.phase = Phase::Failed;
+        self.segment = None;
+        self.decision = None;
+        Command::Failed(failure)
+    }
+
+    fn scaled_norm(&self, v: &DVector<f64>) -> f64 {
+        v.iter()
+            .zip(&self.scales)
+            .map(|(x, s)| (x / s) * (x / s))
+            .sum::<f64>()
+            .sqrt()
+    }
+
+    fn budget_failure(&self, current: f64) -> Option<Failure> {
+        let goal = self.mse_goal();
+        if self.samples_total >= self.config.max_samples_total {
+            return Some(Failure::TotalBudgetExhausted {
+                samples: self.samples_total,
+                budget: self.config.max_samples_total,
+                goal,
+                mse: current,
+            });
+        }
+        if let Phase::Tracking { goal } = self.phase
+            && self.samples_in_goal >= self.config.max_samples_per_goal
+        {
+            return Some(Failure::GoalBudgetExhausted {
+                goal,
+                samples: self.samples_in_goal,
+                budget: self.config.max_samples_per_goal,
+                mse: current,
+                eps: self.config.goals[goal].eps,
+            });
+        }
+        None
+    }
+
+    /// Issues `increment` as a move, clamped to the limits around the observed `r`.
+    /// `clamped` lists DOF already clamped upstream (a projected reference point).
+    fn emit(
+        &mut self,
+        mut increment: DVector<f64>,
+        r: &DVector<f64>,
+        current: f64,
+        mut clamped: Vec<usize>,
+    ) -> Command {
+        if let Some(f) = self.budget_failure(current) {
+            return self.fail(f);
+        }
+        for (i, limit) in self.config.limits.iter().enumerate() {
+            if let Some(l) = limit {
+                let lo = (l.min - r[i]).min(0.0);
+                let hi = (l.max - r[i]).max(0.0);
+                let v = increment[i].clamp(lo, hi);
+                if v != increment[i] {
+                    clamped.push(i);
+                    increment[i] = v;
+                }
+            }
+        }
+        clamped.sort_unstable();
+        clamped.dedup();
+        if !clamped.is_empty() {
+            debug!(sample = self.samples_total, dofs = ?clamped, "increment clamped at limits");
+        }
+        self.issued = Some(Issued {
+            commanded: increment.as_slice().to_vec(),
+            clamped,
+        });
+        Command::Move { dr: increment }
+    }
+
+    fn advance(&mut self, obs: &Observation, current: f64) -> Command {
+        let r = &obs.gripper;
+        loop {
+            match self.phase {
+                Phase::InitialMotion { path, waypoint } => {
+                    if self.segment.is_none() {
+                        self.segment = Some(self.start_segment(path, waypoint, r));
+                    }
+                    let seg = self.segment.as_mut().expect("set above");
+                    if seg.remaining > 0 {
+                        let (mut inc, projected) = match &seg.dither {
+                            None => ((&seg.target - r) / seg.remaining as f64, Vec::new()),
+                            Some(dither) => {
+                                // Aim at the next reference point from where the
+                                // grippers are (closed loop), inside the limits.
+                                let k = dither.increments - seg.remaining + 1;
+                                let mut p = dither.reference(k);
+                                let projected = project(&mut p, &self.config.limits);
+                                (p - r, projected)
+                            }
+                        };
+                        seg.remaining -= 1;
+                        let norm = self.scaled_norm(&inc);
+                        if norm > self.config.sample_increment {
+                            inc *= self.config.sample_increment / norm;
+                        }
+                        return self.emit(inc, r, current, projected);
+                    }
+                    let seg = self.segment.take().expect("set above");
+                    let error = self.scaled_norm(&(&seg.target - r));
+                    debug!(path, waypoint, error, "initial waypoint reached");
+                    self.trace.events.push(Event::WaypointReached {
+                        sample: self.samples_total,
+                        path,
+                        waypoint,
+                        error,
+                    });
+                    let paths = &self.config.initial_paths;
+                    if waypoint + 1 < paths[path].len() {
+                        self.phase = Phase::InitialMotion {
+                            path,
+                            waypoint: waypoint + 1,
+                        };
+                    } else if path + 1 < paths.len() {
+                        self.phase = Phase::InitialMotion {
+                            path: path + 1,
+                            waypoint: 0,
+                        };
+                    } else {
+                        info!(
+                            samples = self.samples_total,
+                            mse = current,
+                            "initial motions done"
+                        );
+                        self.trace.events.push(Event::InitialMotionDone {
+                            sample: self.samples_total,
+                            mse: current,
+                        });
+                        self.phase = Phase::Tracking { goal: 0 };
+                    }
+                }
+                Phase::Tracking { goal } => {
+                    if !self.goal_started
+                        && let Some(f) = self.start_goal(goal, current)
+                    {
+                        return self.fail(f);
+                    }
+                    if let Some(dec) = self.decision.as_mut()
+                        && dec.remaining > 0
+                    {
+                        dec.remaining -= 1;
+                        let inc = dec.increment.clone();
+                        return self.emit(inc, r, current, Vec::new());
+                    }
+                    self.decision = None;
+                    let eps = self.config.goals[goal].eps;
+                    if current <= eps {
+                        return self.goal_reached(goal, current);
+                    }
+                    if let Some(f) = self.stall_failure(goal, current) {
+                        return self.fail(f);
+                    }
+                    if let Some(f) = self.budget_failure(current) {
+                        return self.fail(f);
+                    }
+                    if let Err(f) = self.decide(goal, obs, current) {
+                        return self.fail(f);
+                    }
+                }
+                Phase::Done => return Command::Done,
+                Phase::Failed => {
+                    return Command::Failed(self.failure.clone().expect("failure is set"));
+                }
+            }
+        }
+    }
+
+    /// Plans the segment from the observed `r` to initial waypoint `waypoint` of
+    /// path `path`: dithered if an excitation is configured and the segment is long
+    /// enough, else straight.
+    fn start_segment(&mut self, path: usize, waypoint: usize, r: &DVector<f64>) -> Segment {
+        let target = DVector::from_column_slice(&self.config.initial_paths[path][waypoint]);
+        let dither = self.config.excitation.as_ref().and_then(|e| {
+            Dither::plan(
+                r,
+                &target,
+                e,
+                &self.scales,
+                self.config.sample_increment,
+                self.config.max_samples_total.saturating_add(1),
+            )
+        });
+        let remaining = match &dither {
+            Some(d) => {
+                debug!(
+                    path,
+                    waypoint,
+                    increments = d.increments,
+                    half_cycles = ?d.half_cycles,
+                    straight_length = d.straight_length,
+                    "dithered initial segment"
+                );
+                self.trace.events.push(Event::ExcitedSegment {
+                    sample: self.samples_total,
+                    path,
+                    waypoint,
+                    increments: d.increments,
+                    half_cycles: d.half_cycles.clone(),
+                    straight_length: d.straight_length,
+                });
+                d.increments
+            }
+            None => {
+                let length = self.scaled_norm(&(&target - r));
+                (length / self.config.sample_increment).ceil() as usize
+            }
+        };
+        Segment {
+            target,
+            remaining,
+            dither,
+        }
+    }
+
+    /// Begins tracking `goal`; for the first goal this does the initial fit.
+    fn start_goal(&mut self, goal: usize, current: f64) -> Option<Failure> {
+        if goal == 0 {
+            if self.config.initial_paths.is_empty() {
+                self.trace.events.push(Event::InitialMotionDone {
+                    sample: self.samples_total,
+                    mse: current,
+                });
+            }
+            if let Err(e) = self.refit(None, current) {
+                return Some(self.estimator_failure(EstimatorStage::InitialFit, &e));
+            }
+            self.since_refit = 0;
+        }
+        info!(
+            goal,
+            sample = self.samples_total,
+            mse = current,
+            eps = self.config.goals[goal].eps,
+            "goal started"
+        );
+        self.trace.events.push(Event::GoalStarted {
+            sample: self.samples_total,
+            goal,
+            mse: current,
+        });
+        self.goal_started = true;
+        self.samples_in_goal = 0;
+        self.decisions_in_goal = 0;
+        self.stall_reference = current;
+        self.stall_reference_sample = 0;
+        self.best_mse = current;
+        None
+    }
+
+    fn goal_reached(&mut self, goal: usize, current: f64) -> Command {
+        info!(
+            goal,
+            sample = self.samples_total,
+            mse = current,
+            samples_in_goal = self.samples_in_goal,
+            decisions = self.decisions_in_goal,
+            "goal reached"
+        );
+        self.trace.events.push(Event::GoalReached {
+            sample: self.samples_total,
+            goal,
+            mse: current,
+            samples_in_goal: self.samples_in_goal,
+            decisions: self.decisions_in_goal,
+        });
+        if goal + 1 < self.config.goals.len() {
+            self.phase = Phase::Tracking { goal: goal + 1 };
+            self.goal_started = false;
+        } else {
+            info!(samples = self.samples_total, "all goals reached");
+            self.trace.events.push(Event::Done {
+                sample: self.samples_total,
+            });
+            self.phase = Phase::Done;
+        }
+        Command::GoalReached { goal, mse: current }
+    }
+
+    fn stall_failure(&self, goal: usize, current: f64) -> Option<Failure> {
+        let stall = self.config.stall?;
+        let since = self.samples_in_goal - self.stall_reference_sample;
+        (since >= stall.window).then(|| Failure::Stalled {
+            goal,
+            window: stall.window,
+            min_relative_improvement: stall.min_relative_improvement,
+            reference_mse: self.stall_reference,
+            best_mse: self.best_mse,
+            mse: current,
+            eps: self.config.goals[goal].eps,
+            samples_in_goal: self.samples_in_goal,
+        })
+    }
+
+    /// Computes the next control decision (eq. 2.11 and 2.12) and queues its increments.
+    fn decide(&mut self, goal: usize, obs: &Observation, current: f64) -> Result<(), Failure> {
+        let target = DVector::from_column_slice(&self.config.goals[goal].points);
+        let dc = target - &obs.points;
+        let proposal = self
+            .estimator
+            .propose(dc.as_slice())
+            .map_err(|e| self.estimator_failure(EstimatorStage::Propose, &e))?;
+        let Some(mut dr) = proposal else {
+            return Err(
+                self.estimator_failure(EstimatorStage::Propose, &"no model has been fitted")
+            );
+        };
+        if let Some((i, v)) = dr.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(self.estimator_failure(
+                EstimatorStage::Propose,
+                &format!("non-finite proposal: dr[{i}] = {v}"),
+            ));
+        }
+        let proposed_norm = self.scaled_norm(&dr);
+        let u = self.config.step_bound;
+        // `dr` is finite, so the norm is not NaN.
+        if proposed_norm <= ZERO_STEP_RELATIVE * u {
+            return Err(Failure::ZeroStep {
+                goal,
+                norm: proposed_norm,
+                mse: current,
+                eps: self.config.goals[goal].eps,
+            });
+        }
+        let mut norm = proposed_norm;
+        if norm > u {
+            dr *= u / norm;
+            norm = u;
+        } else if let Some(min) = self.config.min_step
+            && norm < min
+        {
+            dr *= min / norm;
+            norm = min;
+        }
+        let increments = ((norm / self.config.sample_increment).ceil() as usize).max(1);
+        dr /= increments as f64;
+        self.decisions_in_goal += 1;
+        debug!(
+            goal,
+            sample = self.samples_total,
+            mse = current,
+            proposed_norm,
+            norm,
+            increments,
+            "decision"
+        );
+        self.trace.events.push(Event::Decision {
+            sample: self.samples_total,
+            goal,
+            mse: current,
+            proposed_norm,
+            norm,
+            increments,
+        });
+        self.decision = Some(Decision {
+            increment: dr,
+            remaining: increments,
+        });
+        Ok(())
+    }
+}

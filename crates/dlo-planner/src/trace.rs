@@ -1,0 +1,341 @@
+//! The record of a run: one entry per sample plus the events between them.
+
+use dlo_jacobian::FitReport;
+use serde::{Deserialize, Serialize};
+
+use crate::config::Excitation;
+use crate::failure::Failure;
+
+/// The part of the run a sample belongs to.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum Stage {
+    /// Driving initial path `path` towards its waypoint `waypoint`.
+    InitialMotion {
+        /// Path index in `initial_paths`.
+        path: usize,
+        /// Waypoint index within the path.
+        waypoint: usize,
+    },
+    /// Tracking goal `goal`.
+    Tracking {
+        /// Goal index.
+        goal: usize,
+    },
+}
+
+/// One executed sample.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SampleRecord {
+    /// 0-based index of the sample in the run.
+    pub index: usize,
+    /// Where in the run it was taken.
+    pub stage: Stage,
+    /// The goal its MSE refers to (goal 0 during the initial motions).
+    pub goal: usize,
+    /// `mse(c, c_D,goal)` after the sample (eq. 2.13).
+    pub mse: f64,
+    /// The increment the planner commanded (after limit clamping).
+    pub commanded: Vec<f64>,
+    /// The increment actually observed, `r_new - r_old`: this is what was recorded.
+    pub dr: Vec<f64>,
+    /// The observed gripper configuration after the sample.
+    pub r: Vec<f64>,
+    /// DOF whose commanded increment was clamped at a limit (on a dithered initial
+    /// segment, also those whose reference point was projected onto the limits).
+    pub clamped: Vec<usize>,
+    /// Samples in the window after the push (never above `n_max`).
+    pub window_len: usize,
+    /// Whether this push evicted the oldest sample (an eviction event).
+    pub evicted: bool,
+}
+
+/// Something that happened between samples. `sample` fields count the samples
+/// executed before the event.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum Event {
+    /// An initial waypoint was reached (or its increments were used up).
+    WaypointReached {
+        /// Samples so far.
+        sample: usize,
+        /// Path index.
+        path: usize,
+        /// Waypoint index.
+        waypoint: usize,
+        /// Norm (scaled) of `waypoint - r` left over; 0 for a faithful plant.
+        error: f64,
+    },
+    /// A dithered initial segment begins
+    /// ([`PlannerConfig::excitation`](crate::PlannerConfig::excitation)).
+    ExcitedSegment {
+        /// Samples so far.
+        sample: usize,
+        /// Path index.
+        path: usize,
+        /// Waypoint index (the segment's end).
+        waypoint: usize,
+        /// Increments (samples) the segment is driven in.
+        increments: usize,
+        /// Half cycles per DOF actually used (after the cap of one per ten increments).
+        half_cycles: Vec<u32>,
+        /// Norm (scaled) of the straight segment, from the observed start to the waypoint.
+        straight_length: f64,
+    },
+    /// The initial motions are over.
+    InitialMotionDone {
+        /// Samples so far.
+        sample: usize,
+        /// MSE to goal 0 after the initial motions.
+        mse: f64,
+    },
+    /// The model was fitted.
+    Refit {
+        /// Samples so far.
+        sample: usize,
+        /// `None` for the initial fit, else the goal being tracked.
+        goal: Option<usize>,
+        /// MSE to the current goal at the refit.
+        mse: f64,
+        /// The estimator's report.
+        report: FitReport,
+        /// Samples in the window.
+        window_len: usize,
+    },
+    /// A fit failed; the previous model (if any) stays in use.
+    RefitFailed {
+        /// Samples so far.
+        sample: usize,
+        /// `None` for the initial fit, else the goal being tracked.
+        goal: Option<usize>,
+        /// The estimator's error message.
+        error: String,
+        /// Whether an earlier model was kept.
+        kept_previous: bool,
+    },
+    /// Tracking of a goal began.
+    GoalStarted {
+        /// Samples so far.
+        sample: usize,
+        /// Goal index.
+        goal: usize,
+        /// MSE to the goal at its start.
+        mse: f64,
+    },
+    /// A control decision was made (eq. 2.11 and 2.12).
+    Decision {
+        /// Samples so far.
+        sample: usize,
+        /// Goal index.
+        goal: usize,
+        /// MSE to the goal when deciding.
+        mse: f64,
+        /// Norm (scaled) of `G (c_D - c_C)` before bounding.
+        proposed_norm: f64,
+        /// Norm (scaled) after the step bound / minimum step.
+        norm: f64,
+        /// Number of increments (samples) it is executed as.
+        increments: usize,
+    },
+    /// A goal was reached.
+    GoalReached {
+        /// Samples so far.
+        sample: usize,
+        /// Goal index.
+        goal: usize,
+        /// MSE at that moment (`<= eps`).
+        mse: f64,
+        /// Samples spent on the goal.
+        samples_in_goal: usize,
+        /// Decisions made for the goal.
+        decisions: usize,
+    },
+    /// Every goal was reached.
+    Done {
+        /// Samples in the run.
+        sample: usize,
+    },
+    /// The run failed.
+    Failed {
+        /// Samples in the run.
+        sample: usize,
+        /// Why.
+        failure: Failure,
+    },
+}
+
+/// One line of a thesis-style result table (one goal).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GoalRow {
+    /// Goal index.
+    pub goal: usize,
+    /// Its threshold.
+    pub eps: f64,
+    /// MSE when the goal started (for goal 0: after the initial motions).
+    pub start_mse: Option<f64>,
+    /// MSE after a third of the goal's samples.
+    pub third_mse: Option<f64>,
+    /// MSE after two thirds of the goal's samples.
+    pub two_thirds_mse: Option<f64>,
+    /// MSE at the end: when reached, else the last one seen on the goal.
+    pub final_mse: Option<f64>,
+    /// `(samples so far, MSE)` at each periodic refit while tracking the goal.
+    pub refit_mse: Vec<(usize, f64)>,
+    /// Samples spent on the goal.
+    pub samples: usize,
+    /// Control decisions made for the goal.
+    pub decisions: usize,
+    /// Whether it was reached.
+    pub reached: bool,
+}
+
+/// Everything that happened in a run, serialisable with serde.
+///
+/// Memory: about `3 m + 10` numbers per sample.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct Trace {
+    /// The estimator's name.
+    pub estimator: String,
+    /// Gripper DOF.
+    pub m: usize,
+    /// Cable coordinates.
+    pub d: usize,
+    /// `n_max` of the run.
+    pub n_max: usize,
+    /// `t_max` of the run.
+    pub t_max: usize,
+    /// Threshold of each goal.
+    pub eps: Vec<f64>,
+    /// The excitation of the initial motions, if any
+    /// ([`PlannerConfig::excitation`](crate::PlannerConfig::excitation)); absent in
+    /// older traces.
+    #[serde(default)]
+    pub excitation: Option<Excitation>,
+    /// One record per executed sample, in order.
+    pub samples: Vec<SampleRecord>,
+    /// The events, in order.
+    pub events: Vec<Event>,
+}
+
+impl Trace {
+    /// The successful fits: `(samples so far, goal (None for the initial fit), report)`.
+    pub fn refits(&self) -> impl Iterator<Item = (usize, Option<usize>, &FitReport)> + '_ {
+        self.events.iter().filter_map(|e| match e {
+            Event::Refit {
+                sample,
+                goal,
+                report,
+                ..
+            } => Some((*sample, *goal, report)),
+            _ => None,
+        })
+    }
+
+    /// The failure, if the run failed.
+    pub fn failure(&self) -> Option<&Failure> {
+        self.events.iter().find_map(|e| match e {
+            Event::Failed { failure, .. } => Some(failure),
+            _ => None,
+        })
+    }
+
+    /// Whether every goal was reached.
+    pub fn is_done(&self) -> bool {
+        self.events.iter().any(|e| matches!(e, Event::Done { .. }))
+    }
+
+    /// The MSE to goal 0 right after the initial motions.
+    pub fn mse_after_initial_motion(&self) -> Option<f64> {
+        self.events.iter().find_map(|e| match e {
+            Event::InitialMotionDone { mse, .. } => Some(*mse),
+            _ => None,
+        })
+    }
+
+    /// The samples taken while tracking `goal`.
+    pub fn goal_samples(&self, goal: usize) -> impl Iterator<Item = &SampleRecord> + '_ {
+        self.samples
+            .iter()
+            .filter(move |s| s.stage == Stage::Tracking { goal })
+    }
+
+    /// One [`GoalRow`] per goal that was started, in order.
+    pub fn goal_rows(&self) -> Vec<GoalRow> {
+        let mut rows = Vec::new();
+        for (goal, &eps) in self.eps.iter().enumerate() {
+            let Some(start_mse) = self.events.iter().find_map(|e| match e {
+                Event::GoalStarted { goal: g, mse, .. } if *g == goal => Some(*mse),
+                _ => None,
+            }) else {
+                continue;
+            };
+            let samples: Vec<f64> = self.goal_samples(goal).map(|s| s.mse).collect();
+            let after = |k: usize| {
+                if k == 0 {
+                    Some(start_mse)
+                } else {
+                    samples.get(k - 1).copied()
+                }
+            };
+            let n = samples.len();
+            let reached_mse = self.events.iter().find_map(|e| match e {
+                Event::GoalReached { goal: g, mse, .. } if *g == goal => Some(*mse),
+                _ => None,
+            });
+            let decisions = self
+                .events
+                .iter()
+                .filter(|e| matches!(e, Event::Decision { goal: g, .. } if *g == goal))
+                .count();
+            let refit_mse = self
+                .events
+                .iter()
+                .filter_map(|e| match e {
+                    Event::Refit {
+                        sample,
+                        goal: Some(g),
+                        mse,
+                        ..
+                    } if *g == goal => Some((*sample, *mse)),
+                    _ => None,
+                })
+                .collect();
+            rows.push(GoalRow {
+                goal,
+                eps,
+                start_mse: Some(start_mse),
+                third_mse: after(n / 3),
+                two_thirds_mse: after(2 * n / 3),
+                final_mse: reached_mse.or_else(|| after(n)),
+                refit_mse,
+                samples: n,
+                decisions,
+                reached: reached_mse.is_some(),
+            });
+        }
+        rows
+    }
+
+    /// The goal rows as a Markdown table (MSE at start, 1/3, 2/3 and end of each goal).
+    pub fn goal_table_markdown(&self) -> String {
+        let fmt = |v: Option<f64>| v.map_or_else(|| "-".to_owned(), |v| format!("{v:.4}"));
+        let mut out = String::from(
+            "| goal | eps | start MSE | MSE at 1/3 | MSE at 2/3 | final MSE | samples | decisions | refits | reached |\n\
+             |---|---|---|---|---|---|---|---|---|---|\n",
+        );
+        for row in self.goal_rows() {
+            out.push_str(&format!(
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+                row.goal,
+                row.eps,
+                fmt(row.start_mse),
+                fmt(row.third_mse),
+                fmt(row.two_thirds_mse),
+                fmt(row.final_mse),
+                row.samples,
+                row.decisions,
+                row.refit_mse.len(),
+                if row.reached { "yes" } else { "no" },
+            ));
+        }
+        out
+    }
+}

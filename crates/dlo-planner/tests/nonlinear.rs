@@ -1,0 +1,79 @@
+//! A smooth nonlinear plant (no rod) whose Jacobian turns by more than 90 degrees
+//! between the start and the goal: the initial model alone cannot get there, the
+//! periodic refit of Algorithm 2 can.
+
+mod common;
+
+use common::{MapPlant, TestLs};
+use dlo_planner::{Failure, Goal, Planner, PlannerConfig, StallConfig, mse};
+
+/// Two tracking points: `z = x + i y` itself and `z^2 / 10` (complex square).
+/// The Jacobian of the second point is a rotation by `arg z`.
+fn cable(r: &[f64]) -> Vec<f64> {
+    let (x, y) = (r[0], r[1]);
+    vec![x, y, 0.0, (x * x - y * y) / 10.0, 2.0 * x * y / 10.0, 0.0]
+}
+
+fn polar(radius: f64, angle_deg: f64) -> Vec<f64> {
+    let a = angle_deg.to_radians();
+    vec![radius * a.cos(), radius * a.sin()]
+}
+
+fn config(t_max: usize) -> PlannerConfig {
+    let start = polar(10.0, 0.0);
+    let goal = Goal::new(cable(&polar(10.0, 150.0)), 1e-4);
+    let initial = vec![vec![
+        vec![start[0] + 1.0, start[1]],
+        vec![start[0] + 1.0, start[1] + 1.0],
+        vec![start[0], start[1] + 1.0],
+    ]];
+    let mut c = PlannerConfig::new(vec![goal], initial);
+    c.sample_increment = 0.25;
+    c.step_bound = 2.0;
+    c.t_max = t_max;
+    c.n_max = 60;
+    c.max_samples_per_goal = 20_000;
+    c.stall = Some(StallConfig {
+        window: 1000,
+        min_relative_improvement: 0.01,
+    });
+    c
+}
+
+fn run(t_max: usize) -> (dlo_planner::Outcome, Vec<f64>) {
+    let planner = Planner::new(config(t_max), TestLs::boxed(2, 6)).unwrap();
+    let mut plant = MapPlant::new(polar(10.0, 0.0), cable);
+    let outcome = planner.run(&mut plant);
+    (outcome, plant.r.clone())
+}
+
+#[test]
+fn periodic_refit_is_needed() {
+    let target = cable(&polar(10.0, 150.0));
+    let (with, r_with) = run(20);
+    let (without, r_without) = run(usize::MAX / 2);
+
+    // With a refit every 20 samples the model follows the turning Jacobian.
+    assert!(with.is_done(), "{:?}", with.result);
+    assert!(mse(&cable(&r_with), &target) <= 1e-4);
+    assert!(with.trace.refits().count() > 5);
+
+    // With the initial model only, the planner settles on a spurious fixed point where
+    // G0 (c_D - c) vanishes, far from the goal: it fails (zero step, stall or budget).
+    match &without.result {
+        Err(
+            Failure::ZeroStep { mse, .. }
+            | Failure::Stalled { mse, .. }
+            | Failure::GoalBudgetExhausted { mse, .. },
+        ) => {
+            assert!(*mse > 100.0, "mse {mse}");
+        }
+        other => panic!("expected a failure, got {other:?}"),
+    }
+    assert!(mse(&cable(&r_without), &target) > 100.0);
+    assert_eq!(without.trace.refits().count(), 1);
+    // It got stuck: over the last half of its samples the MSE did not improve by 1 %.
+    let mses: Vec<f64> = without.trace.goal_samples(0).map(|s| s.mse).collect();
+    let half = &mses[mses.len() / 2..];
+    assert!(half.last().unwrap() > &(0.99 * half[0]));
+}

@@ -1,0 +1,100 @@
+//! The planner driving the concrete estimators of dlo-jacobian (built through
+//! `EstimatorConfig`), on a linear and on a nonlinear plant.
+
+mod common;
+
+use common::{Linear, MapPlant, staircase};
+use dlo_jacobian::EstimatorKind;
+use dlo_planner::Failure;
+use dlo_planner::{Goal, Planner, PlannerConfig, mse};
+
+#[test]
+fn every_estimator_reaches_linear_goals() {
+    let m = 4;
+    let lin = Linear::random(m, 6, 41);
+    let r0 = vec![0.0; m];
+    let targets = [[6.0, -3.0, 2.0, 1.0], [2.0, 4.0, -4.0, 3.0]];
+    for kind in EstimatorKind::ALL {
+        let goals = vec![
+            Goal::new(lin.eval(&targets[0]), 0.5),
+            Goal::new(lin.eval(&targets[1]), 1e-3),
+        ];
+        let mut config = PlannerConfig::new(goals, vec![staircase(&r0, 2.0)]);
+        config.sample_increment = 0.5;
+        config.t_max = 25;
+        config.n_max = 200;
+        let estimator = kind.default_config().build(m, 18).unwrap();
+        let planner = Planner::new(config, estimator).unwrap();
+        let mut plant = lin.plant(r0.clone());
+        let outcome = planner.run(&mut plant);
+        assert!(outcome.is_done(), "{kind}: {:?}", outcome.result);
+        assert_eq!(outcome.trace.estimator, kind.name());
+        assert!(
+            mse(&plant.cable(), &lin.eval(&targets[1])) <= 1e-3,
+            "{kind}"
+        );
+    }
+}
+
+/// The nonlinear plant of `tests/nonlinear.rs`: `(z, z^2 / 10)` with `z = x + i y`.
+fn cable(r: &[f64]) -> Vec<f64> {
+    let (x, y) = (r[0], r[1]);
+    vec![x, y, 0.0, (x * x - y * y) / 10.0, 2.0 * x * y / 10.0, 0.0]
+}
+
+fn polar(radius: f64, angle_deg: f64) -> Vec<f64> {
+    let a = angle_deg.to_radians();
+    vec![radius * a.cos(), radius * a.sin()]
+}
+
+fn nonlinear_run(kind: EstimatorKind, t_max: usize) -> (Result<(), Failure>, f64, usize) {
+    let target = cable(&polar(10.0, 150.0));
+    let start = polar(10.0, 0.0);
+    let mut config = PlannerConfig::new(
+        vec![Goal::new(target.clone(), 1e-4)],
+        vec![vec![
+            vec![start[0] + 1.0, start[1]],
+            vec![start[0] + 1.0, start[1] + 1.0],
+            vec![start[0], start[1] + 1.0],
+        ]],
+    );
+    config.sample_increment = 0.25;
+    config.step_bound = 2.0;
+    config.t_max = t_max;
+    config.n_max = 60;
+    config.max_samples_per_goal = 20_000;
+    let estimator = kind.default_config().build(2, 6).unwrap();
+    let planner = Planner::new(config, estimator).unwrap();
+    let mut plant = MapPlant::new(start, cable);
+    let outcome = planner.run(&mut plant);
+    let fits = outcome.trace.refits().count();
+    (outcome.result, mse(&plant.cable(), &target), fits)
+}
+
+#[test]
+fn forward_batch_estimators_need_the_periodic_refit() {
+    for kind in [EstimatorKind::ForwardLs, EstimatorKind::RobustLs] {
+        let (with, mse_with, fits) = nonlinear_run(kind, 20);
+        assert!(with.is_ok(), "{kind}: {with:?}");
+        assert!(mse_with <= 1e-4 && fits > 5, "{kind}");
+        let (without, mse_without, fits) = nonlinear_run(kind, usize::MAX / 2);
+        assert!(
+            without.is_err() && mse_without > 100.0 && fits == 1,
+            "{kind}: {without:?}"
+        );
+    }
+}
+
+#[test]
+fn every_estimator_ends_the_nonlinear_run() {
+    // Whatever the estimator makes of it, the run ends: done, or a typed failure.
+    for kind in EstimatorKind::ALL {
+        for t_max in [20, usize::MAX / 2] {
+            let (result, final_mse, _) = nonlinear_run(kind, t_max);
+            match result {
+                Ok(()) => assert!(final_mse <= 1e-4, "{kind}"),
+                Err(f) => assert!(final_mse > 1e-4, "{kind}: {f}"),
+            }
+        }
+    }
+}
