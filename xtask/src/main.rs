@@ -3,8 +3,13 @@
 //! Commands:
 //! - `check-deps`: checks the layering invariants of ARCHITECTURE.md against the
 //!   resolved dependency graph from `cargo metadata` (CI runs it).
+//! - `ablation`: the n_max x t_max grid (see `docs/ablation.md`), and
+//!   `ablation merge DIR...` to combine shards.
+
+mod ablation;
 
 use std::collections::{BTreeMap, BTreeSet};
+use std::path::PathBuf;
 use std::process::Command;
 
 use anyhow::{Context, Result, bail};
@@ -22,6 +27,54 @@ struct Cli {
 enum Cmd {
     /// Check the crate layering invariants (ARCHITECTURE.md) on `cargo metadata`.
     CheckDeps,
+    /// Run the n_max x t_max grid over tasks and estimators (Table 3.7, Figure 3.19).
+    Ablation(Box<AblationArgs>),
+}
+
+#[derive(clap::Args)]
+struct AblationArgs {
+    #[command(subcommand)]
+    merge: Option<AblationCmd>,
+    /// Tasks, comma-separated [default: task-a,task-b,task-c].
+    #[arg(long, value_delimiter = ',')]
+    tasks: Vec<String>,
+    /// n_max values [default: 1000,2000,3000,4000,5000,6000].
+    #[arg(long = "n-max", value_delimiter = ',')]
+    n_max: Vec<usize>,
+    /// t_max values [default: 800,1000,2000].
+    #[arg(long = "t-max", value_delimiter = ',')]
+    t_max: Vec<usize>,
+    /// Estimators [default: inverse-ls,forward-ls].
+    #[arg(long, value_delimiter = ',')]
+    estimators: Vec<String>,
+    /// Worker threads [default: all cores].
+    #[arg(long)]
+    threads: Option<usize>,
+    /// Output folder.
+    #[arg(long, default_value = "results/ablation")]
+    out: PathBuf,
+    /// Skip cells already finished in the output folder.
+    #[arg(long)]
+    resume: bool,
+    /// Run only shard K of N (1-based), e.g. `--shard 3/8` for a job array.
+    #[arg(long)]
+    shard: Option<String>,
+    /// Cap every cell at this many samples (for quick looks).
+    #[arg(long = "max-samples")]
+    max_samples: Option<usize>,
+}
+
+#[derive(Subcommand)]
+enum AblationCmd {
+    /// Combine the `cells/` of shard output folders into one set of outputs.
+    Merge {
+        /// Shard output folders.
+        #[arg(required = true)]
+        dirs: Vec<PathBuf>,
+        /// Where to write the merged outputs.
+        #[arg(long, default_value = "results/ablation")]
+        out: PathBuf,
+    },
 }
 
 /// One layering rule: the normal-dependency closure of `krate` holds none of `banned`.
@@ -61,7 +114,72 @@ const RULES: &[Rule] = &[
 fn main() -> Result<()> {
     match Cli::parse().command {
         Cmd::CheckDeps => check_deps(),
+        Cmd::Ablation(args) => run_ablation(*args),
     }
+}
+
+fn or_default<T: Clone>(given: Vec<T>, default: impl IntoIterator<Item = T>) -> Vec<T> {
+    if given.is_empty() {
+        default.into_iter().collect()
+    } else {
+        given
+    }
+}
+
+fn run_ablation(args: AblationArgs) -> Result<()> {
+    if let Some(AblationCmd::Merge { dirs, out }) = args.merge {
+        let results = ablation::read_results(&dirs)?;
+        if results.is_empty() {
+            bail!("no cell results found under {dirs:?} (expected <dir>/cells/*.json)");
+        }
+        ablation::write_outputs(&out, &results)?;
+        println!(
+            "merged {} cells from {} folders into {}",
+            results.len(),
+            dirs.len(),
+            out.display()
+        );
+        return Ok(());
+    }
+    let tasks = or_default(
+        args.tasks,
+        ablation::DEFAULT_TASKS.iter().map(|s| s.to_string()),
+    );
+    let estimators = or_default(
+        args.estimators,
+        ablation::DEFAULT_ESTIMATORS.iter().map(|s| s.to_string()),
+    );
+    let n_max = or_default(args.n_max, ablation::DEFAULT_N_MAX.iter().copied());
+    let t_max = or_default(args.t_max, ablation::DEFAULT_T_MAX.iter().copied());
+    let cells = ablation::grid(&tasks, &estimators, &n_max, &t_max);
+    let threads = args.threads.unwrap_or_else(|| {
+        std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
+    });
+    let opts = ablation::GridOptions {
+        out: args.out.clone(),
+        threads,
+        resume: args.resume,
+        shard: args
+            .shard
+            .as_deref()
+            .map(ablation::parse_shard)
+            .transpose()?,
+        progress: true,
+    };
+    let start = std::time::Instant::now();
+    let budget = args.max_samples;
+    let results = ablation::run_grid(&cells, &opts, &|c: &ablation::Cell| {
+        ablation::run_cell(c, budget)
+    })?;
+    let ok = results.iter().filter(|r| r.success).count();
+    println!(
+        "{} cells ({} succeeded) in {:.1} s on {threads} threads; outputs in {}",
+        results.len(),
+        ok,
+        start.elapsed().as_secs_f64(),
+        args.out.display()
+    );
+    Ok(())
 }
 
 fn check_deps() -> Result<()> {
@@ -153,9 +271,9 @@ impl Graph {
                 .context("node deps")?
                 .iter()
                 .filter(|d| {
-                    d["dep_kinds"].as_array().is_some_and(|ks| {
-                        ks.iter().any(|k| k["kind"].is_null())
-                    })
+                    d["dep_kinds"]
+                        .as_array()
+                        .is_some_and(|ks| ks.iter().any(|k| k["kind"].is_null()))
                 })
                 .filter_map(|d| d["pkg"].as_str().map(str::to_string))
                 .collect();

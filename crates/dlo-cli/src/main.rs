@@ -1,0 +1,169 @@
+//! `dlo`: run, check and inspect cable-shaping scenarios.
+//!
+//! Exit codes: 0 on success, 1 when the task failed (a goal was not reached), 2 on
+//! bad input (unreadable or invalid scenario, a goal that cannot be taught, an
+//! output folder that cannot be written).
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::process::ExitCode;
+use std::time::Duration;
+
+use clap::{Parser, Subcommand};
+use dlo_scenario::{LoadedScenario, Progress, RunOptions, ScenarioError};
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+#[derive(Parser)]
+#[command(
+    name = "dlo",
+    version,
+    about = "Shape cables with a model-free local linear controller, in the dlo simulator",
+    long_about = "Shape cables with a model-free local linear controller (the thesis's \
+                  Algorithms 1 and 2) in the dlo cable simulator.\n\n\
+                  Built-in tasks: task-a, task-b, task-c (the thesis's Tasks A, B, C). \
+                  Any other argument is a path to a scenario file (RON; see \
+                  docs/scenario-format.md).\n\n\
+                  Exit codes: 0 success, 1 the task failed, 2 bad input."
+)]
+struct Cli {
+    /// Log filter, e.g. `info` or `dlo_planner=debug` (also read from RUST_LOG).
+    #[arg(long, global = true, default_value = "warn")]
+    log: String,
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Run a task end to end: teach the goals, run the planner, write results.
+    Run {
+        /// A built-in task (task-a, task-b, task-c) or a scenario file.
+        scenario: String,
+        /// Output folder [default: results/<scenario name>/].
+        #[arg(long)]
+        out: Option<PathBuf>,
+        /// Do not show the progress bar.
+        #[arg(long)]
+        quiet: bool,
+    },
+    /// Validate a scenario without running it.
+    Check {
+        /// A built-in task or a scenario file.
+        scenario: String,
+    },
+    /// Solve only the static equilibrium of the scenario's initial grippers and write
+    /// the node positions (`nodes.csv`) and tracking points (`tracking.csv`).
+    Equilibrium {
+        /// A built-in task or a scenario file.
+        scenario: String,
+        /// Output folder [default: results/<scenario name>/].
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// List the built-in tasks.
+    List,
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    init_tracing(&cli.log);
+    match dispatch(cli.command) {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e}");
+            ExitCode::from(2)
+        }
+    }
+}
+
+fn init_tracing(default: &str) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .with_target(false)
+        .init();
+}
+
+/// Errors here are bad input (exit code 2); a failed task is `Ok(ExitCode(1))`.
+fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
+    match command {
+        Command::List => {
+            for (name, file, text) in dlo_scenario::BUILTIN {
+                let s = dlo_scenario::parse(text, name)?;
+                println!("{name:8} (scenarios/{file}): {}", s.description);
+            }
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Check { scenario } => {
+            let loaded = dlo_scenario::load(&scenario)?;
+            let summary = dlo_scenario::check(&loaded)?;
+            println!("{}: ok", loaded.origin);
+            println!("{summary}");
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Equilibrium { scenario, out } => {
+            let loaded = dlo_scenario::load(&scenario)?;
+            let dir = out_dir(&loaded, out);
+            let eq = dlo_scenario::equilibrium(&loaded)?;
+            eq.write(&dir)?;
+            println!(
+                "equilibrium of {}: {} nodes, {} tracking points, {} Newton iterations, \
+                 min gap {:.4}; wrote {}/nodes.csv and tracking.csv",
+                loaded.origin,
+                eq.nodes.len(),
+                eq.tracking.len(),
+                eq.iterations,
+                eq.min_gap,
+                dir.display()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Run {
+            scenario,
+            out,
+            quiet,
+        } => {
+            let loaded = dlo_scenario::load(&scenario)?;
+            let dir = out_dir(&loaded, out);
+            let show = !quiet && std::io::stderr().is_terminal();
+            let bar = progress_bar(show);
+            let mut on_progress = |p: Progress| {
+                bar.set_length(p.budget as u64);
+                bar.set_position(p.samples as u64);
+                bar.set_message(format!(
+                    "{} | goal {}/{} | mse {:.3}",
+                    p.phase, p.goal, p.goals, p.mse
+                ));
+            };
+            let record = dlo_scenario::run(&loaded, &RunOptions::default(), &mut on_progress)?;
+            bar.finish_and_clear();
+            record.write(&dir)?;
+            println!("{}", record.report());
+            println!("results written to {}", dir.display());
+            Ok(if record.summary.success {
+                ExitCode::SUCCESS
+            } else {
+                ExitCode::from(1)
+            })
+        }
+    }
+}
+
+fn out_dir(loaded: &LoadedScenario, out: Option<PathBuf>) -> PathBuf {
+    out.unwrap_or_else(|| PathBuf::from("results").join(&loaded.scenario.name))
+}
+
+fn progress_bar(show: bool) -> ProgressBar {
+    if !show {
+        return ProgressBar::with_draw_target(None, ProgressDrawTarget::hidden());
+    }
+    let bar = ProgressBar::new(1);
+    bar.set_style(
+        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_msg} {pos} samples")
+            .unwrap_or_else(|_| ProgressStyle::default_spinner()),
+    );
+    bar.enable_steady_tick(Duration::from_millis(120));
+    bar
+}

@@ -1,0 +1,312 @@
+//! Bad input never panics: each malformed scenario gets exit code 2 and a message
+//! that names what is wrong.
+
+use std::path::PathBuf;
+use std::process::Command;
+
+const BASE: &str = include_str!("../../../scenarios/task_a.ron");
+
+fn dlo() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_dlo"))
+}
+
+fn scratch_dir() -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("dlo-cli-malformed-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// A malformed variant of Task A: replace `from` (which must occur) by `to`.
+struct Case {
+    name: &'static str,
+    from: &'static str,
+    to: &'static str,
+    /// A fragment the error message must contain.
+    expect: &'static str,
+}
+
+const CASES: &[Case] = &[
+    Case {
+        name: "syntax: missing comma",
+        from: "tracking_points: 48,",
+        to: "tracking_points: 48",
+        expect: "Expected comma",
+    },
+    Case {
+        name: "syntax: unclosed paren",
+        from: "gravity: (0.0, 0.0, -981.0),",
+        to: "gravity: (0.0, 0.0, -981.0,",
+        expect: "task.ron:",
+    },
+    Case {
+        name: "unknown top-level field",
+        from: "seed: 42,",
+        to: "seed: 42, colour: 3,",
+        expect: "colour",
+    },
+    Case {
+        name: "unknown cable field",
+        from: "radius: 2.5,",
+        to: "radius: 2.5, diameter: 5.0,",
+        expect: "diameter",
+    },
+    Case {
+        name: "unknown estimator field",
+        from: "ForwardLeastSquares()",
+        to: "ForwardLeastSquares(dampin: 0.1)",
+        expect: "dampin",
+    },
+    Case {
+        name: "wrong type",
+        from: "nodes: 48,",
+        to: "nodes: \"many\",",
+        expect: "task.ron:",
+    },
+    Case {
+        name: "missing field",
+        from: "tracking_points: 48,",
+        to: "",
+        expect: "tracking_points",
+    },
+    Case {
+        name: "negative radius",
+        from: "radius: 2.5,",
+        to: "radius: -2.5,",
+        expect: "cable.radius",
+    },
+    Case {
+        name: "zero length",
+        from: "length: 100.0,",
+        to: "length: 0.0,",
+        expect: "cable.length",
+    },
+    Case {
+        name: "too few nodes",
+        from: "nodes: 48,",
+        to: "nodes: 2,",
+        expect: "cable.nodes",
+    },
+    Case {
+        name: "zero Young's modulus",
+        from: "youngs_modulus: 1.5e4,",
+        to: "youngs_modulus: 0.0,",
+        expect: "cable.youngs_modulus",
+    },
+    Case {
+        name: "Poisson ratio too large",
+        from: "PoissonRatio(0.5)",
+        to: "PoissonRatio(0.7)",
+        expect: "cable.shear",
+    },
+    Case {
+        name: "negative density",
+        from: "LinearDensity(0.0238095238)",
+        to: "LinearDensity(-1.0)",
+        expect: "cable.mass",
+    },
+    Case {
+        name: "one tracking point",
+        from: "tracking_points: 48,",
+        to: "tracking_points: 1,",
+        expect: "tracking_points",
+    },
+    Case {
+        name: "duplicate actuated DOF",
+        from: "actuated: [X, Y, Z, Yaw],",
+        to: "actuated: [X, Y, Z, Z],",
+        expect: "grippers[0].actuated",
+    },
+    Case {
+        name: "inverted limit",
+        from: "min: 15.0, max: 45.0",
+        to: "min: 45.0, max: 15.0",
+        expect: "grippers[0].limits[0].min",
+    },
+    Case {
+        name: "initial pose outside limit",
+        from: "min: 15.0, max: 45.0",
+        to: "min: 20.0, max: 45.0",
+        expect: "within the limit",
+    },
+    Case {
+        name: "waypoint of wrong length",
+        from: "[[20.0, 20.0, 30.0, 45.0]]",
+        to: "[[20.0, 20.0, 30.0]]",
+        expect: "initial_motions[0].waypoints[0]",
+    },
+    Case {
+        name: "empty path",
+        from: "[[20.0, 20.0, 30.0, 45.0]]",
+        to: "[]",
+        expect: "initial_motions[0].waypoints",
+    },
+    Case {
+        name: "threshold count",
+        from: "thresholds: [3.0],",
+        to: "thresholds: [3.0, 2.0],",
+        expect: "goals.thresholds",
+    },
+    Case {
+        name: "negative threshold",
+        from: "thresholds: [3.0],",
+        to: "thresholds: [-1.0],",
+        expect: "goals.thresholds[0]",
+    },
+    Case {
+        name: "zero n_max",
+        from: "n_max: 2000,",
+        to: "n_max: 0,",
+        expect: "planner.n_max",
+    },
+    Case {
+        name: "zero t_max",
+        from: "t_max: 1000,",
+        to: "t_max: 0,",
+        expect: "planner.t_max",
+    },
+    Case {
+        name: "zero step bound",
+        from: "step_bound: 5.0,",
+        to: "step_bound: 0.0,",
+        expect: "planner.step_bound",
+    },
+    Case {
+        name: "min step above bound",
+        from: "step_bound: 5.0,",
+        to: "step_bound: 5.0, min_step: 6.0,",
+        expect: "planner.min_step",
+    },
+    Case {
+        name: "dof scales of wrong length",
+        from: "step_bound: 5.0,",
+        to: "step_bound: 5.0, dof_scales: [1.0],",
+        expect: "planner.dof_scales",
+    },
+    Case {
+        name: "negative noise",
+        from: "seed: 42,",
+        to: "seed: 42, noise: NoiseSpec(std_dev: -1.0),",
+        expect: "noise.std_dev",
+    },
+    Case {
+        name: "degenerate convex mesh",
+        from: "obstacles: [],",
+        to: "obstacles: [ObstacleSpec(name: \"m\", shape: ConvexMesh(points: [(0.0, 0.0, 0.0)]), pose: PoseSpec(x: 0.0, y: 0.0, z: 0.0))],",
+        expect: "obstacles[0].shape.points",
+    },
+    Case {
+        name: "negative peg radius",
+        from: "obstacles: [],",
+        to: "obstacles: [ObstacleSpec(name: \"p\", shape: Cylinder(radius: -1.0, height: 10.0), pose: PoseSpec(x: 0.0, y: 0.0, z: 5.0))],",
+        expect: "obstacles[0].shape.radius",
+    },
+    Case {
+        name: "two grippers on one end",
+        from: "end: End,",
+        to: "end: Start,",
+        expect: "grippers[1].end",
+    },
+    Case {
+        name: "clamps farther apart than the cable",
+        from: "pose: PoseSpec(x: 100.0, y: 50.0, z: 19.0, yaw: 0.0),",
+        to: "pose: PoseSpec(x: 300.0, y: 50.0, z: 19.0, yaw: 0.0),",
+        expect: "refused the scene",
+    },
+    Case {
+        name: "goal that cannot be taught",
+        from: "waypoints: [[55.0, 10.0, 30.0, 135.0]],",
+        to: "waypoints: [[55.0, 10.0, -5.0, 135.0]],",
+        expect: "cannot be taught",
+    },
+    Case {
+        name: "missing goal file",
+        from: "goals: Taught(\n        waypoints: [[55.0, 10.0, 30.0, 135.0]],",
+        to: "goals: Csv(\n        files: [\"no-such-goal.csv\"],",
+        expect: "no-such-goal.csv",
+    },
+];
+
+#[test]
+fn malformed_scenarios_exit_2_with_a_clear_message() {
+    assert!(CASES.len() >= 20);
+    let dir = scratch_dir();
+    let mut failures = Vec::new();
+    for case in CASES {
+        assert!(
+            BASE.contains(case.from),
+            "case `{}`: pattern not found in task_a.ron",
+            case.name
+        );
+        let text = BASE.replacen(case.from, case.to, 1);
+        let path = dir.join("task.ron");
+        std::fs::write(&path, text).unwrap();
+        // `run` for the cases that need the simulator, `check` for the others: both
+        // must refuse with exit code 2.
+        let sub = if case.name.contains("taught") {
+            "run"
+        } else {
+            "check"
+        };
+        let out = dlo()
+            .args([sub, path.to_str().unwrap(), "--out"])
+            .arg(dir.join("out"))
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        let code = out.status.code();
+        if code != Some(2) || !stderr.contains(case.expect) || stderr.contains("panicked") {
+            failures.push(format!(
+                "case `{}`: exit {code:?}, stderr:\n{stderr}",
+                case.name
+            ));
+        }
+    }
+    std::fs::remove_dir_all(&dir).ok();
+    assert!(failures.is_empty(), "{}", failures.join("\n\n"));
+}
+
+#[test]
+fn missing_file_exits_2() {
+    let out = dlo()
+        .args(["check", "/no/such/scenario.ron"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("cannot read scenario file"), "{stderr}");
+}
+
+#[test]
+fn unknown_task_name_exits_2() {
+    let out = dlo().args(["check", "task-z"]).output().unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("task-a, task-b, task-c"), "{stderr}");
+}
+
+#[test]
+fn builtin_tasks_check_ok() {
+    for task in ["task-a", "task-b", "task-c"] {
+        let out = dlo().args(["check", task]).output().unwrap();
+        assert!(
+            out.status.success(),
+            "{task}: {}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+    }
+}
+
+#[test]
+fn help_on_every_command() {
+    for args in [
+        vec!["--help"],
+        vec!["run", "--help"],
+        vec!["check", "--help"],
+        vec!["equilibrium", "--help"],
+        vec!["list", "--help"],
+    ] {
+        let out = dlo().args(&args).output().unwrap();
+        assert!(out.status.success(), "{args:?}");
+        assert!(String::from_utf8_lossy(&out.stdout).contains("Usage"));
+    }
+}

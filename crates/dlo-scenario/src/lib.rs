@@ -1,0 +1,39 @@
+//! Scenarios for dlo: the RON scenario format, goals taught in the simulator, runs
+//! of the planner over the simulated cable, and the records they leave.
+//!
+//! This crate does one job: turn a scenario description into a run and its
+//! results. It joins the three library crates (the simulator `dlo-rod`, the
+//! estimators `dlo-jacobian` and the planner `dlo-planner`) and adds nothing to
+//! their algorithms.
+//!
+//! - [`spec`]: the file format (`docs/scenario-format.md` documents it for users);
+//!   [`load`] and [`parse`] read and validate a file; [`BUILTIN`] holds the thesis's
+//!   three tasks, embedded.
+//! - [`Simulation`]: the simulated plant, implementing [`dlo_planner::Plant`].
+//! - [`teach`]: goals taught as in the thesis (drive the gripper along waypoints,
+//!   record the cable, reset).
+//! - [`run`]: a whole run; [`RunRecord`] writes `trace.csv`, `summary.json`,
+//!   `mse.svg` and `shapes.svg` and prints the thesis-style table.
+//!
+//! ```no_run
+//! let loaded = dlo_scenario::load("task-a")?;
+//! let record = dlo_scenario::run(&loaded, &Default::default(), &mut |_| {})?;
+//! println!("{}", record.report());
+//! record.write(std::path::Path::new("results/task-a"))?;
+//! # Ok::<(), dlo_scenario::ScenarioError>(())
+//! ```
+
+mod error;
+mod load;
+pub mod output;
+pub mod plot;
+mod record;
+mod run;
+mod sim;
+pub mod spec;
+
+pub use error::ScenarioError;
+pub use load::{BUILTIN, LoadedScenario, load, load_file, parse, validate};
+pub use record::{GoalSummary, INACCURATE_ACTION_RISE, RunRecord, SimSample, Summary};
+pub use run::{Equilibrium, Progress, RunOptions, check, equilibrium, run, teach};
+pub use sim::{DEFAULT_CLEARANCE_FRACTION, SimError, Simulation, isometry, rod_params};

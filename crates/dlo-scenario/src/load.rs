@@ -1,0 +1,478 @@
+//! Reading scenario files: RON parsing with positions, and validation that names the
+//! field, the value and the rule.
+
+use std::path::{Path, PathBuf};
+
+use crate::error::ScenarioError;
+use crate::spec::{
+    CableSpec, Dof, GoalsSpec, GripperSpec, MassSpec, ObstacleSpec, PlannerSpec, PoseSpec,
+    Scenario, ShapeSpec, ShearSpec,
+};
+
+/// The scenarios shipped with dlo, embedded in the binary: `(name, file name, text)`.
+pub const BUILTIN: &[(&str, &str, &str)] = &[
+    (
+        "task-a",
+        "task_a.ron",
+        include_str!("../../../scenarios/task_a.ron"),
+    ),
+    (
+        "task-b",
+        "task_b.ron",
+        include_str!("../../../scenarios/task_b.ron"),
+    ),
+    (
+        "task-c",
+        "task_c.ron",
+        include_str!("../../../scenarios/task_c.ron"),
+    ),
+];
+
+/// A parsed, validated scenario and where it came from.
+#[derive(Debug, Clone)]
+pub struct LoadedScenario {
+    /// The scenario.
+    pub scenario: Scenario,
+    /// Folder that relative paths in the file are resolved against (`None` for
+    /// built-in scenarios: the current folder).
+    pub base_dir: Option<PathBuf>,
+    /// Where it came from: a path, or `builtin:<name>`.
+    pub origin: String,
+}
+
+/// Loads a built-in task by name (`task-a`, `task-b`, `task-c`, also `task_c`, `c`)
+/// or, failing that, a scenario file at `spec`.
+///
+/// # Errors
+/// A missing or unreadable file, a RON syntax error (with line and column), an
+/// unknown field, or a value out of range.
+pub fn load(spec: &str) -> Result<LoadedScenario, ScenarioError> {
+    if let Some((name, _, text)) = find_builtin(spec) {
+        let origin = format!("builtin:{name}");
+        let scenario = parse(text, &origin)?;
+        return Ok(LoadedScenario {
+            scenario,
+            base_dir: None,
+            origin,
+        });
+    }
+    let path = Path::new(spec);
+    if !path.exists() && !spec.contains(['/', '.']) {
+        return Err(ScenarioError::UnknownTask {
+            name: spec.to_string(),
+            known: BUILTIN
+                .iter()
+                .map(|(n, _, _)| *n)
+                .collect::<Vec<_>>()
+                .join(", "),
+        });
+    }
+    load_file(path)
+}
+
+/// Loads a scenario file.
+///
+/// # Errors
+/// As [`load`].
+pub fn load_file(path: &Path) -> Result<LoadedScenario, ScenarioError> {
+    let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+        path: path.display().to_string(),
+        source,
+    })?;
+    let origin = path.display().to_string();
+    let scenario = parse(&text, &origin)?;
+    Ok(LoadedScenario {
+        scenario,
+        base_dir: path.parent().map(Path::to_path_buf),
+        origin,
+    })
+}
+
+fn find_builtin(spec: &str) -> Option<&'static (&'static str, &'static str, &'static str)> {
+    let key = spec.trim().to_ascii_lowercase().replace('_', "-");
+    let key = key.strip_suffix(".ron").unwrap_or(&key);
+    BUILTIN.iter().find(|(name, _, _)| {
+        *name == key || name.strip_prefix("task-") == Some(key) || format!("task-{key}") == *name
+    })
+}
+
+/// Parses and validates scenario text; `origin` names it in messages.
+///
+/// # Errors
+/// A syntax error (with line and column), an unknown field, or a value out of range.
+pub fn parse(text: &str, origin: &str) -> Result<Scenario, ScenarioError> {
+    let scenario: Scenario = ron::Options::default()
+        .with_default_extension(
+            ron::extensions::Extensions::UNWRAP_VARIANT_NEWTYPES
+                | ron::extensions::Extensions::IMPLICIT_SOME,
+        )
+        .from_str(text)
+        .map_err(|e| ScenarioError::Syntax {
+            origin: origin.to_string(),
+            line: e.span.start.line,
+            column: e.span.start.col,
+            message: e.code.to_string(),
+        })?;
+    validate(&scenario)?;
+    Ok(scenario)
+}
+
+fn invalid(
+    field: impl Into<String>,
+    value: impl ToString,
+    rule: impl Into<String>,
+) -> ScenarioError {
+    ScenarioError::Invalid {
+        field: field.into(),
+        value: value.to_string(),
+        rule: rule.into(),
+    }
+}
+
+fn positive(field: &str, v: f64) -> Result<(), ScenarioError> {
+    if v.is_finite() && v > 0.0 {
+        Ok(())
+    } else {
+        Err(invalid(field, v, "must be finite and > 0"))
+    }
+}
+
+fn finite(field: &str, v: f64) -> Result<(), ScenarioError> {
+    if v.is_finite() {
+        Ok(())
+    } else {
+        Err(invalid(field, v, "must be finite"))
+    }
+}
+
+/// Checks every value of a parsed scenario.
+///
+/// # Errors
+/// The first value out of range, naming its field path (e.g. `cable.radius`).
+pub fn validate(s: &Scenario) -> Result<(), ScenarioError> {
+    if s.name.trim().is_empty() {
+        return Err(invalid("name", "\"\"", "must not be empty"));
+    }
+    if !s
+        .name
+        .chars()
+        .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+    {
+        return Err(invalid(
+            "name",
+            &s.name,
+            "may hold only ASCII letters, digits, '-', '_' and '.' (it names a folder)",
+        ));
+    }
+    validate_cable(&s.cable)?;
+    for (i, g) in s.gravity.iter().enumerate() {
+        finite(&format!("gravity[{i}]"), *g)?;
+    }
+    if s.tracking_points < 2 {
+        return Err(invalid(
+            "tracking_points",
+            s.tracking_points,
+            "must be at least 2",
+        ));
+    }
+    let m = validate_grippers(&s.grippers)?;
+    if let Some(t) = &s.table {
+        finite("table.height", t.height)?;
+    }
+    for (i, o) in s.obstacles.iter().enumerate() {
+        validate_obstacle(i, o)?;
+    }
+    for (p, path) in s.initial_motions.iter().enumerate() {
+        if path.waypoints.is_empty() {
+            return Err(invalid(
+                format!("initial_motions[{p}].waypoints"),
+                "[]",
+                "a path needs at least one waypoint",
+            ));
+        }
+        for (w, wp) in path.waypoints.iter().enumerate() {
+            validate_waypoint(&format!("initial_motions[{p}].waypoints[{w}]"), wp, m)?;
+        }
+    }
+    validate_goals(&s.goals, m)?;
+    validate_planner(&s.planner, m)?;
+    if let Some(n) = &s.noise
+        && !(n.std_dev.is_finite() && n.std_dev >= 0.0)
+    {
+        return Err(invalid(
+            "noise.std_dev",
+            n.std_dev,
+            "must be finite and >= 0",
+        ));
+    }
+    if let Some(c) = s.simulator.gripper_clearance
+        && !(c.is_finite() && c >= 0.0)
+    {
+        return Err(invalid(
+            "simulator.gripper_clearance",
+            c,
+            "must be finite and >= 0",
+        ));
+    }
+    Ok(())
+}
+
+fn validate_cable(c: &CableSpec) -> Result<(), ScenarioError> {
+    positive("cable.length", c.length)?;
+    if c.nodes < 3 {
+        return Err(invalid("cable.nodes", c.nodes, "must be at least 3"));
+    }
+    positive("cable.radius", c.radius)?;
+    positive("cable.youngs_modulus", c.youngs_modulus)?;
+    match c.shear {
+        ShearSpec::PoissonRatio(nu) => {
+            if !(nu.is_finite() && nu > -1.0 && nu <= 0.5) {
+                return Err(invalid(
+                    "cable.shear.PoissonRatio",
+                    nu,
+                    "must be in (-1, 0.5]",
+                ));
+            }
+        }
+        ShearSpec::Modulus(g) => positive("cable.shear.Modulus", g)?,
+    }
+    match c.mass {
+        MassSpec::Total(m) => positive("cable.mass.Total", m)?,
+        MassSpec::LinearDensity(rho) => positive("cable.mass.LinearDensity", rho)?,
+    }
+    Ok(())
+}
+
+fn validate_pose(field: &str, p: &PoseSpec) -> Result<(), ScenarioError> {
+    for (name, v) in ["x", "y", "z", "roll", "pitch", "yaw"]
+        .iter()
+        .zip(p.as_array())
+    {
+        finite(&format!("{field}.{name}"), v)?;
+    }
+    Ok(())
+}
+
+/// Returns m, the number of actuated DOF over all grippers.
+fn validate_grippers(grippers: &[GripperSpec]) -> Result<usize, ScenarioError> {
+    if grippers.is_empty() || grippers.len() > 2 {
+        return Err(invalid(
+            "grippers",
+            format!("{} grippers", grippers.len()),
+            "need one or two grippers (one per cable end)",
+        ));
+    }
+    if grippers.len() == 2 && grippers[0].end == grippers[1].end {
+        return Err(invalid(
+            "grippers[1].end",
+            format!("{:?}", grippers[1].end),
+            "two grippers must hold different ends",
+        ));
+    }
+    let mut m = 0;
+    for (i, g) in grippers.iter().enumerate() {
+        validate_pose(&format!("grippers[{i}].pose"), &g.pose)?;
+        let mut seen: Vec<Dof> = Vec::new();
+        for d in &g.actuated {
+            if seen.contains(d) {
+                return Err(invalid(
+                    format!("grippers[{i}].actuated"),
+                    format!("{d:?}"),
+                    "each DOF may be listed once",
+                ));
+            }
+            seen.push(*d);
+        }
+        for (k, l) in g.limits.iter().enumerate() {
+            let f = format!("grippers[{i}].limits[{k}]");
+            finite(&format!("{f}.min"), l.min)?;
+            finite(&format!("{f}.max"), l.max)?;
+            if l.min > l.max {
+                return Err(invalid(
+                    format!("{f}.min"),
+                    l.min,
+                    format!("must be <= max ({})", l.max),
+                ));
+            }
+            if !g.actuated.contains(&l.dof) {
+                return Err(invalid(
+                    format!("{f}.dof"),
+                    format!("{:?}", l.dof),
+                    "limits apply to actuated DOF only",
+                ));
+            }
+            let v = g.pose.as_array()[l.dof.index()];
+            if v < l.min || v > l.max {
+                return Err(invalid(
+                    format!("grippers[{i}].pose"),
+                    format!("{:?} = {v}", l.dof),
+                    format!(
+                        "the initial pose must lie within the limit [{}, {}]",
+                        l.min, l.max
+                    ),
+                ));
+            }
+        }
+        m += g.actuated.len();
+    }
+    if m == 0 {
+        return Err(invalid(
+            "grippers[*].actuated",
+            "[]",
+            "at least one gripper DOF must be actuated",
+        ));
+    }
+    Ok(m)
+}
+
+fn validate_obstacle(i: usize, o: &ObstacleSpec) -> Result<(), ScenarioError> {
+    let f = format!("obstacles[{i}]");
+    if o.name.trim().is_empty() {
+        return Err(invalid(format!("{f}.name"), "\"\"", "must not be empty"));
+    }
+    validate_pose(&format!("{f}.pose"), &o.pose)?;
+    match &o.shape {
+        ShapeSpec::Cylinder { radius, height } | ShapeSpec::Capsule { radius, height } => {
+            positive(&format!("{f}.shape.radius"), *radius)?;
+            positive(&format!("{f}.shape.height"), *height)?;
+        }
+        ShapeSpec::Cuboid { half_extents } => {
+            for (k, h) in half_extents.iter().enumerate() {
+                positive(&format!("{f}.shape.half_extents[{k}]"), *h)?;
+            }
+        }
+        ShapeSpec::Ball { radius } => positive(&format!("{f}.shape.radius"), *radius)?,
+        ShapeSpec::ConvexMesh { points } => {
+            if points.len() < 4 {
+                return Err(invalid(
+                    format!("{f}.shape.points"),
+                    format!("{} points", points.len()),
+                    "a convex mesh needs at least 4 non-coplanar points",
+                ));
+            }
+            for (k, p) in points.iter().enumerate() {
+                for (j, v) in p.iter().enumerate() {
+                    finite(&format!("{f}.shape.points[{k}][{j}]"), *v)?;
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+fn validate_waypoint(field: &str, wp: &[f64], m: usize) -> Result<(), ScenarioError> {
+    if wp.len() != m {
+        return Err(invalid(
+            field,
+            format!("{} values", wp.len()),
+            format!("needs one value per actuated DOF ({m})"),
+        ));
+    }
+    for (k, v) in wp.iter().enumerate() {
+        finite(&format!("{field}[{k}]"), *v)?;
+    }
+    Ok(())
+}
+
+fn validate_thresholds(field: &str, thresholds: &[f64], goals: usize) -> Result<(), ScenarioError> {
+    if thresholds.len() != goals {
+        return Err(invalid(
+            field,
+            format!("{} thresholds", thresholds.len()),
+            format!("needs one threshold per goal ({goals})"),
+        ));
+    }
+    for (k, t) in thresholds.iter().enumerate() {
+        positive(&format!("{field}[{k}]"), *t)?;
+    }
+    Ok(())
+}
+
+fn validate_goals(goals: &GoalsSpec, m: usize) -> Result<(), ScenarioError> {
+    match goals {
+        GoalsSpec::Taught {
+            waypoints,
+            thresholds,
+            step,
+            step_deg,
+        } => {
+            if waypoints.is_empty() {
+                return Err(invalid("goals.waypoints", "[]", "need at least one goal"));
+            }
+            for (k, wp) in waypoints.iter().enumerate() {
+                validate_waypoint(&format!("goals.waypoints[{k}]"), wp, m)?;
+            }
+            validate_thresholds("goals.thresholds", thresholds, waypoints.len())?;
+            positive("goals.step", *step)?;
+            positive("goals.step_deg", *step_deg)?;
+        }
+        GoalsSpec::Csv { files, thresholds } => {
+            if files.is_empty() {
+                return Err(invalid("goals.files", "[]", "need at least one goal"));
+            }
+            validate_thresholds("goals.thresholds", thresholds, files.len())?;
+        }
+    }
+    Ok(())
+}
+
+fn validate_planner(p: &PlannerSpec, m: usize) -> Result<(), ScenarioError> {
+    if p.n_max == 0 {
+        return Err(invalid("planner.n_max", p.n_max, "must be at least 1"));
+    }
+    if p.t_max == 0 {
+        return Err(invalid("planner.t_max", p.t_max, "must be at least 1"));
+    }
+    positive("planner.step_bound", p.step_bound)?;
+    positive("planner.sample_increment", p.sample_increment)?;
+    if let Some(min) = p.min_step {
+        positive("planner.min_step", min)?;
+        if min > p.step_bound {
+            return Err(invalid(
+                "planner.min_step",
+                min,
+                format!("must be <= step_bound ({})", p.step_bound),
+            ));
+        }
+    }
+    if let Some(scales) = &p.dof_scales {
+        if scales.len() != m {
+            return Err(invalid(
+                "planner.dof_scales",
+                format!("{} values", scales.len()),
+                format!("needs one scale per actuated DOF ({m})"),
+            ));
+        }
+        for (k, s) in scales.iter().enumerate() {
+            positive(&format!("planner.dof_scales[{k}]"), *s)?;
+        }
+    }
+    if let Some(a) = &p.excitation {
+        if a.len() != m {
+            return Err(invalid(
+                "planner.excitation",
+                format!("{} values", a.len()),
+                format!("needs one amplitude per actuated DOF ({m})"),
+            ));
+        }
+        for (k, v) in a.iter().enumerate() {
+            if !(v.is_finite() && *v >= 0.0) {
+                return Err(invalid(
+                    format!("planner.excitation[{k}]"),
+                    v,
+                    "must be finite and >= 0",
+                ));
+            }
+        }
+    }
+    for (field, v) in [
+        ("planner.max_samples_per_goal", p.max_samples_per_goal),
+        ("planner.max_samples_total", p.max_samples_total),
+        ("planner.stall_window", p.stall_window),
+    ] {
+        if v == Some(0) {
+            return Err(invalid(field, 0, "must be at least 1"));
+        }
+    }
+    Ok(())
+}

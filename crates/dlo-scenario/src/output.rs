@@ -1,0 +1,179 @@
+//! Writing results: atomic files, CSV tables and goal CSV files.
+
+use std::io::Write;
+use std::path::Path;
+
+use crate::error::ScenarioError;
+
+/// Writes `bytes` to `path` atomically: into a temporary file beside it, then a
+/// rename, so a reader never sees a half-written file.
+///
+/// # Errors
+/// [`ScenarioError::Output`] naming the path.
+pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ScenarioError> {
+    let out_err = |e: std::io::Error| ScenarioError::Output {
+        path: path.display().to_string(),
+        detail: e.to_string(),
+    };
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(out_err)?;
+    }
+    let file_name = path
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| "out".into());
+    let tmp = path.with_file_name(format!(".{file_name}.tmp-{}", std::process::id()));
+    {
+        let mut f = std::fs::File::create(&tmp).map_err(out_err)?;
+        f.write_all(bytes).map_err(out_err)?;
+        f.sync_all().map_err(out_err)?;
+    }
+    std::fs::rename(&tmp, path).map_err(out_err)
+}
+
+/// A CSV table built in memory: a header and rows of already formatted fields.
+#[derive(Debug, Clone, Default)]
+pub struct CsvTable {
+    header: Vec<String>,
+    rows: Vec<Vec<String>>,
+}
+
+impl CsvTable {
+    /// A table with these column names.
+    pub fn new<S: Into<String>>(header: impl IntoIterator<Item = S>) -> Self {
+        Self {
+            header: header.into_iter().map(Into::into).collect(),
+            rows: Vec::new(),
+        }
+    }
+
+    /// Appends a row (fields are quoted if they hold a comma, quote or newline).
+    pub fn push<S: Into<String>>(&mut self, row: impl IntoIterator<Item = S>) {
+        self.rows.push(row.into_iter().map(Into::into).collect());
+    }
+
+    /// Number of rows.
+    pub fn len(&self) -> usize {
+        self.rows.len()
+    }
+
+    /// Whether the table has no rows.
+    pub fn is_empty(&self) -> bool {
+        self.rows.is_empty()
+    }
+
+    /// The CSV text.
+    pub fn to_csv(&self) -> String {
+        let mut s = String::new();
+        for line in std::iter::once(&self.header).chain(&self.rows) {
+            let fields: Vec<String> = line.iter().map(|f| quote(f)).collect();
+            s.push_str(&fields.join(","));
+            s.push('\n');
+        }
+        s
+    }
+}
+
+fn quote(f: &str) -> String {
+    if f.contains([',', '"', '\n']) {
+        format!("\"{}\"", f.replace('"', "\"\""))
+    } else {
+        f.to_string()
+    }
+}
+
+/// Formats a float for CSV with full round-trip precision (`NaN` never appears in
+/// our outputs; an absent value is an empty field).
+pub fn num(v: f64) -> String {
+    format!("{v:?}")
+}
+
+/// Writes points as CSV rows `x,y,z` with a header.
+///
+/// # Errors
+/// [`ScenarioError::Output`].
+pub fn write_points_csv(path: &Path, points: &[[f64; 3]]) -> Result<(), ScenarioError> {
+    let mut t = CsvTable::new(["x", "y", "z"]);
+    for p in points {
+        t.push(p.iter().map(|v| num(*v)));
+    }
+    write_atomic(path, t.to_csv().as_bytes())
+}
+
+/// Reads a goal configuration: `expected` rows of `x,y,z` (an optional first row of
+/// text is a header; blank lines and lines starting with `#` are skipped).
+///
+/// # Errors
+/// [`ScenarioError::GoalFile`] naming the line that is wrong, or the row count.
+pub fn read_points_csv(path: &Path, expected: usize) -> Result<Vec<[f64; 3]>, ScenarioError> {
+    let err = |detail: String| ScenarioError::GoalFile {
+        path: path.display().to_string(),
+        detail,
+    };
+    let text = std::fs::read_to_string(path).map_err(|e| err(e.to_string()))?;
+    let mut points = Vec::with_capacity(expected);
+    for (k, line) in text.lines().enumerate() {
+        let line = line.trim();
+        if line.is_empty() || line.starts_with('#') {
+            continue;
+        }
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        let parsed: Result<Vec<f64>, _> = fields.iter().map(|f| f.parse::<f64>()).collect();
+        match parsed {
+            Err(_) if points.is_empty() && k == 0 => continue, // header row
+            Err(e) => return Err(err(format!("line {}: {e}: `{line}`", k + 1))),
+            Ok(v) if v.len() != 3 => {
+                return Err(err(format!(
+                    "line {}: expected 3 values x,y,z, found {}",
+                    k + 1,
+                    v.len()
+                )));
+            }
+            Ok(v) => {
+                if let Some(bad) = v.iter().find(|x| !x.is_finite()) {
+                    return Err(err(format!("line {}: non-finite value {bad}", k + 1)));
+                }
+                points.push([v[0], v[1], v[2]]);
+            }
+        }
+    }
+    if points.len() != expected {
+        return Err(err(format!(
+            "found {} points, expected tracking_points = {expected}",
+            points.len()
+        )));
+    }
+    Ok(points)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn points_round_trip_and_errors() {
+        let dir = std::env::temp_dir().join(format!("dlo-out-{}", std::process::id()));
+        let p = dir.join("goal.csv");
+        let pts = vec![[1.0, 2.0, 3.0], [0.1, -0.2, 1e-9]];
+        write_points_csv(&p, &pts).unwrap();
+        assert_eq!(read_points_csv(&p, 2).unwrap(), pts);
+        assert!(matches!(
+            read_points_csv(&p, 3),
+            Err(ScenarioError::GoalFile { .. })
+        ));
+        std::fs::write(&p, "x,y,z\n1,2,3\n1,2\n").unwrap();
+        let e = read_points_csv(&p, 2).unwrap_err().to_string();
+        assert!(e.contains("line 3"), "{e}");
+        std::fs::write(&p, "1,2,3\n1,oops,3\n").unwrap();
+        let e = read_points_csv(&p, 2).unwrap_err().to_string();
+        assert!(e.contains("line 2"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn csv_quotes_fields() {
+        let mut t = CsvTable::new(["a", "b"]);
+        t.push(["1", "x,y"]);
+        assert_eq!(t.to_csv(), "a,b\n1,\"x,y\"\n");
+    }
+}

@@ -1,0 +1,406 @@
+//! The record of a run: the planner's trace, what the simulator saw at each sample,
+//! the shapes, and the summary; and how they are written (`trace.csv`,
+//! `summary.json`, `mse.svg`, `shapes.svg`) and printed (the thesis's table form).
+
+use std::path::Path;
+
+use dlo_planner::{Event, Stage, Trace};
+use serde::{Deserialize, Serialize};
+
+use crate::error::ScenarioError;
+use crate::output::{CsvTable, num, write_atomic};
+use crate::plot::{self, Disc, Marker, MseSeries, ShapePanel};
+
+/// A control decision counts as an *inaccurate gripper action* when the MSE to its
+/// goal at the next decision (or at the goal's end) exceeds the MSE when it was made
+/// by more than this fraction: the local model pointed the gripper the wrong way.
+/// This is how we read the thesis's mark "*Inaccurate gripper action observed"
+/// (Table 3.7).
+pub const INACCURATE_ACTION_RISE: f64 = 0.25;
+
+/// What the simulator saw after one sample.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SimSample {
+    /// Smallest gap between the cable surface and any obstacle (or the table);
+    /// `+inf` without obstacles. Negative means penetration.
+    pub min_gap: f64,
+    /// Names of the obstacles the cable touches.
+    pub contacts: Vec<String>,
+}
+
+/// One goal's line of the summary.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct GoalSummary {
+    /// 1-based goal index ("Cfg i" in the thesis).
+    pub index: usize,
+    /// The MSE threshold eps_i.
+    pub threshold: f64,
+    /// MSE when tracking the goal began ("after initial path i").
+    pub initial_mse: Option<f64>,
+    /// MSE at one third and two thirds of the goal's samples ("intermediate stage").
+    pub intermediate_mse: Vec<f64>,
+    /// MSE when reached, or the last one seen.
+    pub final_mse: Option<f64>,
+    /// Whether the goal was reached.
+    pub reached: bool,
+    /// Samples spent on the goal.
+    pub samples: usize,
+    /// Periodic re-fits while tracking the goal.
+    pub refits: usize,
+    /// Control decisions made for the goal.
+    pub decisions: usize,
+    /// Decisions that raised the MSE by more than [`INACCURATE_ACTION_RISE`].
+    pub inaccurate_actions: usize,
+}
+
+/// `summary.json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Summary {
+    /// Scenario name.
+    pub scenario: String,
+    /// Whether every goal was reached.
+    pub success: bool,
+    /// One entry per goal.
+    pub goals: Vec<GoalSummary>,
+    /// Samples in the run, initial motions included.
+    pub total_samples: usize,
+    /// Samples of the initial motions.
+    pub initial_samples: usize,
+    /// MSE to goal 1 after the initial motions.
+    pub mse_after_initial_motions: Option<f64>,
+    /// Successful fits in the run, the initial one included.
+    pub refits: usize,
+    /// Why the run failed, or `null`.
+    pub failure: Option<String>,
+    /// Wall time of the planner run (teaching excluded), seconds.
+    pub wall_seconds: f64,
+    /// Wall time of teaching the goals, seconds.
+    pub teach_seconds: f64,
+    /// Largest penetration of the cable into any obstacle over the run (>= 0).
+    pub max_penetration: f64,
+    /// Smallest gap seen over the run.
+    pub min_gap: f64,
+    /// Estimator name.
+    pub estimator: String,
+    /// Window capacity.
+    pub n_max: usize,
+    /// Re-fit interval.
+    pub t_max: usize,
+    /// Seed.
+    pub seed: u64,
+}
+
+/// Everything a run produced.
+#[derive(Debug, Clone)]
+pub struct RunRecord {
+    /// The summary (`summary.json`).
+    pub summary: Summary,
+    /// The planner's trace.
+    pub trace: Trace,
+    /// One entry per sample, in step with `trace.samples`.
+    pub sim: Vec<SimSample>,
+    /// Names of the actuated DOF (for CSV headers), e.g. `left.x`.
+    pub dof_names: Vec<String>,
+    /// The initial cable (tracking points).
+    pub initial: Vec<[f64; 3]>,
+    /// The goals (tracking points).
+    pub goals: Vec<Vec<[f64; 3]>>,
+    /// The cable when each goal was reached (for the goal the run failed on: where the
+    /// cable was when it stopped).
+    pub achieved: Vec<Option<Vec<[f64; 3]>>>,
+    /// Obstacles seen from above, for plots.
+    pub discs: Vec<Disc>,
+}
+
+impl RunRecord {
+    /// Builds the summary fields that come from the trace.
+    pub(crate) fn goal_summaries(trace: &Trace) -> Vec<GoalSummary> {
+        let rows = trace.goal_rows();
+        let mut out = Vec::new();
+        for (goal, &eps) in trace.eps.iter().enumerate() {
+            let row = rows.iter().find(|r| r.goal == goal);
+            let decisions: Vec<(usize, f64)> = trace
+                .events
+                .iter()
+                .filter_map(|e| match e {
+                    Event::Decision {
+                        goal: g,
+                        mse,
+                        sample,
+                        ..
+                    } if *g == goal => Some((*sample, *mse)),
+                    _ => None,
+                })
+                .collect();
+            let end_mse = row.and_then(|r| r.final_mse);
+            let mut inaccurate = 0;
+            for (k, &(_, mse)) in decisions.iter().enumerate() {
+                let next = decisions.get(k + 1).map(|d| d.1).or(end_mse);
+                if let Some(next) = next
+                    && next > mse * (1.0 + INACCURATE_ACTION_RISE)
+                {
+                    inaccurate += 1;
+                }
+            }
+            out.push(GoalSummary {
+                index: goal + 1,
+                threshold: eps,
+                initial_mse: row.and_then(|r| r.start_mse),
+                intermediate_mse: row
+                    .map(|r| {
+                        [r.third_mse, r.two_thirds_mse]
+                            .into_iter()
+                            .flatten()
+                            .collect()
+                    })
+                    .unwrap_or_default(),
+                final_mse: end_mse,
+                reached: row.is_some_and(|r| r.reached),
+                samples: row.map_or(0, |r| r.samples),
+                refits: row.map_or(0, |r| r.refit_mse.len()),
+                decisions: decisions.len(),
+                inaccurate_actions: inaccurate,
+            });
+        }
+        out
+    }
+
+    /// `trace.csv`: one row per sample.
+    pub fn trace_csv(&self) -> String {
+        let m = self.trace.m;
+        let mut header: Vec<String> = ["sample", "stage", "path", "waypoint", "goal", "mse"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        header.extend(self.dof_names.iter().map(|n| format!("dr.{n}")));
+        header.extend(self.dof_names.iter().map(|n| format!("r.{n}")));
+        header.extend(
+            [
+                "window_len",
+                "evicted",
+                "refit_after",
+                "min_gap",
+                "contacts",
+            ]
+            .iter()
+            .map(|s| s.to_string()),
+        );
+        let mut refit_at: Vec<usize> = self.trace.refits().map(|(s, _, _)| s).collect();
+        refit_at.sort_unstable();
+        let mut t = CsvTable::new(header);
+        for (k, s) in self.trace.samples.iter().enumerate() {
+            let (stage, path, waypoint) = match s.stage {
+                Stage::InitialMotion { path, waypoint } => {
+                    ("initial", path.to_string(), waypoint.to_string())
+                }
+                Stage::Tracking { .. } => ("tracking", String::new(), String::new()),
+            };
+            let mut row = vec![
+                s.index.to_string(),
+                stage.to_string(),
+                path,
+                waypoint,
+                (s.goal + 1).to_string(),
+                num(s.mse),
+            ];
+            row.extend((0..m).map(|i| num(s.dr.get(i).copied().unwrap_or(0.0))));
+            row.extend((0..m).map(|i| num(s.r.get(i).copied().unwrap_or(0.0))));
+            row.push(s.window_len.to_string());
+            row.push(s.evicted.to_string());
+            row.push(refit_at.binary_search(&(s.index + 1)).is_ok().to_string());
+            let sim = self.sim.get(k);
+            row.push(sim.map_or_else(String::new, |x| {
+                if x.min_gap.is_finite() {
+                    num(x.min_gap)
+                } else {
+                    String::new()
+                }
+            }));
+            row.push(sim.map_or_else(String::new, |x| x.contacts.join(";")));
+            t.push(row);
+        }
+        t.to_csv()
+    }
+
+    /// The per-goal table in the thesis's form (Tables 3.2, 3.4, 3.6), as Markdown.
+    pub fn report(&self) -> String {
+        let s = &self.summary;
+        let fmt = |v: Option<f64>| v.map_or_else(|| "-".to_string(), |v| format!("{v:.2}"));
+        let mut out = format!(
+            "{}: {} ({} estimator, n_max {}, t_max {})\n\n",
+            s.scenario,
+            if s.success { "success" } else { "FAILED" },
+            s.estimator,
+            s.n_max,
+            s.t_max
+        );
+        out.push_str(
+            "MSE is eq. 2.13 (mean over tracking points of the squared distance); the thesis's \
+             tables use scikit-learn's mean over coordinates, a third of it (last column).\n\n",
+        );
+        out.push_str("| Configuration | Stage | MSE | MSE / 3 |\n|---|---|---|---|\n");
+        for g in &s.goals {
+            let name = if g.index == s.goals.len() {
+                "Final Cfg".to_string()
+            } else {
+                format!("Intermediate Cfg {}", g.index)
+            };
+            let third = |v: Option<f64>| fmt(v.map(|v| v / 3.0));
+            out.push_str(&format!(
+                "| {name} | After initial path {} | {} | {} |\n",
+                g.index,
+                fmt(g.initial_mse),
+                third(g.initial_mse)
+            ));
+            for (k, v) in g.intermediate_mse.iter().enumerate() {
+                out.push_str(&format!(
+                    "| | At intermediate stage {}.{} | {v:.2} | {:.2} |\n",
+                    g.index,
+                    k + 1,
+                    v / 3.0
+                ));
+            }
+            out.push_str(&format!(
+                "| | {} (eps {}) | {} | {} |\n",
+                if g.reached {
+                    "Final"
+                } else {
+                    "Last (not reached)"
+                },
+                g.threshold,
+                fmt(g.final_mse),
+                third(g.final_mse)
+            ));
+        }
+        out.push_str("\n| goal | eps | samples | decisions | refits | inaccurate actions | reached |\n|---|---|---|---|---|---|---|\n");
+        for g in &s.goals {
+            out.push_str(&format!(
+                "| {} | {} | {} | {} | {} | {} | {} |\n",
+                g.index,
+                g.threshold,
+                g.samples,
+                g.decisions,
+                g.refits,
+                g.inaccurate_actions,
+                if g.reached { "yes" } else { "no" }
+            ));
+        }
+        out.push_str(&format!(
+            "\ntotal samples {} (initial motions {}), fits {}, max penetration {:.2e}, min gap {}, wall {:.2} s (teaching {:.2} s)\n",
+            s.total_samples,
+            s.initial_samples,
+            s.refits,
+            s.max_penetration,
+            if s.min_gap.is_finite() {
+                format!("{:.4}", s.min_gap)
+            } else {
+                "-".into()
+            },
+            s.wall_seconds,
+            s.teach_seconds
+        ));
+        if let Some(f) = &s.failure {
+            out.push_str(&format!("failure: {f}\n"));
+        }
+        out
+    }
+
+    /// The MSE trend, one series per goal, for plots.
+    pub fn mse_series(&self) -> (Vec<MseSeries>, Vec<Marker>) {
+        let mut series: Vec<MseSeries> = Vec::new();
+        let mut markers = Vec::new();
+        let initial: Vec<(f64, f64)> = self
+            .trace
+            .samples
+            .iter()
+            .filter(|s| matches!(s.stage, Stage::InitialMotion { .. }))
+            .map(|s| (s.index as f64, s.mse))
+            .collect();
+        if !initial.is_empty() {
+            series.push(MseSeries {
+                label: "initial motions (to Cfg 1)".into(),
+                points: initial,
+            });
+        }
+        for g in 0..self.trace.eps.len() {
+            let pts: Vec<(f64, f64)> = self
+                .trace
+                .goal_samples(g)
+                .map(|s| (s.index as f64, s.mse))
+                .collect();
+            if let Some(&(x, _)) = pts.first() {
+                markers.push(Marker {
+                    at: x,
+                    label: format!("Cfg {}", g + 1),
+                });
+                series.push(MseSeries {
+                    label: format!("Cfg {}", g + 1),
+                    points: pts,
+                });
+            }
+        }
+        (series, markers)
+    }
+
+    /// Writes `trace.csv`, `summary.json`, `mse.svg` and `shapes.svg` into `dir`.
+    ///
+    /// # Errors
+    /// [`ScenarioError::Output`] naming the file.
+    pub fn write(&self, dir: &Path) -> Result<(), ScenarioError> {
+        write_atomic(&dir.join("trace.csv"), self.trace_csv().as_bytes())?;
+        let json =
+            serde_json::to_string_pretty(&self.summary).map_err(|e| ScenarioError::Output {
+                path: dir.join("summary.json").display().to_string(),
+                detail: e.to_string(),
+            })?;
+        write_atomic(&dir.join("summary.json"), json.as_bytes())?;
+        let (series, markers) = self.mse_series();
+        plot::mse_plot(
+            &dir.join("mse.svg"),
+            &format!("{}: MSE trend", self.summary.scenario),
+            &series,
+            &markers,
+            &self.trace.eps,
+        )?;
+        plot::shapes_plot(
+            &dir.join("shapes.svg"),
+            &format!(
+                "{}: start green, goal c_D blue, achieved c_A red",
+                self.summary.scenario
+            ),
+            &self.shape_panels(),
+            &self.discs,
+        )
+    }
+
+    /// One top-view panel per goal: it starts from the previous achieved shape.
+    pub fn shape_panels(&self) -> Vec<ShapePanel> {
+        let xy = |c: &[[f64; 3]]| c.iter().map(|p| (p[0], p[1])).collect::<Vec<_>>();
+        let mut start = xy(&self.initial);
+        let mut panels = Vec::new();
+        for (i, goal) in self.goals.iter().enumerate() {
+            let achieved = self
+                .achieved
+                .get(i)
+                .and_then(|a| a.as_deref())
+                .map(xy)
+                .unwrap_or_default();
+            let reached = self.summary.goals.get(i).is_some_and(|g| g.reached);
+            panels.push(ShapePanel {
+                title: if reached || achieved.is_empty() {
+                    format!("Cfg {}", i + 1)
+                } else {
+                    format!("Cfg {} (not reached)", i + 1)
+                },
+                start: start.clone(),
+                goal: xy(goal),
+                achieved: achieved.clone(),
+            });
+            if !reached {
+                break;
+            }
+            start = achieved;
+        }
+        panels
+    }
+}

@@ -1,0 +1,486 @@
+//! Running a scenario: teach the goals in the simulator, reset it, and drive the
+//! planner over the simulated plant, recording everything.
+
+use std::path::Path;
+use std::time::Instant;
+
+use dlo_jacobian::DofScales;
+use dlo_planner::{
+    Command, DofLimit, Excitation, Goal, ObstacleId, Phase, Planner, PlannerConfig, Plant,
+    PlantOperation, StallConfig,
+};
+
+use crate::error::ScenarioError;
+use crate::load::LoadedScenario;
+use crate::output::{read_points_csv, write_points_csv};
+use crate::record::{RunRecord, SimSample, Summary};
+use crate::sim::Simulation;
+use crate::spec::{EstimatorSpec, GoalsSpec, Scenario};
+
+/// Overrides of a scenario's settings for one run (the ablation grid uses them).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct RunOptions {
+    /// Window capacity n_max.
+    pub n_max: Option<usize>,
+    /// Re-fit interval t_max.
+    pub t_max: Option<usize>,
+    /// The estimator.
+    pub estimator: Option<EstimatorSpec>,
+    /// Seed of the run's random sources.
+    pub seed: Option<u64>,
+    /// Total sample budget.
+    pub max_samples_total: Option<usize>,
+}
+
+/// Where a run is, reported to the caller's progress callback.
+#[derive(Debug, Clone)]
+pub struct Progress {
+    /// `teaching`, `initial motions`, `tracking`, `done` or `failed`.
+    pub phase: &'static str,
+    /// 1-based goal index (0 before tracking starts).
+    pub goal: usize,
+    /// Number of goals.
+    pub goals: usize,
+    /// MSE to the current goal.
+    pub mse: f64,
+    /// Samples so far.
+    pub samples: usize,
+    /// The total sample budget.
+    pub budget: usize,
+}
+
+/// How often (in samples) the progress callback is called.
+const PROGRESS_EVERY: usize = 200;
+
+/// The static equilibrium of a scenario's initial grippers.
+#[derive(Debug, Clone)]
+pub struct Equilibrium {
+    /// Node positions.
+    pub nodes: Vec<[f64; 3]>,
+    /// Tracking points.
+    pub tracking: Vec<[f64; 3]>,
+    /// Newton iterations the solve took.
+    pub iterations: usize,
+    /// Smallest gap to any obstacle (`+inf` without obstacles).
+    pub min_gap: f64,
+}
+
+impl Equilibrium {
+    /// Writes `nodes.csv` and `tracking.csv` (columns x, y, z) into `dir`.
+    ///
+    /// # Errors
+    /// [`ScenarioError::Output`].
+    pub fn write(&self, dir: &Path) -> Result<(), ScenarioError> {
+        write_points_csv(&dir.join("nodes.csv"), &self.nodes)?;
+        write_points_csv(&dir.join("tracking.csv"), &self.tracking)
+    }
+}
+
+/// Solves the static equilibrium of the scenario's initial grippers.
+///
+/// # Errors
+/// [`ScenarioError::Scene`] if the simulator refuses the scene.
+pub fn equilibrium(loaded: &LoadedScenario) -> Result<Equilibrium, ScenarioError> {
+    let sim = Simulation::new(&loaded.scenario, loaded.scenario.seed)?;
+    Ok(Equilibrium {
+        nodes: sim.rod().nodes().iter().map(|p| [p.x, p.y, p.z]).collect(),
+        tracking: sim.tracking(),
+        iterations: sim.last_iterations(),
+        min_gap: sim.min_gap(),
+    })
+}
+
+/// Validates a scenario beyond its file: builds the simulator (the initial
+/// equilibrium) and the planner configuration, without teaching or running. Returns a
+/// short description.
+///
+/// # Errors
+/// Whatever stops the run from starting.
+pub fn check(loaded: &LoadedScenario) -> Result<String, ScenarioError> {
+    let s = &loaded.scenario;
+    let sim = Simulation::new(s, s.seed)?;
+    let goals = match &s.goals {
+        GoalsSpec::Taught { waypoints, .. } => format!("{} taught goals", waypoints.len()),
+        GoalsSpec::Csv { files, .. } => {
+            for f in files {
+                read_points_csv(&resolve(loaded, f), s.tracking_points)?;
+            }
+            format!("{} goals from CSV", files.len())
+        }
+    };
+    // The planner validates its configuration on creation.
+    let dummy_goals = vec![vec![[0.0; 3]; s.tracking_points]; goal_count(s)];
+    planner_for(s, &sim, &dummy_goals, &RunOptions::default())?;
+    Ok(format!(
+        "{}: {}\ncable {} mm, {} nodes, N_t = {}, {} actuated DOF ({}), {} obstacles, {}, \
+         {} estimator, n_max {}, t_max {}; initial equilibrium in {} Newton iterations",
+        s.name,
+        s.description,
+        s.cable.length,
+        s.cable.nodes,
+        s.tracking_points,
+        sim.m(),
+        sim.dof_names().join(", "),
+        s.obstacles.len(),
+        goals,
+        s.planner.estimator.name(),
+        s.planner.n_max,
+        s.planner.t_max,
+        sim.last_iterations()
+    ))
+}
+
+fn goal_count(s: &Scenario) -> usize {
+    match &s.goals {
+        GoalsSpec::Taught { waypoints, .. } => waypoints.len(),
+        GoalsSpec::Csv { files, .. } => files.len(),
+    }
+}
+
+fn resolve(loaded: &LoadedScenario, file: &str) -> std::path::PathBuf {
+    match &loaded.base_dir {
+        Some(dir) => dir.join(file),
+        None => std::path::PathBuf::from(file),
+    }
+}
+
+/// Converts a file waypoint (degrees for rotations) to a configuration (radians).
+fn to_internal(values: &[f64], rotations: &[bool]) -> Vec<f64> {
+    values
+        .iter()
+        .zip(rotations)
+        .map(|(v, rot)| if *rot { v.to_radians() } else { *v })
+        .collect()
+}
+
+/// Teaches the goals: drives the simulator from its current (initial) state through
+/// the waypoints in small increments and records the tracking points at each.
+///
+/// # Errors
+/// [`ScenarioError::Teach`] naming the goal whose waypoint the simulator refused.
+pub fn teach(
+    loaded: &LoadedScenario,
+    initial: &Simulation,
+) -> Result<Vec<Vec<[f64; 3]>>, ScenarioError> {
+    let s = &loaded.scenario;
+    match &s.goals {
+        GoalsSpec::Csv { files, .. } => files
+            .iter()
+            .map(|f| read_points_csv(&resolve(loaded, f), s.tracking_points))
+            .collect(),
+        GoalsSpec::Taught {
+            waypoints,
+            step,
+            step_deg,
+            ..
+        } => {
+            let mut sim = initial.clone();
+            let rotations = sim.rotation_dofs();
+            let step_rad = step_deg.to_radians();
+            let mut goals = Vec::with_capacity(waypoints.len());
+            for (i, wp) in waypoints.iter().enumerate() {
+                let target = to_internal(wp, &rotations);
+                let from = sim.r();
+                let mut increments = 1usize;
+                for k in 0..from.len() {
+                    let delta = (target[k] - from[k]).abs();
+                    let per = if rotations[k] { step_rad } else { *step };
+                    increments = increments.max((delta / per).ceil() as usize);
+                }
+                for j in 1..=increments {
+                    let t = j as f64 / increments as f64;
+                    let r: Vec<f64> = from
+                        .iter()
+                        .zip(&target)
+                        .map(|(a, b)| a + (b - a) * t)
+                        .collect();
+                    sim.move_to(&r).map_err(|e| ScenarioError::Teach {
+                        goal: i + 1,
+                        waypoint: wp.clone(),
+                        reason: e.to_string(),
+                    })?;
+                }
+                goals.push(sim.tracking());
+            }
+            Ok(goals)
+        }
+    }
+}
+
+/// The planner for a scenario, with its goals.
+fn planner_for(
+    s: &Scenario,
+    sim: &Simulation,
+    goals: &[Vec<[f64; 3]>],
+    opts: &RunOptions,
+) -> Result<Planner, ScenarioError> {
+    let p = &s.planner;
+    let rotations = sim.rotation_dofs();
+    let thresholds = match &s.goals {
+        GoalsSpec::Taught { thresholds, .. } | GoalsSpec::Csv { thresholds, .. } => thresholds,
+    };
+    let goals: Vec<Goal> = goals
+        .iter()
+        .zip(thresholds)
+        .map(|(g, eps)| Goal::new(g.iter().flatten().copied().collect::<Vec<f64>>(), *eps))
+        .collect();
+    let paths: Vec<Vec<Vec<f64>>> = s
+        .initial_motions
+        .iter()
+        .map(|path| {
+            path.waypoints
+                .iter()
+                .map(|w| to_internal(w, &rotations))
+                .collect()
+        })
+        .collect();
+    let mut config = PlannerConfig::new(goals, paths);
+    config.n_max = opts.n_max.unwrap_or(p.n_max);
+    config.t_max = opts.t_max.unwrap_or(p.t_max);
+    config.step_bound = p.step_bound;
+    config.min_step = p.min_step;
+    config.sample_increment = p.sample_increment;
+    let scales = match &p.dof_scales {
+        Some(v) => Some(DofScales::new(to_internal(v, &rotations)).map_err(|e| {
+            ScenarioError::Invalid {
+                field: "planner.dof_scales".into(),
+                value: format!("{v:?}"),
+                rule: e.to_string(),
+            }
+        })?),
+        None => None,
+    };
+    config.dof_scales = scales.clone();
+    config.excitation = p
+        .excitation
+        .as_ref()
+        .map(|a| Excitation::new(to_internal(a, &rotations)));
+    // Limits, per actuated DOF in r's order.
+    let mut limits = Vec::new();
+    for g in &s.grippers {
+        for d in &g.actuated {
+            let lim = g.limits.iter().find(|l| l.dof == *d).map(|l| {
+                if d.is_rotation() {
+                    DofLimit::new(l.min.to_radians(), l.max.to_radians())
+                } else {
+                    DofLimit::new(l.min, l.max)
+                }
+            });
+            limits.push(lim);
+        }
+    }
+    if limits.iter().any(Option::is_some) {
+        config.limits = limits;
+    }
+    // Obstacle ids are indices in the simulator's contact set: the table first.
+    let mut forbidden = Vec::new();
+    let mut id = 0;
+    if let Some(t) = &s.table {
+        if t.forbidden {
+            forbidden.push(ObstacleId(id));
+        }
+        id += 1;
+    }
+    for o in &s.obstacles {
+        if o.forbidden {
+            forbidden.push(ObstacleId(id));
+        }
+        id += 1;
+    }
+    config.forbidden = forbidden;
+    if let Some(b) = p.max_samples_per_goal {
+        config.max_samples_per_goal = b;
+    }
+    if let Some(b) = opts.max_samples_total.or(p.max_samples_total) {
+        config.max_samples_total = b;
+    }
+    if let Some(w) = p.stall_window {
+        config.stall = Some(StallConfig {
+            window: w,
+            ..StallConfig::default()
+        });
+    }
+    let spec = opts.estimator.as_ref().unwrap_or(&p.estimator);
+    let mut est_config = spec.to_config();
+    if let Some(scales) = scales {
+        est_config = with_scales(est_config, scales);
+    }
+    let estimator =
+        est_config
+            .build(sim.m(), 3 * sim.n_t())
+            .map_err(|e| ScenarioError::Invalid {
+                field: "planner.estimator".into(),
+                value: spec.name().into(),
+                rule: e.to_string(),
+            })?;
+    Planner::new(config, estimator).map_err(|e| ScenarioError::Invalid {
+        field: "planner".into(),
+        value: s.name.clone(),
+        rule: e.to_string(),
+    })
+}
+
+/// Gives the estimator the planner's DOF scales unless it has its own.
+fn with_scales(
+    config: dlo_jacobian::EstimatorConfig,
+    scales: DofScales,
+) -> dlo_jacobian::EstimatorConfig {
+    use dlo_jacobian::EstimatorConfig as C;
+    let fill = |s: &mut Option<DofScales>| {
+        if s.is_none() {
+            *s = Some(scales.clone());
+        }
+    };
+    match config {
+        C::InverseLs(mut c) => {
+            fill(&mut c.scales);
+            C::InverseLs(c)
+        }
+        C::ForwardLs(mut c) => {
+            fill(&mut c.scales);
+            C::ForwardLs(c)
+        }
+        C::Rls(mut c) => {
+            fill(&mut c.scales);
+            C::Rls(c)
+        }
+        C::Broyden(mut c) => {
+            fill(&mut c.scales);
+            C::Broyden(c)
+        }
+        C::RobustLs(mut c) => {
+            fill(&mut c.scales);
+            C::RobustLs(c)
+        }
+    }
+}
+
+/// Runs a scenario end to end: builds the simulator, teaches the goals, resets the
+/// simulator to the initial cable and drives the planner over it.
+///
+/// A failed task is not an error: it is a record with `summary.success == false`
+/// and the reason in `summary.failure`.
+///
+/// # Errors
+/// Bad input: the scene, a goal that cannot be taught, an invalid planner setting.
+pub fn run(
+    loaded: &LoadedScenario,
+    opts: &RunOptions,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<RunRecord, ScenarioError> {
+    let s = &loaded.scenario;
+    let seed = opts.seed.unwrap_or(s.seed);
+    let initial = Simulation::new(s, seed)?;
+    let n_goals = goal_count(s);
+    progress(Progress {
+        phase: "teaching",
+        goal: 0,
+        goals: n_goals,
+        mse: f64::NAN,
+        samples: 0,
+        budget: 1,
+    });
+    let teach_start = Instant::now();
+    let goals = teach(loaded, &initial)?;
+    let teach_seconds = teach_start.elapsed().as_secs_f64();
+
+    let mut sim = initial.clone();
+    let mut planner = planner_for(s, &sim, &goals, opts)?;
+    let budget = planner.config().max_samples_total;
+    let mut sims: Vec<SimSample> = Vec::new();
+    let mut achieved: Vec<Option<Vec<[f64; 3]>>> = vec![None; goals.len()];
+    let mut max_penetration: f64 = 0.0;
+    let mut min_gap = sim.min_gap();
+    let start = Instant::now();
+    let mut last_progress = 0;
+    loop {
+        let obs = match sim.observe() {
+            Ok(o) => o,
+            Err(e) => {
+                planner.report_plant_error(PlantOperation::Observe, &e);
+                break;
+            }
+        };
+        match planner.step(&obs) {
+            Command::Move { dr } => {
+                if let Err(e) = sim.apply(dr.as_slice()) {
+                    planner.report_plant_error(PlantOperation::Apply, &e);
+                    break;
+                }
+                let gap = sim.min_gap();
+                min_gap = min_gap.min(gap);
+                max_penetration = max_penetration.max(-gap);
+                sims.push(SimSample {
+                    min_gap: gap,
+                    contacts: sim.touching(),
+                });
+            }
+            Command::GoalReached { goal, .. } => {
+                if let Some(slot) = achieved.get_mut(goal) {
+                    *slot = Some(sim.tracking());
+                }
+            }
+            Command::Done | Command::Failed(_) => break,
+        }
+        let n = planner.samples();
+        if n >= last_progress + PROGRESS_EVERY {
+            last_progress = n;
+            progress(Progress {
+                phase: match planner.phase() {
+                    Phase::InitialMotion { .. } => "initial motions",
+                    Phase::Tracking { .. } => "tracking",
+                    Phase::Done => "done",
+                    Phase::Failed => "failed",
+                },
+                goal: planner.current_goal().map_or(0, |g| g + 1),
+                goals: n_goals,
+                mse: planner.current_mse().unwrap_or(f64::NAN),
+                samples: n,
+                budget,
+            });
+        }
+    }
+    let wall_seconds = start.elapsed().as_secs_f64();
+    let failure = planner.failure().map(|f| f.to_string());
+    let trace = planner.into_trace();
+    // The goal the run stopped on shows where the cable ended up.
+    if let Some(dlo_planner::Stage::Tracking { goal }) = trace.samples.last().map(|x| x.stage)
+        && let Some(slot @ None) = achieved.get_mut(goal)
+    {
+        *slot = Some(sim.tracking());
+    }
+    sims.truncate(trace.samples.len());
+    let initial_samples = trace
+        .samples
+        .iter()
+        .filter(|x| matches!(x.stage, dlo_planner::Stage::InitialMotion { .. }))
+        .count();
+    let summary = Summary {
+        scenario: s.name.clone(),
+        success: failure.is_none() && trace.is_done(),
+        goals: RunRecord::goal_summaries(&trace),
+        total_samples: trace.samples.len(),
+        initial_samples,
+        mse_after_initial_motions: trace.mse_after_initial_motion(),
+        refits: trace.refits().count(),
+        failure,
+        wall_seconds,
+        teach_seconds,
+        max_penetration: max_penetration.max(0.0),
+        min_gap,
+        estimator: trace.estimator.clone(),
+        n_max: trace.n_max,
+        t_max: trace.t_max,
+        seed,
+    };
+    Ok(RunRecord {
+        summary,
+        dof_names: sim.dof_names(),
+        initial: initial.tracking(),
+        goals,
+        achieved,
+        discs: Simulation::discs(s),
+        sim: sims,
+        trace,
+    })
+}

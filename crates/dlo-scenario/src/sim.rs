@@ -1,0 +1,474 @@
+//! The simulated plant of a scenario: a [`Rod`] clamped by the scenario's grippers,
+//! with the table and the obstacles as a contact term, seen through the planner's
+//! [`Plant`] interface (tracking points, gripper configuration, contacts).
+
+use std::sync::Arc;
+
+use dlo_planner::{Observation, ObstacleId, Plant};
+use dlo_rod::contact::{BarrierParams, ContactReport, ContactSet, Obstacle, ObstacleShape};
+use dlo_rod::{End, Rod, RodParams};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+use crate::error::ScenarioError;
+use crate::spec::{Dof, EndSpec, MassSpec, PoseSpec, Scenario, ShapeSpec, ShearSpec};
+
+/// Default clearance between a gripper's clamp points and an obstacle surface below
+/// which a gripper pose is refused, as a fraction of the cable radius.
+pub const DEFAULT_CLEARANCE_FRACTION: f64 = 0.0;
+
+/// One gripper of the simulation: the end it holds and its pose as
+/// `[x, y, z, roll, pitch, yaw]` (angles in radians).
+#[derive(Debug, Clone)]
+struct Gripper {
+    name: String,
+    end: End,
+    pose: [f64; 6],
+    actuated: Vec<Dof>,
+}
+
+/// Why the simulator refused a gripper move.
+#[derive(Debug, Clone, thiserror::Error)]
+pub enum SimError {
+    /// A gripper pose is inside an obstacle or below the table.
+    #[error("gripper `{gripper}` at ({x:.3}, {y:.3}, {z:.3}) is refused: {reason}")]
+    GripperRefused {
+        /// Gripper name.
+        gripper: String,
+        /// Position.
+        x: f64,
+        /// Position.
+        y: f64,
+        /// Position.
+        z: f64,
+        /// The obstacle check's message.
+        reason: String,
+    },
+    /// The increment has the wrong length or a non-finite entry.
+    #[error("gripper increment: {0}")]
+    BadIncrement(String),
+    /// The quasi-static solve failed (the state is unchanged).
+    #[error("quasi-static solve failed: {0}")]
+    Solve(String),
+}
+
+/// A scenario's simulated cable and grippers.
+#[derive(Debug, Clone)]
+pub struct Simulation {
+    rod: Rod,
+    contacts: Option<Arc<ContactSet>>,
+    grippers: Vec<Gripper>,
+    n_t: usize,
+    radius: f64,
+    clearance: f64,
+    noise: Option<(Normal<f64>, ChaCha8Rng)>,
+    /// Newton iterations of the last solve.
+    last_iterations: usize,
+    /// The contact report of the current state (kept in step with the rod).
+    report: Option<ContactReport>,
+}
+
+/// A pose spec (degrees) as `[x, y, z, roll, pitch, yaw]` in radians.
+fn pose_rad(p: &PoseSpec) -> [f64; 6] {
+    [
+        p.x,
+        p.y,
+        p.z,
+        p.roll.to_radians(),
+        p.pitch.to_radians(),
+        p.yaw.to_radians(),
+    ]
+}
+
+/// `[x, y, z, roll, pitch, yaw]` (radians) as an isometry, R = Rz(yaw) Ry(pitch) Rx(roll).
+pub fn isometry(p: &[f64; 6]) -> Isometry3<f64> {
+    Isometry3::from_parts(
+        Translation3::new(p[0], p[1], p[2]),
+        UnitQuaternion::from_euler_angles(p[3], p[4], p[5]),
+    )
+}
+
+fn obstacle_from_spec(
+    name: &str,
+    shape: &ShapeSpec,
+    pose: &PoseSpec,
+    forbidden: bool,
+) -> Result<Obstacle, ScenarioError> {
+    let world = isometry(&pose_rad(pose));
+    // Our files put cylinder and capsule axes along local z; parry's are along local y.
+    let y_to_z = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::FRAC_PI_2);
+    let (shape, pose) = match shape {
+        ShapeSpec::Cylinder { radius, height } => (
+            ObstacleShape::Cylinder {
+                radius: *radius,
+                height: *height,
+            },
+            world * y_to_z,
+        ),
+        ShapeSpec::Capsule { radius, height } => (
+            ObstacleShape::Capsule {
+                radius: *radius,
+                length: *height,
+            },
+            world * y_to_z,
+        ),
+        ShapeSpec::Cuboid { half_extents } => (
+            ObstacleShape::Cuboid {
+                half_extents: Vector3::from(*half_extents),
+            },
+            world,
+        ),
+        ShapeSpec::Ball { radius } => (ObstacleShape::Ball { radius: *radius }, world),
+        ShapeSpec::ConvexMesh { points } => (
+            ObstacleShape::ConvexMesh {
+                points: points.iter().map(|p| Point3::from(*p)).collect(),
+            },
+            world,
+        ),
+    };
+    Obstacle::new(name, pose, shape, forbidden)
+        .map_err(|e| ScenarioError::Scene(format!("obstacle `{name}`: {e}")))
+}
+
+/// The rod parameters of a scenario.
+pub fn rod_params(s: &Scenario) -> RodParams {
+    let c = &s.cable;
+    let mut p = RodParams::new(c.length, c.nodes, c.radius, c.youngs_modulus)
+        .with_gravity(Vector3::from(s.gravity));
+    p = match c.shear {
+        ShearSpec::PoissonRatio(nu) => p.with_poisson_ratio(nu),
+        ShearSpec::Modulus(g) => p.with_shear_modulus(g),
+    };
+    match c.mass {
+        MassSpec::Total(m) => p.with_total_mass(m),
+        MassSpec::LinearDensity(rho) => p.with_linear_density(rho),
+    }
+}
+
+impl Simulation {
+    /// Builds the scene and solves the initial equilibrium: the cable is laid straight
+    /// from the first gripper along its x axis, clamped, the other gripper is moved to
+    /// its pose, and the cable settles under gravity (as the reference's rope is
+    /// released straight and settles before anything moves).
+    ///
+    /// # Errors
+    /// [`ScenarioError::Scene`] if the simulator refuses the parameters or the poses.
+    pub fn new(s: &Scenario, seed: u64) -> Result<Self, ScenarioError> {
+        let scene = |e: &dyn std::fmt::Display| ScenarioError::Scene(e.to_string());
+        let params = rod_params(s);
+        let grippers: Vec<Gripper> = s
+            .grippers
+            .iter()
+            .map(|g| Gripper {
+                name: g.name.clone(),
+                end: match g.end {
+                    EndSpec::Start => End::Start,
+                    EndSpec::End => End::End,
+                },
+                pose: pose_rad(&g.pose),
+                actuated: g.actuated.clone(),
+            })
+            .collect();
+
+        // Lay the cable straight out of the first gripper (backwards from an end clamp).
+        let first_end = grippers[0].end;
+        let iso = isometry(&grippers[0].pose);
+        let tangent = iso.rotation * Vector3::x();
+        let at = Point3::from(iso.translation.vector);
+        let start = match first_end {
+            End::Start => at,
+            End::End => at - tangent * s.cable.length,
+        };
+        let mut rod = Rod::straight(params, start, tangent).map_err(|e| scene(&e))?;
+
+        // Contacts: the table and the obstacles.
+        let mut obstacles = Vec::new();
+        if let Some(t) = &s.table {
+            let table = Obstacle::table("table", t.height).map_err(|e| scene(&e))?;
+            obstacles.push(if t.forbidden {
+                Obstacle::from_spec(dlo_rod::contact::ObstacleSpec {
+                    forbidden: true,
+                    ..table.spec()
+                })
+                .map_err(|e| scene(&e))?
+            } else {
+                table
+            });
+        }
+        for o in &s.obstacles {
+            obstacles.push(obstacle_from_spec(&o.name, &o.shape, &o.pose, o.forbidden)?);
+        }
+        let contacts = if obstacles.is_empty() {
+            None
+        } else {
+            let weight = rod_params(s).linear_density() * Vector3::from(s.gravity).norm();
+            let edge = s.cable.length / (s.cable.nodes - 1) as f64;
+            let barrier = BarrierParams::for_cable(s.cable.radius, weight.max(1e-12), edge)
+                .map_err(|e| scene(&e))?;
+            let set = Arc::new(
+                ContactSet::new(s.cable.radius, barrier, obstacles).map_err(|e| scene(&e))?,
+            );
+            rod.add_shared_term(set.clone());
+            Some(set)
+        };
+        let clearance = s
+            .simulator
+            .gripper_clearance
+            .unwrap_or(DEFAULT_CLEARANCE_FRACTION * s.cable.radius);
+        let noise = s.noise.filter(|n| n.std_dev > 0.0).map(|n| {
+            (
+                Normal::new(0.0, n.std_dev).expect("validated std_dev >= 0"),
+                ChaCha8Rng::seed_from_u64(seed),
+            )
+        });
+        let mut sim = Self {
+            rod,
+            contacts,
+            grippers,
+            n_t: s.tracking_points,
+            radius: s.cable.radius,
+            clearance,
+            noise,
+            last_iterations: 0,
+            report: None,
+        };
+        for g in &sim.grippers {
+            sim.check_gripper(g).map_err(|e| scene(&e))?;
+        }
+        // Clamp the first gripper where the cable is; clamp the other where the straight
+        // cable ends, then move it to its pose (the solver splits the move).
+        sim.rod.clamp(first_end, iso).map_err(|e| scene(&e))?;
+        let mut targets = Vec::new();
+        for g in &sim.grippers[1..] {
+            sim.rod.clamp_here(g.end).map_err(|e| scene(&e))?;
+            targets.push((g.end, isometry(&g.pose)));
+        }
+        let report = if targets.is_empty() {
+            sim.rod.equilibrate()
+        } else {
+            sim.rod.solve_to(&targets)
+        }
+        .map_err(|e| ScenarioError::Scene(format!("initial equilibrium: {e}")))?;
+        sim.last_iterations = report.iterations;
+        sim.refresh_report();
+        Ok(sim)
+    }
+
+    fn refresh_report(&mut self) {
+        self.report = self
+            .contacts
+            .as_ref()
+            .and_then(|c| c.report(self.rod.nodes()).ok());
+    }
+
+    fn check_gripper(&self, g: &Gripper) -> Result<(), SimError> {
+        let Some(contacts) = &self.contacts else {
+            return Ok(());
+        };
+        let iso = isometry(&g.pose);
+        // The clamp holds the end node and the next one: check both.
+        let edge = self.rod.params().edge_length();
+        let sign = if g.end == End::Start { 1.0 } else { -1.0 };
+        let p0 = Point3::from(iso.translation.vector);
+        let p1 = p0 + iso.rotation * Vector3::x() * (sign * edge);
+        for p in [p0, p1] {
+            contacts
+                .check_point(&p, self.clearance + self.radius)
+                .map_err(|e| SimError::GripperRefused {
+                    gripper: g.name.clone(),
+                    x: p.x,
+                    y: p.y,
+                    z: p.z,
+                    reason: e.to_string(),
+                })?;
+        }
+        Ok(())
+    }
+
+    /// Number of actuated DOF over all grippers (the planner's m).
+    pub fn m(&self) -> usize {
+        self.grippers.iter().map(|g| g.actuated.len()).sum()
+    }
+
+    /// Number of tracking points.
+    pub fn n_t(&self) -> usize {
+        self.n_t
+    }
+
+    /// Names of the actuated DOF, e.g. `left.x`, `left.yaw`.
+    pub fn dof_names(&self) -> Vec<String> {
+        self.grippers
+            .iter()
+            .flat_map(|g| {
+                g.actuated
+                    .iter()
+                    .map(move |d| format!("{}.{}", g.name, format!("{d:?}").to_lowercase()))
+            })
+            .collect()
+    }
+
+    /// Which actuated DOF are rotations.
+    pub fn rotation_dofs(&self) -> Vec<bool> {
+        self.grippers
+            .iter()
+            .flat_map(|g| g.actuated.iter().map(|d| d.is_rotation()))
+            .collect()
+    }
+
+    /// The actuated configuration r (radians for angles).
+    pub fn r(&self) -> Vec<f64> {
+        self.grippers
+            .iter()
+            .flat_map(|g| g.actuated.iter().map(|d| g.pose[d.index()]))
+            .collect()
+    }
+
+    /// The rod.
+    pub fn rod(&self) -> &Rod {
+        &self.rod
+    }
+
+    /// The contact report of the current state (`None` without obstacles).
+    pub fn contact_report(&self) -> Option<&ContactReport> {
+        self.report.as_ref()
+    }
+
+    /// Smallest gap to any obstacle (`+inf` without obstacles).
+    pub fn min_gap(&self) -> f64 {
+        self.report
+            .as_ref()
+            .and_then(|r| r.min_gap)
+            .unwrap_or(f64::INFINITY)
+    }
+
+    /// Names of the obstacles the cable touches now.
+    pub fn touching(&self) -> Vec<String> {
+        self.report
+            .as_ref()
+            .map(|r| {
+                r.obstacles
+                    .iter()
+                    .filter(|o| o.touching)
+                    .map(|o| o.name.clone())
+                    .collect()
+            })
+            .unwrap_or_default()
+    }
+
+    /// Obstacles (not the table) seen from above, for plots: vertical cylinders and
+    /// balls as discs.
+    pub fn discs(s: &Scenario) -> Vec<crate::plot::Disc> {
+        s.obstacles
+            .iter()
+            .filter_map(|o| match o.shape {
+                ShapeSpec::Cylinder { radius, .. }
+                | ShapeSpec::Capsule { radius, .. }
+                | ShapeSpec::Ball { radius } => Some(crate::plot::Disc {
+                    x: o.pose.x,
+                    y: o.pose.y,
+                    r: radius,
+                }),
+                _ => None,
+            })
+            .collect()
+    }
+
+    /// The tracking points now, without sensor noise.
+    pub fn tracking(&self) -> Vec<[f64; 3]> {
+        self.rod
+            .tracking_points(self.n_t)
+            .iter()
+            .map(|p| [p.x, p.y, p.z])
+            .collect()
+    }
+
+    /// Newton iterations of the last solve.
+    pub fn last_iterations(&self) -> usize {
+        self.last_iterations
+    }
+
+    /// Sets the actuated configuration to `r` (radians for angles) and solves the new
+    /// equilibrium from the current one. On error nothing changes.
+    ///
+    /// # Errors
+    /// [`SimError`] for a bad `r`, a refused gripper pose or a failed solve.
+    pub fn move_to(&mut self, r: &[f64]) -> Result<(), SimError> {
+        if r.len() != self.m() {
+            return Err(SimError::BadIncrement(format!(
+                "length {} but {} DOF are actuated",
+                r.len(),
+                self.m()
+            )));
+        }
+        if let Some(bad) = r.iter().find(|v| !v.is_finite()) {
+            return Err(SimError::BadIncrement(format!("non-finite value {bad}")));
+        }
+        let mut grippers = self.grippers.clone();
+        let mut k = 0;
+        for g in &mut grippers {
+            for d in &g.actuated {
+                g.pose[d.index()] = r[k];
+                k += 1;
+            }
+        }
+        for g in &grippers {
+            self.check_gripper(g)?;
+        }
+        let targets: Vec<(End, Isometry3<f64>)> = grippers
+            .iter()
+            .filter(|g| !g.actuated.is_empty())
+            .map(|g| (g.end, isometry(&g.pose)))
+            .collect();
+        let report = self
+            .rod
+            .solve_to(&targets)
+            .map_err(|e| SimError::Solve(e.to_string()))?;
+        self.last_iterations = report.iterations;
+        self.grippers = grippers;
+        self.refresh_report();
+        Ok(())
+    }
+}
+
+impl Plant for Simulation {
+    type Error = SimError;
+
+    fn observe(&mut self) -> Result<Observation, SimError> {
+        let mut points: Vec<f64> = self.tracking().into_iter().flatten().collect();
+        if let Some((normal, rng)) = &mut self.noise {
+            for v in &mut points {
+                *v += normal.sample(rng);
+            }
+        }
+        let touching: Vec<ObstacleId> = self
+            .report
+            .as_ref()
+            .map(|r| {
+                r.obstacles
+                    .iter()
+                    .enumerate()
+                    .filter(|(_, o)| o.touching)
+                    .map(|(i, _)| ObstacleId(i))
+                    .collect()
+            })
+            .unwrap_or_default();
+        Ok(Observation::from_slices(&points, &self.r()).with_contacts(touching))
+    }
+
+    fn apply(&mut self, dr: &[f64]) -> Result<(), SimError> {
+        let mut r = self.r();
+        if dr.len() != r.len() {
+            return Err(SimError::BadIncrement(format!(
+                "length {} but {} DOF are actuated",
+                dr.len(),
+                r.len()
+            )));
+        }
+        for (x, d) in r.iter_mut().zip(dr) {
+            *x += d;
+        }
+        self.move_to(&r)
+    }
+}

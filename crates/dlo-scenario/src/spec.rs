@@ -1,0 +1,391 @@
+//! The scenario file format: what a RON scenario file holds, field by field.
+//!
+//! Every struct denies unknown fields, so a typo is an error, not a silent default.
+//! Angles are written in **degrees**, as in the thesis's tables; lengths, masses and
+//! times are in the scene's units (the shipped scenes use mm, kg and s, z up).
+//! `docs/scenario-format.md` documents the format for users.
+
+use serde::{Deserialize, Serialize};
+
+/// A whole scenario: the cable, the scene, the motions, the goals and the planner.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Short name, used for the default output folder (`results/<name>/`).
+    pub name: String,
+    /// One-line description.
+    #[serde(default)]
+    pub description: String,
+    /// Seed of every random source of the run (sensor noise).
+    #[serde(default)]
+    pub seed: u64,
+    /// The cable between the two gripper clamps.
+    pub cable: CableSpec,
+    /// Gravity vector (scene units per second squared).
+    pub gravity: [f64; 3],
+    /// Number of tracking points N_t, uniformly spaced by arc length.
+    pub tracking_points: usize,
+    /// The grippers: which end each holds, where, and which DOF are actuated.
+    pub grippers: Vec<GripperSpec>,
+    /// The table (board) the cable rests on, if any.
+    #[serde(default)]
+    pub table: Option<TableSpec>,
+    /// Rigid obstacles (pegs and others).
+    #[serde(default)]
+    pub obstacles: Vec<ObstacleSpec>,
+    /// The initial motions r_initial: one or more waypoint paths of the actuated DOF.
+    pub initial_motions: Vec<PathSpec>,
+    /// The goal configurations, in order.
+    pub goals: GoalsSpec,
+    /// The planner's settings.
+    pub planner: PlannerSpec,
+    /// Optional sensor noise on the observed tracking points.
+    #[serde(default)]
+    pub noise: Option<NoiseSpec>,
+    /// Solver settings of the simulator (advanced; defaults are sane).
+    #[serde(default)]
+    pub simulator: SimulatorSpec,
+}
+
+/// The cable's physical parameters.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CableSpec {
+    /// Length between the two clamped ends.
+    pub length: f64,
+    /// Number of nodes of the discrete rod (at least 3).
+    pub nodes: usize,
+    /// Cross-section radius (also the contact radius).
+    pub radius: f64,
+    /// Young's modulus E.
+    pub youngs_modulus: f64,
+    /// Shear modulus, given directly or through Poisson's ratio.
+    pub shear: ShearSpec,
+    /// Mass, as a total or per unit length.
+    pub mass: MassSpec,
+}
+
+/// How the shear modulus is given.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum ShearSpec {
+    /// Poisson's ratio nu: G = E / (2 (1 + nu)).
+    PoissonRatio(f64),
+    /// The shear modulus G itself.
+    Modulus(f64),
+}
+
+/// How the mass is given.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum MassSpec {
+    /// Total mass of the modelled cable.
+    Total(f64),
+    /// Mass per unit length.
+    LinearDensity(f64),
+}
+
+/// Which end of the cable a gripper clamps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum EndSpec {
+    /// The start of the cable (arc length 0).
+    Start,
+    /// The end of the cable (arc length L).
+    End,
+}
+
+/// A degree of freedom of a gripper, in the world frame.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+pub enum Dof {
+    /// Translation along x.
+    X,
+    /// Translation along y.
+    Y,
+    /// Translation along z (up).
+    Z,
+    /// Rotation about the world x axis (degrees in files).
+    Roll,
+    /// Rotation about the world y axis (degrees in files).
+    Pitch,
+    /// Rotation about the world z axis (degrees in files).
+    Yaw,
+}
+
+impl Dof {
+    /// Whether the DOF is a rotation (degrees in files, radians inside).
+    pub fn is_rotation(self) -> bool {
+        matches!(self, Dof::Roll | Dof::Pitch | Dof::Yaw)
+    }
+
+    /// Index in a `[x, y, z, roll, pitch, yaw]` pose vector.
+    pub fn index(self) -> usize {
+        self as usize
+    }
+}
+
+/// A pose: position and roll-pitch-yaw angles in degrees (applied as
+/// R = Rz(yaw) Ry(pitch) Rx(roll)). Yaw 0 means the cable leaves the gripper along +x.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PoseSpec {
+    /// x position.
+    pub x: f64,
+    /// y position.
+    pub y: f64,
+    /// z position.
+    pub z: f64,
+    /// Roll angle, degrees.
+    #[serde(default)]
+    pub roll: f64,
+    /// Pitch angle, degrees.
+    #[serde(default)]
+    pub pitch: f64,
+    /// Yaw angle, degrees.
+    #[serde(default)]
+    pub yaw: f64,
+}
+
+impl PoseSpec {
+    /// `[x, y, z, roll, pitch, yaw]` with angles in degrees.
+    pub fn as_array(&self) -> [f64; 6] {
+        [self.x, self.y, self.z, self.roll, self.pitch, self.yaw]
+    }
+}
+
+/// A gripper clamping one end of the cable.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct GripperSpec {
+    /// Name used in messages and traces.
+    pub name: String,
+    /// Which end it holds.
+    pub end: EndSpec,
+    /// Its pose at the start.
+    pub pose: PoseSpec,
+    /// The actuated DOF, in the order they appear in r (empty: the gripper never moves).
+    #[serde(default)]
+    pub actuated: Vec<Dof>,
+    /// Limits on actuated DOF of the absolute pose (degrees for rotations).
+    #[serde(default)]
+    pub limits: Vec<DofLimit>,
+}
+
+/// A closed interval on one DOF.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct DofLimit {
+    /// Which DOF.
+    pub dof: Dof,
+    /// Lower bound.
+    pub min: f64,
+    /// Upper bound.
+    pub max: f64,
+}
+
+/// The table: a horizontal half-space whose top surface is at `height`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TableSpec {
+    /// Height of the top surface.
+    pub height: f64,
+    /// Whether touching the table fails the task (normally false).
+    #[serde(default)]
+    pub forbidden: bool,
+}
+
+/// A rigid obstacle.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleSpec {
+    /// Name used in messages, traces and plots.
+    pub name: String,
+    /// Its shape.
+    pub shape: ShapeSpec,
+    /// Its pose (the shape's centre and orientation; angles in degrees).
+    pub pose: PoseSpec,
+    /// Whether the cable touching it fails the task.
+    #[serde(default)]
+    pub forbidden: bool,
+}
+
+/// Obstacle shapes, in their local frame (centred at the pose).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum ShapeSpec {
+    /// A cylinder with its axis along local z (a peg).
+    Cylinder {
+        /// Radius.
+        radius: f64,
+        /// Full height.
+        height: f64,
+    },
+    /// A box.
+    Cuboid {
+        /// Half extents along local x, y, z.
+        half_extents: [f64; 3],
+    },
+    /// A capsule with its axis along local z.
+    Capsule {
+        /// Radius.
+        radius: f64,
+        /// Length of the axis segment (not counting the caps).
+        height: f64,
+    },
+    /// A ball.
+    Ball {
+        /// Radius.
+        radius: f64,
+    },
+    /// The convex hull of points (local coordinates).
+    ConvexMesh {
+        /// At least 4 non-coplanar points.
+        points: Vec<[f64; 3]>,
+    },
+}
+
+/// A path of waypoints of the actuated DOF (angles in degrees), driven in straight
+/// lines in configuration space.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PathSpec {
+    /// Waypoints, each with one value per actuated DOF.
+    pub waypoints: Vec<Vec<f64>>,
+}
+
+/// Where the goal configurations come from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum GoalsSpec {
+    /// Goals taught in the simulator: it drives the grippers from the initial cable
+    /// along the waypoints and records the cable at each one (the planner never sees
+    /// the waypoints).
+    Taught {
+        /// One waypoint per goal (one value per actuated DOF, degrees for angles).
+        waypoints: Vec<Vec<f64>>,
+        /// One MSE threshold per goal.
+        thresholds: Vec<f64>,
+        /// Largest translation per teaching increment.
+        #[serde(default = "default_teach_step")]
+        step: f64,
+        /// Largest rotation per teaching increment, degrees.
+        #[serde(default = "default_teach_step_deg")]
+        step_deg: f64,
+    },
+    /// Goals given as explicit configurations in CSV files (one per goal), each with
+    /// N_t rows `x,y,z` (a header row is allowed). Relative paths are resolved against
+    /// the scenario file's folder.
+    Csv {
+        /// One file per goal.
+        files: Vec<String>,
+        /// One MSE threshold per goal.
+        thresholds: Vec<f64>,
+    },
+}
+
+fn default_teach_step() -> f64 {
+    0.5
+}
+
+fn default_teach_step_deg() -> f64 {
+    1.0
+}
+
+/// The estimator of the local model, as written in scenario files: the estimator's
+/// name wrapping its `dlo-jacobian` configuration, every field optional, e.g.
+/// `ForwardLeastSquares(damping: 1e-3)` or `InverseLeastSquares()`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub enum EstimatorSpec {
+    /// The thesis's formulation: G by minimum-norm least squares (eq. 2.10).
+    InverseLeastSquares(dlo_jacobian::InverseLsConfig),
+    /// Forward Jacobian by least squares, then its damped pseudo-inverse.
+    ForwardLeastSquares(dlo_jacobian::ForwardLsConfig),
+    /// Recursive least squares on the forward model.
+    RecursiveLeastSquares(dlo_jacobian::RlsConfig),
+    /// Broyden rank-one updates of the forward model.
+    Broyden(dlo_jacobian::BroydenConfig),
+    /// Iteratively reweighted least squares on the forward model.
+    RobustLeastSquares(dlo_jacobian::RobustLsConfig),
+}
+
+impl EstimatorSpec {
+    /// The `dlo-jacobian` configuration.
+    pub fn to_config(&self) -> dlo_jacobian::EstimatorConfig {
+        use dlo_jacobian::EstimatorConfig as C;
+        match self {
+            Self::InverseLeastSquares(c) => C::InverseLs(c.clone()),
+            Self::ForwardLeastSquares(c) => C::ForwardLs(c.clone()),
+            Self::RecursiveLeastSquares(c) => C::Rls(c.clone()),
+            Self::Broyden(c) => C::Broyden(c.clone()),
+            Self::RobustLeastSquares(c) => C::RobustLs(c.clone()),
+        }
+    }
+
+    /// The estimator's default configuration by its short name (`inverse-ls`,
+    /// `forward-ls`, `rls`, `broyden`, `robust-ls`).
+    pub fn from_name(name: &str) -> Option<Self> {
+        Some(match name {
+            "inverse-ls" => Self::InverseLeastSquares(Default::default()),
+            "forward-ls" => Self::ForwardLeastSquares(Default::default()),
+            "rls" => Self::RecursiveLeastSquares(Default::default()),
+            "broyden" => Self::Broyden(Default::default()),
+            "robust-ls" => Self::RobustLeastSquares(Default::default()),
+            _ => return None,
+        })
+    }
+
+    /// The short name.
+    pub fn name(&self) -> &'static str {
+        self.to_config().kind().name()
+    }
+}
+
+/// The planner's settings (Algorithm 2).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerSpec {
+    /// Window capacity: the most samples kept.
+    pub n_max: usize,
+    /// Re-fit interval, in samples.
+    pub t_max: usize,
+    /// Step bound u on the norm of one control decision (eq. 2.12).
+    pub step_bound: f64,
+    /// Optional minimum norm of a control decision (off by default).
+    #[serde(default)]
+    pub min_step: Option<f64>,
+    /// Largest norm of one executed increment (one sample).
+    pub sample_increment: f64,
+    /// Per-DOF scales of dr (degrees for rotations: "this many degrees count as one
+    /// unit"); default 1 unit per DOF.
+    #[serde(default)]
+    pub dof_scales: Option<Vec<f64>>,
+    /// The estimator.
+    pub estimator: EstimatorSpec,
+    /// Persistent excitation of the initial motions: the amplitude of a deterministic
+    /// sine dither per actuated DOF (degrees for rotations), which vanishes at every
+    /// waypoint. Off when absent. A single straight initial path excites only one
+    /// direction of r, too little for a least-squares fit of all DOF.
+    #[serde(default)]
+    pub excitation: Option<Vec<f64>>,
+    /// Most samples per goal before the run fails.
+    #[serde(default)]
+    pub max_samples_per_goal: Option<usize>,
+    /// Most samples in all before the run fails.
+    #[serde(default)]
+    pub max_samples_total: Option<usize>,
+    /// Samples without MSE progress before the run fails as stalled.
+    #[serde(default)]
+    pub stall_window: Option<usize>,
+}
+
+/// Gaussian sensor noise on each coordinate of the observed tracking points.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct NoiseSpec {
+    /// Standard deviation, scene length units.
+    pub std_dev: f64,
+}
+
+/// Simulator settings.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SimulatorSpec {
+    /// Gripper-to-obstacle clearance below which a gripper pose is refused.
+    #[serde(default)]
+    pub gripper_clearance: Option<f64>,
+}

@@ -1,0 +1,149 @@
+//! The shipped tasks run end to end, reproducibly, and write their outputs.
+
+use std::path::PathBuf;
+
+use dlo_scenario::spec::GoalsSpec;
+use dlo_scenario::{LoadedScenario, RunOptions, Simulation, load, parse, run, teach};
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("dlo-scenario-{name}-{}", std::process::id()));
+    std::fs::remove_dir_all(&d).ok();
+    d
+}
+
+fn quiet_run(loaded: &LoadedScenario) -> dlo_scenario::RunRecord {
+    run(loaded, &RunOptions::default(), &mut |_| {}).expect("the scenario runs")
+}
+
+/// A built-in task cut to its first `goals` goals.
+fn first_goals(task: &str, goals: usize) -> LoadedScenario {
+    let mut loaded = load(task).unwrap();
+    if let GoalsSpec::Taught {
+        waypoints,
+        thresholds,
+        ..
+    } = &mut loaded.scenario.goals
+    {
+        waypoints.truncate(goals);
+        thresholds.truncate(goals);
+    }
+    loaded
+}
+
+#[test]
+fn task_a_reaches_its_goal_and_writes_every_output() {
+    let loaded = load("task-a").unwrap();
+    let record = quiet_run(&loaded);
+    let s = &record.summary;
+    assert!(s.success, "{}", record.report());
+    assert!(s.failure.is_none());
+    assert_eq!(s.goals.len(), 1);
+    let g = &s.goals[0];
+    assert!(g.reached && g.final_mse.unwrap() <= g.threshold);
+    assert!(
+        g.initial_mse.unwrap() > 10.0 * g.threshold,
+        "the task is not trivial"
+    );
+    assert!(s.max_penetration <= 0.01 * loaded.scenario.cable.radius);
+    assert_eq!(record.sim.len(), s.total_samples);
+
+    let dir = tmp("task-a");
+    record.write(&dir).unwrap();
+    for f in ["trace.csv", "summary.json", "mse.svg", "shapes.svg"] {
+        let meta = std::fs::metadata(dir.join(f)).unwrap_or_else(|_| panic!("{f} missing"));
+        assert!(meta.len() > 100, "{f} is empty");
+    }
+    let json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("summary.json")).unwrap()).unwrap();
+    for key in [
+        "scenario",
+        "success",
+        "goals",
+        "total_samples",
+        "failure",
+        "wall_seconds",
+        "max_penetration",
+    ] {
+        assert!(json.get(key).is_some(), "summary.json lacks `{key}`");
+    }
+    for key in [
+        "index",
+        "threshold",
+        "initial_mse",
+        "final_mse",
+        "reached",
+        "samples",
+        "refits",
+    ] {
+        assert!(json["goals"][0].get(key).is_some(), "goal lacks `{key}`");
+    }
+    let csv = std::fs::read_to_string(dir.join("trace.csv")).unwrap();
+    assert_eq!(csv.lines().count(), s.total_samples + 1);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn same_seed_gives_identical_traces_with_sensor_noise() {
+    let text = dlo_scenario::BUILTIN[0]
+        .2
+        .replace("seed: 42,", "seed: 7, noise: NoiseSpec(std_dev: 0.05),");
+    let scenario = parse(&text, "noisy").unwrap();
+    let loaded = LoadedScenario {
+        scenario,
+        base_dir: None,
+        origin: "noisy".into(),
+    };
+    let opts = RunOptions {
+        max_samples_total: Some(1500),
+        ..RunOptions::default()
+    };
+    let a = run(&loaded, &opts, &mut |_| {}).unwrap();
+    let b = run(&loaded, &opts, &mut |_| {}).unwrap();
+    assert!(a.summary.total_samples > 1000);
+    assert_eq!(a.trace_csv(), b.trace_csv());
+    // A different seed gives a different trace: the noise is really there.
+    let c = run(
+        &loaded,
+        &RunOptions {
+            seed: Some(8),
+            ..opts.clone()
+        },
+        &mut |_| {},
+    )
+    .unwrap();
+    assert_ne!(a.trace_csv(), c.trace_csv());
+}
+
+#[test]
+fn goals_from_csv_files_equal_the_taught_ones() {
+    let loaded = load("task-a").unwrap();
+    let sim = Simulation::new(&loaded.scenario, 0).unwrap();
+    let taught = teach(&loaded, &sim).unwrap();
+    let dir = tmp("csv-goals");
+    std::fs::create_dir_all(&dir).unwrap();
+    dlo_scenario::output::write_points_csv(&dir.join("goal1.csv"), &taught[0]).unwrap();
+    let text = dlo_scenario::BUILTIN[0].2.replace(
+        "goals: Taught(\n        waypoints: [[55.0, 10.0, 30.0, 135.0]],",
+        "goals: Csv(\n        files: [\"goal1.csv\"],",
+    );
+    let path = dir.join("task.ron");
+    std::fs::write(&path, text).unwrap();
+    let from_csv = dlo_scenario::load_file(&path).unwrap();
+    let read = teach(&from_csv, &sim).unwrap();
+    assert_eq!(read, taught);
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn task_b_first_goal_around_the_peg() {
+    let record = quiet_run(&first_goals("task-b", 1));
+    assert!(record.summary.success, "{}", record.report());
+    assert!(record.summary.max_penetration <= 0.025);
+}
+
+#[test]
+fn task_c_first_goal_between_the_pegs() {
+    let record = quiet_run(&first_goals("task-c", 1));
+    assert!(record.summary.success, "{}", record.report());
+    assert!(record.summary.max_penetration <= 0.025);
+}

@@ -1,0 +1,699 @@
+//! `cargo xtask ablation`: the n_max x t_max grid of the thesis (Table 3.7, Figure
+//! 3.19) and its extension over all tasks and two estimators, run in parallel.
+//!
+//! Every cell is one full run of a built-in task with its n_max, t_max and estimator
+//! overridden. A cell's seed is derived from the scenario's seed and the cell's id,
+//! and every run is single-threaded inside, so the results do not depend on the
+//! number of threads or on the order cells finish in. Each finished cell is written
+//! at once (atomically) to `cells/<id>.json`; the tables and figures are rebuilt from
+//! those files, which is what makes `--resume` and `merge` work.
+
+use std::collections::BTreeMap;
+use std::panic::{AssertUnwindSafe, catch_unwind};
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use dlo_scenario::output::{CsvTable, write_atomic};
+use dlo_scenario::plot::{self, MseSeries};
+use dlo_scenario::spec::EstimatorSpec;
+use dlo_scenario::{RunOptions, Summary};
+use indicatif::{ProgressBar, ProgressStyle};
+use rayon::prelude::*;
+use serde::{Deserialize, Serialize};
+
+/// The thesis's n_max values (Table 3.7).
+pub(crate) const DEFAULT_N_MAX: &[usize] = &[1000, 2000, 3000, 4000, 5000, 6000];
+/// The thesis's t_max values (Figure 3.19).
+pub(crate) const DEFAULT_T_MAX: &[usize] = &[800, 1000, 2000];
+/// The built-in tasks.
+pub(crate) const DEFAULT_TASKS: &[&str] = &["task-a", "task-b", "task-c"];
+/// The thesis's inverse formulation and the forward one.
+pub(crate) const DEFAULT_ESTIMATORS: &[&str] = &["inverse-ls", "forward-ls"];
+/// Most points of a cell's stored MSE trend.
+const TREND_POINTS: usize = 400;
+
+/// One cell of the grid.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
+pub(crate) struct Cell {
+    /// Built-in task name.
+    pub(crate) task: String,
+    /// Estimator short name.
+    pub(crate) estimator: String,
+    /// Window capacity.
+    pub(crate) n_max: usize,
+    /// Re-fit interval.
+    pub(crate) t_max: usize,
+}
+
+impl Cell {
+    /// A stable id, used for file names and seeds.
+    pub(crate) fn id(&self) -> String {
+        format!(
+            "{}__{}__n{}__t{}",
+            self.task, self.estimator, self.n_max, self.t_max
+        )
+    }
+
+    /// The cell's seed: FNV-1a of its id mixed with the scenario's seed.
+    pub(crate) fn seed(&self, scenario_seed: u64) -> u64 {
+        let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+        for b in self.id().bytes() {
+            h ^= u64::from(b);
+            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+        h ^ scenario_seed.rotate_left(17)
+    }
+}
+
+/// What one cell produced.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub(crate) struct CellResult {
+    /// The cell.
+    pub(crate) cell: Cell,
+    /// Whether every goal was reached.
+    pub(crate) success: bool,
+    /// Why it failed (the planner's reason, a refused scenario, or a panic).
+    pub(crate) failure: Option<String>,
+    /// Final MSE of each goal (eq. 2.13), `None` for goals never started.
+    pub(crate) final_mse: Vec<Option<f64>>,
+    /// Whether each goal was reached.
+    pub(crate) reached: Vec<bool>,
+    /// Whether each goal saw an inaccurate gripper action (see
+    /// `dlo_scenario::INACCURATE_ACTION_RISE`).
+    pub(crate) inaccurate: Vec<bool>,
+    /// Samples in the run.
+    pub(crate) samples: usize,
+    /// Successful fits.
+    pub(crate) refits: usize,
+    /// Largest penetration into an obstacle.
+    pub(crate) max_penetration: f64,
+    /// Wall time of the cell (the only field that differs between identical runs).
+    pub(crate) wall_seconds: f64,
+    /// The MSE trend, downsampled: `(sample, mse)`.
+    pub(crate) trend: Vec<(usize, f64)>,
+    /// Samples at which each goal started.
+    pub(crate) goal_starts: Vec<usize>,
+}
+
+/// Options of a grid run.
+#[derive(Debug, Clone)]
+pub(crate) struct GridOptions {
+    /// Output folder.
+    pub(crate) out: PathBuf,
+    /// Threads of the pool.
+    pub(crate) threads: usize,
+    /// Skip cells whose result file exists.
+    pub(crate) resume: bool,
+    /// `(k, n)`: run only cells with index `i % n == k - 1`.
+    pub(crate) shard: Option<(usize, usize)>,
+    /// Draw the progress bar.
+    pub(crate) progress: bool,
+}
+
+/// The cells of the product of the given lists, in canonical (sorted) order.
+pub(crate) fn grid(
+    tasks: &[String],
+    estimators: &[String],
+    n_max: &[usize],
+    t_max: &[usize],
+) -> Vec<Cell> {
+    let mut cells = Vec::new();
+    for task in tasks {
+        for estimator in estimators {
+            for &n in n_max {
+                for &t in t_max {
+                    cells.push(Cell {
+                        task: task.clone(),
+                        estimator: estimator.clone(),
+                        n_max: n,
+                        t_max: t,
+                    });
+                }
+            }
+        }
+    }
+    cells.sort();
+    cells.dedup();
+    cells
+}
+
+/// Runs one cell of a built-in task. Errors become failures.
+pub(crate) fn run_cell(cell: &Cell, max_samples_total: Option<usize>) -> CellResult {
+    let start = Instant::now();
+    let mut result = match run_cell_inner(cell, max_samples_total) {
+        Ok(r) => r,
+        Err(e) => failed(cell, format!("{e:#}")),
+    };
+    result.wall_seconds = start.elapsed().as_secs_f64();
+    result
+}
+
+/// Runs `runner` on `cell`, turning a panic into a failed cell.
+fn run_isolated(runner: &(dyn Fn(&Cell) -> CellResult + Sync), cell: &Cell) -> CellResult {
+    let start = Instant::now();
+    match catch_unwind(AssertUnwindSafe(|| runner(cell))) {
+        Ok(r) => r,
+        Err(panic) => {
+            let msg = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown panic".into());
+            let mut f = failed(cell, format!("panic: {msg}"));
+            f.wall_seconds = start.elapsed().as_secs_f64();
+            f
+        }
+    }
+}
+
+fn failed(cell: &Cell, failure: String) -> CellResult {
+    CellResult {
+        cell: cell.clone(),
+        success: false,
+        failure: Some(failure),
+        final_mse: Vec::new(),
+        reached: Vec::new(),
+        inaccurate: Vec::new(),
+        samples: 0,
+        refits: 0,
+        max_penetration: 0.0,
+        wall_seconds: 0.0,
+        trend: Vec::new(),
+        goal_starts: Vec::new(),
+    }
+}
+
+fn run_cell_inner(cell: &Cell, max_samples_total: Option<usize>) -> Result<CellResult> {
+    let loaded = dlo_scenario::load(&cell.task)?;
+    let estimator = EstimatorSpec::from_name(&cell.estimator)
+        .with_context(|| format!("unknown estimator `{}`", cell.estimator))?;
+    let opts = RunOptions {
+        n_max: Some(cell.n_max),
+        t_max: Some(cell.t_max),
+        estimator: Some(estimator),
+        seed: Some(cell.seed(loaded.scenario.seed)),
+        max_samples_total,
+    };
+    let record = dlo_scenario::run(&loaded, &opts, &mut |_| {})?;
+    let s: &Summary = &record.summary;
+    let samples = &record.trace.samples;
+    let stride = samples.len().div_ceil(TREND_POINTS).max(1);
+    let trend = samples
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| i % stride == 0 || *i + 1 == samples.len())
+        .map(|(_, x)| (x.index, x.mse))
+        .collect();
+    let goal_starts = (0..record.trace.eps.len())
+        .filter_map(|g| record.trace.goal_samples(g).next().map(|x| x.index))
+        .collect();
+    Ok(CellResult {
+        cell: cell.clone(),
+        success: s.success,
+        failure: s.failure.clone(),
+        final_mse: s.goals.iter().map(|g| g.final_mse).collect(),
+        reached: s.goals.iter().map(|g| g.reached).collect(),
+        inaccurate: s.goals.iter().map(|g| g.inaccurate_actions > 0).collect(),
+        samples: s.total_samples,
+        refits: s.refits,
+        max_penetration: s.max_penetration,
+        wall_seconds: 0.0,
+        trend,
+        goal_starts,
+    })
+}
+
+fn cell_path(out: &Path, cell: &Cell) -> PathBuf {
+    out.join("cells").join(format!("{}.json", cell.id()))
+}
+
+/// Runs the grid (or this shard of it) with `runner`, writing each result as it
+/// finishes, then rebuilds the outputs from every result file in `out/cells/`.
+pub(crate) fn run_grid(
+    cells: &[Cell],
+    opts: &GridOptions,
+    runner: &(dyn Fn(&Cell) -> CellResult + Sync),
+) -> Result<Vec<CellResult>> {
+    let mine: Vec<&Cell> = cells
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| opts.shard.is_none_or(|(k, n)| i % n == k - 1))
+        .map(|(_, c)| c)
+        .filter(|c| !(opts.resume && cell_path(&opts.out, c).exists()))
+        .collect();
+    std::fs::create_dir_all(opts.out.join("cells"))
+        .with_context(|| format!("creating {}", opts.out.display()))?;
+    let bar = if opts.progress {
+        let b = ProgressBar::new(mine.len() as u64);
+        b.set_style(
+            ProgressStyle::with_template(
+                "{spinner} [{elapsed_precise}] {bar:40} {pos}/{len} cells {wide_msg}",
+            )
+            .unwrap_or_else(|_| ProgressStyle::default_bar()),
+        );
+        b
+    } else {
+        ProgressBar::hidden()
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(opts.threads.max(1))
+        .build()
+        .context("building the thread pool")?;
+    let errors: Vec<String> = pool.install(|| {
+        mine.par_iter()
+            .filter_map(|cell| {
+                let result = run_isolated(runner, cell);
+                bar.set_message(format!(
+                    "{} {}",
+                    cell.id(),
+                    if result.success { "ok" } else { "failed" }
+                ));
+                bar.inc(1);
+                let json = serde_json::to_vec_pretty(&result).ok()?;
+                write_atomic(&cell_path(&opts.out, cell), &json)
+                    .err()
+                    .map(|e| e.to_string())
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    if let Some(e) = errors.first() {
+        bail!("writing cell results: {e}");
+    }
+    let results = read_results(std::slice::from_ref(&opts.out))?;
+    // The outputs describe the requested grid only.
+    let wanted: std::collections::BTreeSet<&Cell> = cells.iter().collect();
+    let results: Vec<CellResult> = results
+        .into_iter()
+        .filter(|r| wanted.contains(&r.cell))
+        .collect();
+    write_outputs(&opts.out, &results)?;
+    Ok(results)
+}
+
+/// Reads every `cells/*.json` below each folder; a cell present twice keeps the
+/// first one found. Sorted by cell.
+pub(crate) fn read_results(dirs: &[PathBuf]) -> Result<Vec<CellResult>> {
+    let mut by_cell: BTreeMap<Cell, CellResult> = BTreeMap::new();
+    for dir in dirs {
+        let cells = dir.join("cells");
+        let Ok(entries) = std::fs::read_dir(&cells) else {
+            continue;
+        };
+        let mut paths: Vec<PathBuf> = entries
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.extension().is_some_and(|x| x == "json"))
+            .collect();
+        paths.sort();
+        for p in paths {
+            let text = std::fs::read(&p).with_context(|| format!("reading {}", p.display()))?;
+            let r: CellResult = serde_json::from_slice(&text)
+                .with_context(|| format!("parsing {}", p.display()))?;
+            by_cell.entry(r.cell.clone()).or_insert(r);
+        }
+    }
+    Ok(by_cell.into_values().collect())
+}
+
+/// `cells.csv`: one row per cell, sorted.
+pub(crate) fn cells_csv(results: &[CellResult]) -> String {
+    let goals = results.iter().map(|r| r.final_mse.len()).max().unwrap_or(0);
+    let mut header: Vec<String> = ["task", "estimator", "n_max", "t_max", "success", "failure"]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    header.extend((1..=goals).map(|g| format!("final_mse_cfg{g}")));
+    header.extend(
+        ["samples", "refits", "max_penetration", "wall_seconds"]
+            .iter()
+            .map(|s| s.to_string()),
+    );
+    let mut t = CsvTable::new(header);
+    for r in results {
+        let mut row = vec![
+            r.cell.task.clone(),
+            r.cell.estimator.clone(),
+            r.cell.n_max.to_string(),
+            r.cell.t_max.to_string(),
+            r.success.to_string(),
+            r.failure.clone().unwrap_or_default(),
+        ];
+        row.extend((0..goals).map(|g| {
+            r.final_mse
+                .get(g)
+                .copied()
+                .flatten()
+                .map(|v| format!("{v:?}"))
+                .unwrap_or_default()
+        }));
+        row.push(r.samples.to_string());
+        row.push(r.refits.to_string());
+        row.push(format!("{:?}", r.max_penetration));
+        row.push(format!("{:.3}", r.wall_seconds));
+        t.push(row);
+    }
+    t.to_csv()
+}
+
+/// One Table 3.7 cell: the final MSE on the thesis's scale, "Fail" for the goal the
+/// run failed on, "—" after it, "*" when an inaccurate gripper action was seen.
+fn table_entry(r: &CellResult, g: usize) -> String {
+    match (
+        r.final_mse.get(g).copied().flatten(),
+        r.reached.get(g).copied(),
+    ) {
+        (Some(v), Some(true)) => {
+            let mark = if r.inaccurate.get(g).copied().unwrap_or(false) {
+                "*"
+            } else {
+                ""
+            };
+            format!("{:.2}{mark}", v / 3.0)
+        }
+        (Some(_), _) => "Fail".into(),
+        (None, _) => {
+            if g == 0 && r.failure.is_some() {
+                "Fail".into()
+            } else {
+                "—".into()
+            }
+        }
+    }
+}
+
+/// `table.md`: for each task and estimator, final MSE per goal against n_max (at
+/// each t_max), in the form of the thesis's Table 3.7.
+pub(crate) fn table_md(results: &[CellResult]) -> String {
+    let mut out = String::from(
+        "# Ablation: final MSE per goal\n\n\
+         Values are the final MSE of each goal on the thesis's scale (scikit-learn's mean over\n\
+         coordinates, eq. 2.13 / 3), as in Table 3.7. **Fail**: the run failed on that goal\n\
+         (collision, stall/oscillation or budget; see `cells.csv`); **—**: not reached because an\n\
+         earlier goal failed; **\\***: inaccurate gripper action observed, i.e. at least one control\n\
+         decision for that goal raised its MSE by more than 25 % before the next decision\n\
+         (`dlo_scenario::INACCURATE_ACTION_RISE`).\n",
+    );
+    let mut groups: BTreeMap<(String, String, usize), Vec<&CellResult>> = BTreeMap::new();
+    for r in results {
+        groups
+            .entry((r.cell.task.clone(), r.cell.estimator.clone(), r.cell.t_max))
+            .or_default()
+            .push(r);
+    }
+    for ((task, est, t_max), rows) in groups {
+        let goals = rows
+            .iter()
+            .map(|r| r.final_mse.len())
+            .max()
+            .unwrap_or(0)
+            .max(1);
+        out.push_str(&format!("\n## {task}, {est}, t_max = {t_max}\n\n| n_max |"));
+        for g in 1..=goals {
+            out.push_str(&format!(" Cfg {g} |"));
+        }
+        out.push_str(" samples | result |\n|---|");
+        out.push_str(&"---|".repeat(goals + 2));
+        out.push('\n');
+        for r in rows {
+            out.push_str(&format!("| {} |", r.cell.n_max));
+            for g in 0..goals {
+                out.push_str(&format!(" {} |", table_entry(r, g)));
+            }
+            out.push_str(&format!(
+                " {} | {} |\n",
+                r.samples,
+                if r.success { "success" } else { "fail" }
+            ));
+        }
+    }
+    out
+}
+
+fn write_md(path: &Path, text: &str) -> Result<()> {
+    write_atomic(path, text.as_bytes()).map_err(|e| anyhow::anyhow!("{e}"))
+}
+
+/// Writes `cells.csv`, `table.md`, `mse_t_max.svg` and one heat map per task and
+/// estimator into `out`.
+pub(crate) fn write_outputs(out: &Path, results: &[CellResult]) -> Result<()> {
+    write_md(&out.join("cells.csv"), &cells_csv(results))?;
+    write_md(&out.join("table.md"), &table_md(results))?;
+    // Figure 3.19: Task A's MSE trend for each t_max (at n_max = 2000 when present).
+    let task_a: Vec<&CellResult> = results.iter().filter(|r| r.cell.task == "task-a").collect();
+    if !task_a.is_empty() {
+        let n_pick = if task_a.iter().any(|r| r.cell.n_max == 2000) {
+            2000
+        } else {
+            task_a[0].cell.n_max
+        };
+        let series: Vec<MseSeries> = task_a
+            .iter()
+            .filter(|r| r.cell.n_max == n_pick)
+            .map(|r| MseSeries {
+                label: format!("{} t_max = {}", r.cell.estimator, r.cell.t_max),
+                points: r.trend.iter().map(|&(s, m)| (s as f64, m)).collect(),
+            })
+            .collect();
+        plot::mse_plot(
+            &out.join("mse_t_max.svg"),
+            &format!("Task A: MSE trend for each t_max (n_max = {n_pick})"),
+            &series,
+            &[],
+            &[],
+        )
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
+    // Heat maps: samples to success over n_max x t_max, per task and estimator.
+    let mut groups: BTreeMap<(String, String), Vec<&CellResult>> = BTreeMap::new();
+    for r in results {
+        groups
+            .entry((r.cell.task.clone(), r.cell.estimator.clone()))
+            .or_default()
+            .push(r);
+    }
+    for ((task, est), rs) in groups {
+        let mut ns: Vec<usize> = rs.iter().map(|r| r.cell.n_max).collect();
+        let mut ts: Vec<usize> = rs.iter().map(|r| r.cell.t_max).collect();
+        ns.sort_unstable();
+        ns.dedup();
+        ts.sort_unstable();
+        ts.dedup();
+        let values: Vec<Vec<Option<f64>>> = ns
+            .iter()
+            .map(|&n| {
+                ts.iter()
+                    .map(|&t| {
+                        rs.iter()
+                            .find(|r| r.cell.n_max == n && r.cell.t_max == t && r.success)
+                            .map(|r| r.samples as f64)
+                    })
+                    .collect()
+            })
+            .collect();
+        plot::heat_map(
+            &out.join(format!("heatmap_{task}_{est}.svg")),
+            &format!("{task}, {est}: samples to success (grey: failed)"),
+            "n_max",
+            "t_max",
+            &ns.iter().map(|n| n.to_string()).collect::<Vec<_>>(),
+            &ts.iter().map(|t| t.to_string()).collect::<Vec<_>>(),
+            &values,
+        )
+        .map_err(|e| anyhow::anyhow!("{e}"))?;
+    }
+    Ok(())
+}
+
+/// Parses `K/N` (1-based K).
+pub(crate) fn parse_shard(s: &str) -> Result<(usize, usize)> {
+    let (k, n) = s
+        .split_once('/')
+        .with_context(|| format!("--shard `{s}`: expected K/N, e.g. 2/8"))?;
+    let k: usize = k
+        .trim()
+        .parse()
+        .with_context(|| format!("--shard `{s}`: K"))?;
+    let n: usize = n
+        .trim()
+        .parse()
+        .with_context(|| format!("--shard `{s}`: N"))?;
+    if n == 0 || k == 0 || k > n {
+        bail!("--shard `{s}`: need 1 <= K <= N");
+    }
+    Ok((k, n))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tmp(name: &str) -> PathBuf {
+        let d = std::env::temp_dir().join(format!("dlo-xtask-{name}-{}", std::process::id()));
+        std::fs::remove_dir_all(&d).ok();
+        d
+    }
+
+    fn small_grid() -> Vec<Cell> {
+        grid(
+            &["task-a".into()],
+            &["forward-ls".into(), "inverse-ls".into()],
+            &[300, 2000],
+            &[200],
+        )
+    }
+
+    fn opts(out: PathBuf, threads: usize) -> GridOptions {
+        GridOptions {
+            out,
+            threads,
+            resume: false,
+            shard: None,
+            progress: false,
+        }
+    }
+
+    /// cells.csv without its wall_seconds column, the one field that is timing.
+    fn csv_without_wall(dir: &Path) -> String {
+        let text = std::fs::read_to_string(dir.join("cells.csv")).unwrap();
+        text.lines()
+            .map(|l| l.rsplit_once(',').map_or(l, |(a, _)| a).to_string())
+            .collect::<Vec<_>>()
+            .join("\n")
+    }
+
+    #[test]
+    fn thread_count_does_not_change_results() {
+        let cells = small_grid();
+        let (a, b) = (tmp("t1"), tmp("t2"));
+        let runner = |c: &Cell| run_cell(c, Some(900));
+        run_grid(&cells, &opts(a.clone(), 1), &runner).unwrap();
+        run_grid(&cells, &opts(b.clone(), 2), &runner).unwrap();
+        let (ca, cb) = (csv_without_wall(&a), csv_without_wall(&b));
+        assert_eq!(ca.lines().count(), cells.len() + 1);
+        assert_eq!(ca, cb);
+        // The per-cell records (trends included) are identical too, but for wall time.
+        let ra = read_results(std::slice::from_ref(&a)).unwrap();
+        let rb = read_results(std::slice::from_ref(&b)).unwrap();
+        for (x, y) in ra.iter().zip(&rb) {
+            assert_eq!(
+                CellResult {
+                    wall_seconds: 0.0,
+                    ..x.clone()
+                },
+                CellResult {
+                    wall_seconds: 0.0,
+                    ..y.clone()
+                }
+            );
+        }
+        std::fs::remove_dir_all(&a).ok();
+        std::fs::remove_dir_all(&b).ok();
+    }
+
+    #[test]
+    fn merged_shards_equal_the_unsharded_run() {
+        let cells = small_grid();
+        let (whole, s1, s2, merged) = (tmp("whole"), tmp("s1"), tmp("s2"), tmp("merged"));
+        let runner = |c: &Cell| run_cell(c, Some(900));
+        run_grid(&cells, &opts(whole.clone(), 2), &runner).unwrap();
+        for (k, dir) in [(1, &s1), (2, &s2)] {
+            let mut o = opts(dir.clone(), 1);
+            o.shard = Some((k, 2));
+            let got = run_grid(&cells, &o, &runner).unwrap();
+            assert_eq!(got.len(), cells.len() / 2);
+        }
+        let results = read_results(&[s1.clone(), s2.clone()]).unwrap();
+        write_outputs(&merged, &results).unwrap();
+        assert_eq!(csv_without_wall(&whole), csv_without_wall(&merged));
+        for d in [whole, s1, s2, merged] {
+            std::fs::remove_dir_all(d).ok();
+        }
+    }
+
+    #[test]
+    fn a_failing_or_panicking_cell_does_not_stop_the_grid() {
+        let mut cells = small_grid();
+        cells.push(Cell {
+            task: "task-a".into(),
+            estimator: "no-such-estimator".into(),
+            n_max: 300,
+            t_max: 200,
+        });
+        cells.sort();
+        let out = tmp("fail");
+        let runner = |c: &Cell| {
+            if c.n_max == 2000 && c.estimator == "inverse-ls" {
+                panic!("injected failure");
+            }
+            run_cell(c, Some(900))
+        };
+        let results = run_grid(&cells, &opts(out.clone(), 2), &runner).unwrap();
+        assert_eq!(results.len(), cells.len());
+        let bad = results
+            .iter()
+            .find(|r| r.cell.estimator == "no-such-estimator")
+            .unwrap();
+        assert!(!bad.success);
+        assert!(
+            bad.failure
+                .as_deref()
+                .unwrap()
+                .contains("unknown estimator")
+        );
+        let panicked = results
+            .iter()
+            .find(|r| r.cell.n_max == 2000 && r.cell.estimator == "inverse-ls")
+            .unwrap();
+        assert!(
+            panicked
+                .failure
+                .as_deref()
+                .unwrap()
+                .contains("injected failure")
+        );
+        // The others ran.
+        assert!(results.iter().filter(|r| r.samples > 0).count() >= 3);
+        std::fs::remove_dir_all(&out).ok();
+    }
+
+    #[test]
+    fn an_unknown_task_is_a_failed_cell() {
+        // A task that cannot load gives a failure, never a panic out of run_cell.
+        let r = run_cell(
+            &Cell {
+                task: "no-such-task".into(),
+                estimator: "forward-ls".into(),
+                n_max: 10,
+                t_max: 10,
+            },
+            Some(10),
+        );
+        assert!(!r.success);
+        assert!(r.failure.unwrap().contains("no-such-task"));
+    }
+
+    #[test]
+    fn resume_skips_finished_cells() {
+        let cells = small_grid();
+        let out = tmp("resume");
+        let runner = |c: &Cell| run_cell(c, Some(900));
+        run_grid(&cells, &opts(out.clone(), 2), &runner).unwrap();
+        let mut o = opts(out.clone(), 2);
+        o.resume = true;
+        let never = |_: &Cell| -> CellResult { panic!("a finished cell was run again") };
+        let results = run_grid(&cells, &o, &never).unwrap();
+        assert_eq!(results.len(), cells.len());
+        std::fs::remove_dir_all(&out).ok();
+    }
+
+    #[test]
+    fn shard_parsing_and_seeds() {
+        assert_eq!(parse_shard("2/8").unwrap(), (2, 8));
+        assert!(parse_shard("0/8").is_err() && parse_shard("9/8").is_err());
+        assert!(parse_shard("x").is_err());
+        let c = &small_grid()[0];
+        assert_eq!(c.seed(42), c.clone().seed(42));
+        assert_ne!(c.seed(42), small_grid()[1].seed(42));
+    }
+}
