@@ -76,7 +76,7 @@ const CASES: &[Case] = &[
     },
     Case {
         name: "zero length",
-        from: "length: 100.0,",
+        from: "length: 97.6,",
         to: "length: 0.0,",
         expect: "cable.length",
     },
@@ -247,11 +247,12 @@ fn malformed_scenarios_exit_2_with_a_clear_message() {
         } else {
             "check"
         };
-        let out = dlo()
-            .args([sub, path.to_str().unwrap(), "--out"])
-            .arg(dir.join("out"))
-            .output()
-            .unwrap();
+        let mut cmd = dlo();
+        cmd.args([sub, path.to_str().unwrap()]);
+        if sub == "run" {
+            cmd.arg("--out").arg(dir.join("out"));
+        }
+        let out = cmd.output().unwrap();
         let stderr = String::from_utf8_lossy(&out.stderr);
         let code = out.status.code();
         if code != Some(2) || !stderr.contains(case.expect) || stderr.contains("panicked") {

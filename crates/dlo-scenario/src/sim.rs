@@ -392,6 +392,9 @@ impl Simulation {
     /// Sets the actuated configuration to `r` (radians for angles) and solves the new
     /// equilibrium from the current one. On error nothing changes.
     ///
+    /// A move the solver cannot take at once is split in halves, recursively, up to
+    /// [`MAX_BISECTIONS`] times (a quasi-static path through the same poses).
+    ///
     /// # Errors
     /// [`SimError`] for a bad `r`, a refused gripper pose or a failed solve.
     pub fn move_to(&mut self, r: &[f64]) -> Result<(), SimError> {
@@ -405,6 +408,30 @@ impl Simulation {
         if let Some(bad) = r.iter().find(|v| !v.is_finite()) {
             return Err(SimError::BadIncrement(format!("non-finite value {bad}")));
         }
+        let target = self.grippers_at(r);
+        for g in &target {
+            self.check_gripper(g)?;
+        }
+        let saved_rod = self.rod.clone();
+        let saved_grippers = self.grippers.clone();
+        let from = self.r();
+        let mut iterations = 0;
+        let result = self.move_bisecting(&from, r, 0, &mut iterations);
+        match result {
+            Ok(()) => {
+                self.last_iterations = iterations;
+                self.refresh_report();
+                Ok(())
+            }
+            Err(e) => {
+                self.rod = saved_rod;
+                self.grippers = saved_grippers;
+                Err(e)
+            }
+        }
+    }
+
+    fn grippers_at(&self, r: &[f64]) -> Vec<Gripper> {
         let mut grippers = self.grippers.clone();
         let mut k = 0;
         for g in &mut grippers {
@@ -413,24 +440,40 @@ impl Simulation {
                 k += 1;
             }
         }
-        for g in &grippers {
-            self.check_gripper(g)?;
-        }
+        grippers
+    }
+
+    fn move_bisecting(
+        &mut self,
+        from: &[f64],
+        to: &[f64],
+        depth: usize,
+        iterations: &mut usize,
+    ) -> Result<(), SimError> {
+        let grippers = self.grippers_at(to);
         let targets: Vec<(End, Isometry3<f64>)> = grippers
             .iter()
             .filter(|g| !g.actuated.is_empty())
             .map(|g| (g.end, isometry(&g.pose)))
             .collect();
-        let report = self
-            .rod
-            .solve_to(&targets)
-            .map_err(|e| SimError::Solve(e.to_string()))?;
-        self.last_iterations = report.iterations;
-        self.grippers = grippers;
-        self.refresh_report();
-        Ok(())
+        match self.rod.solve_to(&targets) {
+            Ok(report) => {
+                *iterations += report.iterations;
+                self.grippers = grippers;
+                Ok(())
+            }
+            Err(e) if depth >= MAX_BISECTIONS => Err(SimError::Solve(e.to_string())),
+            Err(_) => {
+                let mid: Vec<f64> = from.iter().zip(to).map(|(a, b)| 0.5 * (a + b)).collect();
+                self.move_bisecting(from, &mid, depth + 1, iterations)?;
+                self.move_bisecting(&mid, to, depth + 1, iterations)
+            }
+        }
     }
 }
+
+/// How many times a move the solver refuses is halved before giving up.
+pub const MAX_BISECTIONS: usize = 4;
 
 impl Plant for Simulation {
     type Error = SimError;
