@@ -1,0 +1,215 @@
+//! Re-solving the rod's quasi-static equilibrium with contact after a 1 mm gripper move.
+//!
+//! Task C scene: board at z = 0, pegs at (90, 50) and (80, 80) (radius 5, height 40), cable
+//! 180 mm, N = 85, E = 1.5e4, r = 2.5, Poisson 0.5, weight per length 23.36 with gravity
+//! (0, 0, -981); the right gripper at (178.5, 70, 19), the left one first driven from
+//! (4, 70, 19) to the working pose (60, 65, 30, yaw 0), where about 25 nodes rest on the board
+//! and the cable touches the peg at (90, 50). Each iteration moves the left gripper by +1 mm or
+//! -1 mm in x (alternating), so every measured solve is a real 1 mm re-solve from a converged
+//! state. `board_only` is the same without the pegs, `no_contact` the same cable hanging
+//! without any contact term (for comparison with `quasi_static_increment`).
+
+use std::hint::black_box;
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use dlo_rod::contact::{BarrierParams, ContactSet, Obstacle};
+use dlo_rod::{End, HessianSink, PositionTerm, Rod, RodParams, SolverSettings};
+use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+
+/// Wraps the contact set and counts calls and time per method (the breakdown printed before
+/// each measurement; the measured rods use the bare set).
+#[derive(Debug)]
+struct Timed {
+    inner: ContactSet,
+    /// (calls, nanoseconds) for energy, accumulate, max_step, admissible.
+    stats: [(AtomicU64, AtomicU64); 4],
+    /// Calls of max_step that limited the step (returned < 1).
+    limited: AtomicU64,
+}
+
+impl Timed {
+    fn time<T>(&self, k: usize, f: impl FnOnce() -> T) -> T {
+        let t = Instant::now();
+        let r = f();
+        self.stats[k].0.fetch_add(1, Ordering::Relaxed);
+        self.stats[k]
+            .1
+            .fetch_add(t.elapsed().as_nanos() as u64, Ordering::Relaxed);
+        r
+    }
+}
+
+impl PositionTerm for Timed {
+    fn energy(&self, x: &[Point3<f64>]) -> f64 {
+        self.time(0, || self.inner.energy(x))
+    }
+    fn accumulate(
+        &self,
+        x: &[Point3<f64>],
+        grad: &mut [Vector3<f64>],
+        hess: &mut dyn HessianSink,
+    ) -> f64 {
+        self.time(1, || self.inner.accumulate(x, grad, hess))
+    }
+    fn max_step(&self, x: &[Point3<f64>], dx: &[Vector3<f64>]) -> f64 {
+        let a = self.time(2, || self.inner.max_step(x, dx));
+        if a < 1.0 {
+            self.limited.fetch_add(1, Ordering::Relaxed);
+        }
+        a
+    }
+    fn admissible(&self, x: &[Point3<f64>]) -> bool {
+        self.time(3, || self.inner.admissible(x))
+    }
+}
+
+const WORK: [f64; 3] = [60.0, 65.0, 30.0];
+
+fn pose(x: f64, y: f64, z: f64) -> Isometry3<f64> {
+    Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::identity())
+}
+
+fn scene(pegs: &[(f64, f64)], contact: bool) -> Rod {
+    scene_with(pegs, contact, false).0
+}
+
+fn scene_with(pegs: &[(f64, f64)], contact: bool, timed: bool) -> (Rod, Option<Arc<Timed>>) {
+    let params = RodParams::new(180.0, 85, 2.5, 1.5e4)
+        .with_poisson_ratio(0.5)
+        .with_linear_density(0.023_809_523_8)
+        .with_gravity(Vector3::new(0.0, 0.0, -981.0));
+    let mut rod = Rod::straight(params, Point3::new(4.0, 70.0, 19.0), Vector3::x()).unwrap();
+    let mut timer = None;
+    if contact {
+        let barrier =
+            BarrierParams::for_cable(2.5, 0.023_809_523_8 * 981.0, params.edge_length()).unwrap();
+        let mut obstacles = vec![Obstacle::table("board", 0.0).unwrap()];
+        for (i, (x, y)) in pegs.iter().enumerate() {
+            obstacles.push(
+                Obstacle::peg(
+                    format!("peg{i}"),
+                    Point3::new(*x, *y, 0.0),
+                    5.0,
+                    40.0,
+                    false,
+                )
+                .unwrap(),
+            );
+        }
+        let set = ContactSet::new(2.5, barrier, obstacles).unwrap();
+        if timed {
+            let t = Arc::new(Timed {
+                inner: set,
+                stats: Default::default(),
+                limited: AtomicU64::new(0),
+            });
+            rod.add_shared_term(t.clone());
+            timer = Some(t);
+        } else {
+            rod.add_shared_term(Arc::new(set));
+        }
+    }
+    rod.clamp_here(End::Start).unwrap();
+    rod.solve_to(&[(End::End, pose(178.5, 70.0, 19.0))])
+        .unwrap();
+    // Reach the working pose in small increments, then measure with the default settings.
+    let defaults = *rod.settings();
+    rod.set_settings(SolverSettings {
+        max_increment_translation_rel: 0.01,
+        ..defaults
+    });
+    rod.solve_to(&[(End::Start, pose(WORK[0], WORK[1], WORK[2]))])
+        .unwrap();
+    rod.set_settings(defaults);
+    (rod, timer)
+}
+
+/// Where the time of a 1 mm re-solve goes: Newton iterations, calls into the contact term and
+/// their time, over 200 alternating re-solves.
+fn breakdown(name: &str, pegs: &[(f64, f64)]) {
+    let (mut rod, timer) = scene_with(pegs, true, true);
+    let timer = timer.unwrap();
+    for s in &timer.stats {
+        s.0.store(0, Ordering::Relaxed);
+        s.1.store(0, Ordering::Relaxed);
+    }
+    timer.limited.store(0, Ordering::Relaxed);
+    let solves = 200;
+    let (mut x, mut sign, mut iterations) = (WORK[0], 1.0, 0);
+    let t = Instant::now();
+    for _ in 0..solves {
+        x += sign;
+        sign = -sign;
+        iterations += rod
+            .solve_to(&[(End::Start, pose(x, WORK[1], WORK[2]))])
+            .unwrap()
+            .iterations;
+    }
+    let total = t.elapsed().as_secs_f64() * 1e6 / solves as f64;
+    let names = ["energy", "accumulate", "max_step", "admissible"];
+    let mut parts = String::new();
+    let mut in_term = 0.0;
+    for (k, s) in timer.stats.iter().enumerate() {
+        let calls = s.0.load(Ordering::Relaxed) as f64 / solves as f64;
+        let us = s.1.load(Ordering::Relaxed) as f64 * 1e-3 / solves as f64;
+        in_term += us;
+        parts += &format!(" {}: {calls:.1} calls {us:.1} us;", names[k]);
+    }
+    eprintln!(
+        "contact_increment/{name} breakdown per re-solve: {total:.1} us, {:.2} Newton iterations, \
+         {:.2} of them with the step cut by the contact's max_step, \
+         contact term {in_term:.1} us ({parts} ), rod itself {:.1} us",
+        iterations as f64 / solves as f64,
+        timer.limited.load(Ordering::Relaxed) as f64 / solves as f64,
+        total - in_term
+    );
+}
+
+/// A bench case: name, peg axes, whether the contact term is added.
+type Case = (&'static str, &'static [(f64, f64)], bool);
+
+fn bench(c: &mut Criterion) {
+    let mut group = c.benchmark_group("contact_increment");
+    let cases: [Case; 3] = [
+        ("task_c_pegs", &[(90.0, 50.0), (80.0, 80.0)], true),
+        ("board_only", &[], true),
+        ("no_contact", &[], false),
+    ];
+    for (name, pegs, contact) in cases {
+        if contact {
+            breakdown(name, pegs);
+        }
+        let mut rod = scene(pegs, contact);
+        // Newton iterations per 1 mm re-solve (the counter behind the timing).
+        let mut x = WORK[0];
+        let mut sign = 1.0;
+        let mut its = Vec::new();
+        for _ in 0..4 {
+            x += sign;
+            sign = -sign;
+            its.push(
+                rod.solve_to(&[(End::Start, pose(x, WORK[1], WORK[2]))])
+                    .unwrap()
+                    .iterations,
+            );
+        }
+        eprintln!("contact_increment/{name}: Newton iterations per 1 mm re-solve {its:?}");
+        group.bench_function(name, |b| {
+            b.iter(|| {
+                x += sign;
+                sign = -sign;
+                let rep = rod
+                    .solve_to(&[(End::Start, pose(x, WORK[1], WORK[2]))])
+                    .unwrap();
+                black_box(rep)
+            })
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, bench);
+criterion_main!(benches);

@@ -1,0 +1,339 @@
+//! Symmetric banded matrices in compact lower-band storage and their Cholesky factorisation.
+
+/// A symmetric `n x n` matrix with half-bandwidth `kd`, stored as its lower band by rows with
+/// increasing column: entry `(i, j)` with `0 <= i - j <= kd` lives at
+/// `data[i * (kd + 1) + kd - (i - j)]` (the diagonal is the last entry of each row; slots of
+/// columns `< 0` in the first rows are unused zeros).
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct BandMatrix {
+    n: usize,
+    kd: usize,
+    data: Vec<f64>,
+}
+
+impl BandMatrix {
+    /// A zero matrix.
+    pub(crate) fn new(n: usize, kd: usize) -> Self {
+        Self {
+            n,
+            kd,
+            data: vec![0.0; n * (kd + 1)],
+        }
+    }
+
+    /// Sets every entry to zero.
+    pub(crate) fn fill_zero(&mut self) {
+        self.data.iter_mut().for_each(|v| *v = 0.0);
+    }
+
+    #[inline]
+    fn idx(&self, i: usize, j: usize) -> usize {
+        debug_assert!(i >= j && i - j <= self.kd && i < self.n);
+        i * (self.kd + 1) + self.kd - (i - j)
+    }
+
+    /// Entry `(i, j)` (either triangle); zero outside the band.
+    pub(crate) fn get(&self, i: usize, j: usize) -> f64 {
+        let (i, j) = if i >= j { (i, j) } else { (j, i) };
+        if i - j > self.kd {
+            0.0
+        } else {
+            self.data[self.idx(i, j)]
+        }
+    }
+
+    /// Adds `v` to the lower-triangle entry `(i, j)`, `i >= j`, inside the band.
+    #[inline]
+    pub(crate) fn add_lower(&mut self, i: usize, j: usize, v: f64) {
+        let k = self.idx(i, j);
+        self.data[k] += v;
+    }
+
+    /// Adds the lower triangle of the dense symmetric `m x m` block `h` at diagonal offset `off`.
+    #[inline]
+    pub(crate) fn add_lower_dense<const M: usize>(
+        &mut self,
+        off: usize,
+        h: &nalgebra::SMatrix<f64, M, M>,
+    ) {
+        debug_assert!(M <= self.kd + 1 && off + M <= self.n);
+        let w = self.kd + 1;
+        let kd = self.kd;
+        for r in 0..M {
+            let row = (off + r) * w + kd - r;
+            for c in 0..=r {
+                self.data[row + c] += h[(r, c)];
+            }
+        }
+    }
+
+    /// Makes row and column `i` those of the identity (a fixed DOF).
+    pub(crate) fn pin(&mut self, i: usize) {
+        let lo = i.saturating_sub(self.kd);
+        for j in lo..i {
+            let k = self.idx(i, j);
+            self.data[k] = 0.0;
+        }
+        let hi = (i + self.kd).min(self.n - 1);
+        for r in (i + 1)..=hi {
+            let k = self.idx(r, i);
+            self.data[k] = 0.0;
+        }
+        let k = self.idx(i, i);
+        self.data[k] = 1.0;
+    }
+
+    /// Diagonal entry.
+    #[inline]
+    pub(crate) fn diag(&self, i: usize) -> f64 {
+        self.data[i * (self.kd + 1) + self.kd]
+    }
+
+    /// Factorises `src + diag(shift)` into `self` as `L Lᵀ` (band Cholesky, `O(n kd²)`).
+    /// Returns `false` if a pivot is not positive (relative to the diagonal) or not finite.
+    pub(crate) fn cholesky_from(&mut self, src: &BandMatrix, shift: &[f64]) -> bool {
+        debug_assert_eq!(self.n, src.n);
+        debug_assert_eq!(self.kd, src.kd);
+        debug_assert!(self.kd < 64);
+        let n = self.n;
+        let kd = self.kd;
+        let w = kd + 1;
+        self.data.copy_from_slice(&src.data);
+        for (j, s) in shift.iter().enumerate().take(n) {
+            self.data[j * w + kd] += s;
+        }
+        if kd == 10 {
+            chol_kernel::<10>(&mut self.data, &src.data, shift, n)
+        } else {
+            chol_dyn(&mut self.data, &src.data, shift, n, kd)
+        }
+    }
+
+    /// Solves `L Lᵀ x = b` in place, `self` holding the factor from [`Self::cholesky_from`].
+    pub(crate) fn solve_in_place(&self, b: &mut [f64]) {
+        if self.kd == 10 {
+            solve_kernel::<10>(&self.data, b, self.n);
+        } else {
+            solve_dyn(&self.data, b, self.n, self.kd);
+        }
+    }
+
+    /// `y = A x` for the symmetric matrix (not a factor).
+    #[cfg(test)]
+    pub(crate) fn mul_vec(&self, x: &[f64], y: &mut [f64]) {
+        for i in 0..self.n {
+            let mut s = 0.0;
+            let lo = i.saturating_sub(self.kd);
+            let hi = (i + self.kd).min(self.n - 1);
+            for j in lo..=hi {
+                s += self.get(i, j) * x[j];
+            }
+            y[i] = s;
+        }
+    }
+}
+
+/// Pivot test shared by the kernels.
+#[inline]
+fn pivot_ok(s: f64, a0: f64) -> bool {
+    s.is_finite() && s > 1e-13 * a0.abs() && s > 0.0
+}
+
+/// Right-looking (outer-product) band Cholesky on the row storage, any `kd`: the trailing
+/// updates are contiguous, independent multiply-adds, not reduction chains.
+fn chol_dyn(d: &mut [f64], src: &[f64], shift: &[f64], n: usize, kd: usize) -> bool {
+    let w = kd + 1;
+    let mut col = [0.0; 64];
+    for j in 0..n {
+        let a0 = src[j * w + kd] + shift.get(j).copied().unwrap_or(0.0);
+        let s = d[j * w + kd];
+        if !pivot_ok(s, a0) {
+            return false;
+        }
+        let ljj = s.sqrt();
+        d[j * w + kd] = ljj;
+        let inv = 1.0 / ljj;
+        let m = (j + kd).min(n - 1) - j;
+        for r in 0..m {
+            let i = j + 1 + r;
+            let k = i * w + kd - (i - j);
+            let v = d[k] * inv;
+            d[k] = v;
+            col[r] = v;
+        }
+        // a[i][k] -= L[i][j] L[k][j] for j < k <= i; row i, columns j+1..=i are the contiguous
+        // slots i*w + kd - (i - j - 1) ..= i*w + kd.
+        for r in 0..m {
+            let i = j + 1 + r;
+            let lij = col[r];
+            let start = i * w + kd - r;
+            for (a, c) in d[start..=start + r].iter_mut().zip(col[..=r].iter()) {
+                *a -= lij * c;
+            }
+        }
+    }
+    true
+}
+
+/// [`chol_dyn`] with a compile-time bandwidth: full-width columns get fixed-length loops.
+fn chol_kernel<const KD: usize>(d: &mut [f64], src: &[f64], shift: &[f64], n: usize) -> bool {
+    let w = KD + 1;
+    if n <= KD {
+        return chol_dyn(d, src, shift, n, KD);
+    }
+    for j in 0..n {
+        let a0 = src[j * w + KD] + shift.get(j).copied().unwrap_or(0.0);
+        let s = d[j * w + KD];
+        if !pivot_ok(s, a0) {
+            return false;
+        }
+        let ljj = s.sqrt();
+        d[j * w + KD] = ljj;
+        let inv = 1.0 / ljj;
+        let m = (j + KD).min(n - 1) - j;
+        let mut col = [0.0; KD];
+        for r in 0..m {
+            let i = j + 1 + r;
+            let k = i * w + KD - (i - j);
+            let v = d[k] * inv;
+            d[k] = v;
+            col[r] = v;
+        }
+        if m == KD {
+            // The rows j+1 ..= j+KD are contiguous in storage: update them as one block.
+            let block = &mut d[(j + 1) * w..(j + 1 + KD) * w];
+            for r in 0..KD {
+                let lij = col[r];
+                let row = &mut block[r * w + KD - r..=r * w + KD];
+                for (a, c) in row.iter_mut().zip(col.iter()) {
+                    *a -= lij * c;
+                }
+            }
+        } else {
+            for r in 0..m {
+                let i = j + 1 + r;
+                let lij = col[r];
+                let start = i * w + KD - r;
+                for (a, c) in d[start..=start + r].iter_mut().zip(col[..=r].iter()) {
+                    *a -= lij * c;
+                }
+            }
+        }
+    }
+    true
+}
+
+/// Forward and backward substitution with the factor, any `kd`.
+fn solve_dyn(d: &[f64], b: &mut [f64], n: usize, kd: usize) {
+    let w = kd + 1;
+    // Forward: L y = b, row-oriented (rows are contiguous and increasing in column).
+    for i in 0..n {
+        let lo = i.saturating_sub(kd);
+        let m = i - lo;
+        let row = &d[i * w + kd - m..i * w + kd];
+        let dot: f64 = row.iter().zip(b[lo..i].iter()).map(|(l, y)| l * y).sum();
+        b[i] = (b[i] - dot) / d[i * w + kd];
+    }
+    // Backward: Lᵀ x = y, column-oriented with the rows of L.
+    for i in (0..n).rev() {
+        let xi = b[i] / d[i * w + kd];
+        b[i] = xi;
+        let lo = i.saturating_sub(kd);
+        let m = i - lo;
+        let row = &d[i * w + kd - m..i * w + kd];
+        for (bk, l) in b[lo..i].iter_mut().zip(row.iter()) {
+            *bk -= l * xi;
+        }
+    }
+}
+
+/// [`solve_dyn`] with a compile-time bandwidth (fixed-length inner loops away from the start).
+fn solve_kernel<const KD: usize>(d: &[f64], b: &mut [f64], n: usize) {
+    let w = KD + 1;
+    if n <= KD {
+        return solve_dyn(d, b, n, KD);
+    }
+    for i in 0..KD {
+        let row = &d[i * w + KD - i..i * w + KD];
+        let dot: f64 = row.iter().zip(b[..i].iter()).map(|(l, y)| l * y).sum();
+        b[i] = (b[i] - dot) / d[i * w + KD];
+    }
+    for i in KD..n {
+        let row: &[f64; KD] = d[i * w..i * w + KD].try_into().expect("band row");
+        let y: &[f64; KD] = b[i - KD..i].try_into().expect("band window");
+        let mut acc = [0.0; 2];
+        for k in 0..KD {
+            acc[k % 2] += row[k] * y[k];
+        }
+        b[i] = (b[i] - (acc[0] + acc[1])) / d[i * w + KD];
+    }
+    for i in (KD..n).rev() {
+        let xi = b[i] / d[i * w + KD];
+        b[i] = xi;
+        let row: &[f64; KD] = d[i * w..i * w + KD].try_into().expect("band row");
+        let y: &mut [f64; KD] = (&mut b[i - KD..i]).try_into().expect("band window");
+        for k in 0..KD {
+            y[k] -= row[k] * xi;
+        }
+    }
+    for i in (0..KD).rev() {
+        let xi = b[i] / d[i * w + KD];
+        b[i] = xi;
+        let row = &d[i * w + KD - i..i * w + KD];
+        for (bk, l) in b[..i].iter_mut().zip(row.iter()) {
+            *bk -= l * xi;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::{Rng, SeedableRng};
+    use rand_chacha::ChaCha8Rng;
+
+    #[test]
+    fn band_cholesky_solves_random_spd_system() {
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let n = 37;
+        let kd = 10;
+        let mut a = BandMatrix::new(n, kd);
+        // Diagonally dominant symmetric band matrix.
+        for i in 0..n {
+            for j in i.saturating_sub(kd)..i {
+                a.add_lower(i, j, rng.random_range(-1.0..1.0));
+            }
+        }
+        for i in 0..n {
+            let mut s = 0.0;
+            for j in i.saturating_sub(kd)..=(i + kd).min(n - 1) {
+                if j != i {
+                    s += a.get(i, j).abs();
+                }
+            }
+            a.add_lower(i, i, s + 0.5);
+        }
+        let x: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+        let mut b = vec![0.0; n];
+        a.mul_vec(&x, &mut b);
+        let mut f = BandMatrix::new(n, kd);
+        assert!(f.cholesky_from(&a, &vec![0.0; n]));
+        f.solve_in_place(&mut b);
+        for i in 0..n {
+            assert!((b[i] - x[i]).abs() < 1e-12, "{i}: {} vs {}", b[i], x[i]);
+        }
+    }
+
+    #[test]
+    fn band_cholesky_rejects_indefinite() {
+        let mut a = BandMatrix::new(3, 1);
+        a.add_lower(0, 0, 1.0);
+        a.add_lower(1, 0, 2.0);
+        a.add_lower(1, 1, 1.0);
+        a.add_lower(2, 2, 1.0);
+        let mut f = BandMatrix::new(3, 1);
+        assert!(!f.cholesky_from(&a, &[0.0; 3]));
+        // A large enough shift makes it definite.
+        assert!(f.cholesky_from(&a, &[2.0; 3]));
+    }
+}

@@ -1,0 +1,120 @@
+//! The cable simulator of dlo: a discrete elastic rod (Bergou et al. 2008) held by grippers at
+//! its ends, with a quasi-static Newton solver.
+//!
+//! # Model
+//! The cable is a polyline of `N` nodes `x_0 .. x_{N-1}` and `N - 1` edges `e_j = x_{j+1} - x_j`.
+//! Each edge carries an orthonormal *reference frame* `(t_j, d1_j, d2_j)` and a twist angle
+//! `θ_j`; its *material frame* is the reference frame rotated about `t_j` by `θ_j`:
+//! `m1 = cos θ d1 + sin θ d2`, `m2 = -sin θ d1 + cos θ d2`. Reference frames are updated by
+//! **time-parallel transport** (Bergou et al. 2010): when an edge turns from `t0` to `t`, its
+//! `d1` is rotated by the minimal rotation taking `t0` to `t`. The *reference twist* `μ_i` at an
+//! interior node is the angle from the space-parallel transport of `d1_{i-1}` to `d1_i`, kept
+//! continuous (unwrapped) from step to step.
+//!
+//! The energy is a sum of terms:
+//! - stretching `½ EA l̄_j (|e_j| / l̄_j - 1)²` per edge;
+//! - bending `Σ_k EI_k / (2 l̄_i) (κ_k - κ̄_k)²` per interior node, with the curvature binormal
+//!   `κb = 2 e_{i-1} × e_i / (|e_{i-1}||e_i| + e_{i-1}·e_i)`, material curvatures
+//!   `κ1 = ½ κb·(m2_{i-1} + m2_i)`, `κ2 = -½ κb·(m1_{i-1} + m1_i)`, isotropic or anisotropic
+//!   stiffness ([`CrossSection`]) and an optional natural curvature
+//!   ([`RodParams::natural_curvature`]);
+//! - twisting `GJ / (2 l̄_i) (θ_i - θ_{i-1} + μ_i)²` per interior node;
+//! - gravity `-Σ m_i g·x_i` with lumped node masses;
+//! - any number of extra [`PositionTerm`]s (contacts, loads: [`Rod::add_term`]).
+//!
+//! `l̄` are rest lengths (edges) and Voronoi rest lengths (nodes). Units are the scene's
+//! (shipped scenes: mm, kg, s, gravity `(0, 0, -981)`).
+//!
+//! ## Exact derivatives
+//! Newton works on `E(q; q0)`, the energy with frames transported from the current iterate
+//! `q0`, and re-bases the frames at every accepted step. The gradient **and Hessian** are the
+//! exact derivatives of `E(·; q0)` at `q0`, including the second-order terms of the time-parallel
+//! transport of the material frames and of the reference twist (whose exact variation is the
+//! solid angle swept by the two tangents; the textbook DER Hessian omits these terms, cf.
+//! Panetta et al. 2019). Unit tests check every term (stretch, bend, twist, gravity) against
+//! central and 4-point finite differences of `E(q; q0)` itself on random curved, twisted,
+//! anisotropic configurations with natural curvature.
+//!
+//! # DOF layout
+//! `q = [x_0, θ_0, x_1, θ_1, ..., θ_{N-2}, x_{N-1}]` (`4N - 1` DOFs). A bending/twisting stencil
+//! spans 11 consecutive DOFs, so the Hessian is banded with half-bandwidth 10; it is stored in
+//! compact band form and factorised by a band Cholesky in `O(N)`.
+//!
+//! # Grippers (conventions)
+//! Either end can be clamped by a gripper with a full 6-DOF pose ([`Rod::clamp`],
+//! [`Rod::solve_to`]) or left free ([`Rod::release`]). The gripper pose's **position is the
+//! clamped end node**; its local **+x axis is the cable tangent in the direction of increasing
+//! arc length** (for both ends); its local **+y axis is the material director `m1`** of the end
+//! edge. A clamp fixes the end node, the next node (at the rest edge length along +x, inwards)
+//! and the end edge's twist. Mechanically the rod then behaves as built in at the *middle* of
+//! the clamped edge (the free span of a rod clamped at both ends is `L - l̄`).
+//!
+//! # Quasi-static solve
+//! [`Rod::solve_to`] / [`Rod::equilibrate`] find the equilibrium reached from the current state
+//! (warm start: the result depends on the path, e.g. around a peg). A gripper move is split into
+//! increments of at most [`SolverSettings::max_increment_translation_rel`]` · L` (default 5 % of
+//! the length) and [`SolverSettings::max_increment_rotation`] (default 0.25 rad), rotation along
+//! the shortest arc. Each increment starts from a prediction: the tangent predictor
+//! `δq_f = -H_ff⁻¹ H_fc δq_c` from the last converged Hessian (without extra terms), otherwise
+//! the lower-energy admissible one of a blend of the grippers' rigid motions and the unchanged
+//! free DOFs. Newton's method then uses a backtracking (Armijo) line search on the total energy
+//! that never exceeds any term's [`PositionTerm::max_step`] (nor
+//! [`SolverSettings::max_step_rotation`]) and rejects inadmissible points; when the predicted
+//! decrease is below the rounding noise of the energy, steps are judged by the residual instead.
+//! An indefinite Hessian is first corrected by dropping the compressive transverse stretching
+//! stiffness of compressed edges, then by adding `λ diag|H|` with growing `λ` until the band
+//! Cholesky succeeds (these modified Hessians only change the step, not the converged solution).
+//!
+//! **Tolerance**: converged when the infinity norm of the free positional gradient (forces) is
+//! `<= rel · F + abs` and that of the free twist gradient (moments) is `<= (rel · F + abs) · L`,
+//! with the force scale `F = max(w L, EI / L²)` ([`RodParams::force_scale`]),
+//! `rel = 1e-9`, `abs = 1e-12` by default. For the Task C cable (`w L = 4205`) that is
+//! 4.2e-6 force units; node positions are then accurate to far below 1e-6 mm.
+//!
+//! **Failure semantics**: if an increment does not converge, the call returns
+//! [`SolveError::NotConverged`] with the increment, iterations, residuals, tolerances and the
+//! reason, and the rod (state and clamps) is left **exactly** (bit for bit) as before the call.
+//! No NaN is ever returned: non-finite values are reported as errors.
+//!
+//! # Example
+//! ```
+//! use dlo_rod::{End, Rod, RodParams};
+//! use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+//!
+//! // The Task C cable: 180 mm, r = 2.5 mm, E = 1.5e4, Poisson 0.5, w = 23.36 per mm.
+//! let params = RodParams::new(180.0, 61, 2.5, 1.5e4)
+//!     .with_poisson_ratio(0.5)
+//!     .with_linear_density(23.36 / 981.0)
+//!     .with_gravity(Vector3::new(0.0, 0.0, -981.0));
+//! let mut rod = Rod::straight(params, Point3::new(0.0, 70.0, 30.0), Vector3::x())?;
+//! // Clamp the start where it is, then bring the end gripper to 150 mm with a yaw of 0.3 rad.
+//! rod.clamp(End::Start, Isometry3::translation(0.0, 70.0, 30.0))?;
+//! let end = Isometry3::from_parts(
+//!     Translation3::new(150.0, 70.0, 30.0),
+//!     UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.3),
+//! );
+//! let report = rod.solve_to(&[(End::End, end)])?;
+//! assert!(report.force_residual <= report.force_tolerance);
+//! // The cable sags under its weight; the clamped end sits at the gripper.
+//! let lowest = rod.nodes().iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
+//! assert!(lowest < 10.0);
+//! assert!((rod.nodes()[60] - Point3::new(150.0, 70.0, 30.0)).norm() < 1e-9);
+//! // 85 tracking points uniformly spaced by arc length (the thesis's c(t)).
+//! assert_eq!(rod.tracking_points(85).len(), 85);
+//! # Ok::<(), Box<dyn std::error::Error>>(())
+//! ```
+
+mod band;
+pub mod contact;
+mod energy;
+#[cfg(test)]
+mod energy_tests;
+mod error;
+mod params;
+mod rod;
+pub mod term;
+
+pub use error::{FailureReason, ParamError, RodError, SolveError};
+pub use params::{CrossSection, Mass, RodParams, Shear, SolverSettings, Stiffness};
+pub use rod::{End, EnergyBreakdown, Rod, SolveReport, Wrench};
+pub use term::{HessianSink, NullSink, PointLoad, PositionTerm};

@@ -1,0 +1,1662 @@
+//! The rod, its grippers and the quasi-static Newton solver.
+
+use std::sync::Arc;
+
+use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vector3};
+use tracing::{debug, trace};
+
+use crate::band::BandMatrix;
+use crate::energy::{
+    self, Frame, Model, Parts, State, V3, assemble, base_frames, default_director, energy_trial,
+    gravity_energy_abs, raw_twist, transport, wrap_pi,
+};
+use crate::error::{FailureReason, RodError, SolveError};
+use crate::params::{RodParams, SolverSettings};
+use crate::term::{HessianSink, PositionTerm};
+
+/// Half-bandwidth of the interleaved DOF layout `[x0, θ0, x1, θ1, ..., x_{N-1}]`: a bending /
+/// twisting stencil spans 11 consecutive DOFs.
+pub(crate) const HALF_BANDWIDTH: usize = 10;
+
+/// One end of the rod.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+pub enum End {
+    /// Node 0 (arc length 0).
+    Start,
+    /// Node `N - 1` (arc length `L`).
+    End,
+}
+
+impl End {
+    fn index(self) -> usize {
+        match self {
+            End::Start => 0,
+            End::End => 1,
+        }
+    }
+}
+
+/// Force and torque that a gripper applies to the cable (torque about the gripper position).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Wrench {
+    /// Force (scene units).
+    pub force: Vector3<f64>,
+    /// Torque about the clamped end node.
+    pub torque: Vector3<f64>,
+}
+
+/// Energy of the current configuration, by term.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EnergyBreakdown {
+    /// Stretching energy.
+    pub stretch: f64,
+    /// Bending energy.
+    pub bend: f64,
+    /// Twisting energy.
+    pub twist: f64,
+    /// Gravitational energy `-Σ m g · x`.
+    pub gravity: f64,
+    /// Sum of the extra [`PositionTerm`]s.
+    pub terms: f64,
+}
+
+impl EnergyBreakdown {
+    /// Sum of all terms.
+    pub fn total(&self) -> f64 {
+        self.stretch + self.bend + self.twist + self.gravity + self.terms
+    }
+}
+
+/// What a successful solve did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SolveReport {
+    /// Number of increments the gripper move was split into.
+    pub increments: usize,
+    /// Total Newton iterations over all increments.
+    pub iterations: usize,
+    /// Most Newton iterations in one increment.
+    pub max_increment_iterations: usize,
+    /// Infinity norm of the free positional gradient (force) at the solution.
+    pub force_residual: f64,
+    /// Infinity norm of the free twist gradient (moment) at the solution.
+    pub moment_residual: f64,
+    /// Force tolerance used.
+    pub force_tolerance: f64,
+    /// Moment tolerance used.
+    pub moment_tolerance: f64,
+    /// Total energy at the solution.
+    pub energy: f64,
+}
+
+#[derive(Clone, Debug)]
+struct Workspace {
+    frames: Vec<Frame>,
+    trial_frames: Vec<Frame>,
+    trial_twist: Vec<f64>,
+    trial: State,
+    backup: State,
+    grad: Vec<f64>,
+    grad2: Vec<f64>,
+    node_grad: Vec<V3>,
+    dx: Vec<V3>,
+    dir: Vec<f64>,
+    shift: Vec<f64>,
+    hess: BandMatrix,
+    factor: BandMatrix,
+    fixed: Vec<bool>,
+    /// `hess_saved` holds the unpinned Hessian at (or one Newton step before) the current state
+    /// (for the tangent predictor).
+    tangent_valid: bool,
+    /// Unpinned copy of the last assembled Hessian.
+    hess_saved: BandMatrix,
+    /// Scratch state and frames (trial residuals).
+    scratch: State,
+    scratch_frames: Vec<Frame>,
+    /// DOF increment of the tangent predictor.
+    tangent_dq: Vec<f64>,
+    /// `factor` holds an unregularised factorisation of the pinned Hessian at (or one Newton
+    /// step before) the current state, for the current fixed DOFs.
+    factor_ok: bool,
+}
+
+impl Workspace {
+    fn new(state: &State) -> Self {
+        let n = state.x.len();
+        let nd = 4 * n - 1;
+        Self {
+            frames: vec![Frame::default(); n - 1],
+            trial_frames: vec![Frame::default(); n - 1],
+            trial_twist: vec![0.0; n],
+            trial: state.clone(),
+            backup: state.clone(),
+            grad: vec![0.0; nd],
+            grad2: vec![0.0; nd],
+            node_grad: vec![V3::zeros(); n],
+            dx: vec![V3::zeros(); n],
+            dir: vec![0.0; nd],
+            shift: vec![0.0; nd],
+            hess: BandMatrix::new(nd, HALF_BANDWIDTH),
+            factor: BandMatrix::new(nd, HALF_BANDWIDTH),
+            fixed: vec![false; nd],
+            tangent_valid: false,
+            hess_saved: BandMatrix::new(nd, HALF_BANDWIDTH),
+            scratch: state.clone(),
+            scratch_frames: vec![Frame::default(); n - 1],
+            tangent_dq: vec![0.0; nd],
+            factor_ok: false,
+        }
+    }
+}
+
+/// Writes node-position Hessian blocks of a [`PositionTerm`] into the interleaved band matrix.
+struct BandSink<'a> {
+    band: &'a mut BandMatrix,
+}
+
+impl HessianSink for BandSink<'_> {
+    fn add_block(&mut self, i: usize, j: usize, block: &nalgebra::Matrix3<f64>) {
+        if i.abs_diff(j) > 1 {
+            debug_assert!(false, "HessianSink::add_block: |i - j| > 1");
+            return;
+        }
+        if i >= j {
+            let (p, q) = (4 * i, 4 * j);
+            for r in 0..3 {
+                for c in 0..3 {
+                    if i != j || c <= r {
+                        self.band.add_lower(p + r, q + c, block[(r, c)]);
+                    }
+                }
+            }
+        }
+        // (i, j) with i < j is the transpose of the (j, i) block, which the term also adds.
+    }
+}
+
+/// A discrete elastic rod with optional grippers at its ends, solved quasi-statically.
+///
+/// See the [crate documentation](crate) for the model, the DOF layout and the conventions.
+#[derive(Clone, Debug)]
+pub struct Rod {
+    params: RodParams,
+    model: Model,
+    settings: SolverSettings,
+    state: State,
+    clamps: [Option<Isometry3<f64>>; 2],
+    terms: Vec<Arc<dyn PositionTerm>>,
+    ws: Workspace,
+}
+
+fn geometry_error(field: &'static str, rule: impl Into<String>) -> RodError {
+    RodError::InvalidGeometry {
+        field,
+        rule: rule.into(),
+    }
+}
+
+fn pose_is_finite(p: &Isometry3<f64>) -> bool {
+    p.translation.vector.iter().all(|v| v.is_finite())
+        && p.rotation.coords.iter().all(|v| v.is_finite())
+}
+
+/// Interpolates between two poses: linear in translation, along the shortest arc in rotation.
+fn interpolate(a: &Isometry3<f64>, b: &Isometry3<f64>, s: f64) -> Isometry3<f64> {
+    let t = a.translation.vector * (1.0 - s) + b.translation.vector * s;
+    let rel = a.rotation.inverse() * b.rotation;
+    let r = match rel.axis_angle() {
+        Some((axis, angle)) => a.rotation * UnitQuaternion::from_axis_angle(&axis, angle * s),
+        None => a.rotation,
+    };
+    Isometry3::from_parts(Translation3::from(t), r)
+}
+
+impl Rod {
+    /// A straight rod at rest from `start` along `direction` (normalised), without grippers.
+    ///
+    /// The reference and material director `m1` of the first edge is `ẑ × t` normalised (for a
+    /// rod along +x, `m1 = +y`, matching a gripper pose with identity rotation); the other edges'
+    /// frames follow by parallel transport, so the rod is untwisted.
+    ///
+    /// # Errors
+    /// [`RodError::Param`] for bad parameters; [`RodError::InvalidGeometry`] for a non-finite
+    /// start or a zero / non-finite direction.
+    pub fn straight(
+        params: RodParams,
+        start: Point3<f64>,
+        direction: Vector3<f64>,
+    ) -> Result<Rod, RodError> {
+        params.validate()?;
+        if !start.coords.iter().all(|v| v.is_finite()) {
+            return Err(geometry_error("start", "all components must be finite"));
+        }
+        let n = direction.norm();
+        if !(n.is_finite() && n > 0.0) {
+            return Err(geometry_error(
+                "direction",
+                format!("must be finite and non-zero, got {direction:?}"),
+            ));
+        }
+        let t = direction / n;
+        let l = params.edge_length();
+        let nodes: Vec<Point3<f64>> = (0..params.num_nodes)
+            .map(|i| start + t * (l * i as f64))
+            .collect();
+        Rod::from_nodes(params, &nodes)
+    }
+
+    /// A rod whose nodes are at `nodes` (rest shape still given by `params`: equal edges of
+    /// length `L / (N - 1)`, natural curvature as set). Frames as in [`Rod::straight`], with
+    /// zero twist angles.
+    ///
+    /// # Errors
+    /// [`RodError::Param`] for bad parameters; [`RodError::InvalidGeometry`] if the number of
+    /// nodes differs from `params.num_nodes`, a node is not finite, an edge has zero length or two
+    /// consecutive edges fold back onto each other.
+    pub fn from_nodes(params: RodParams, nodes: &[Point3<f64>]) -> Result<Rod, RodError> {
+        Rod::from_nodes_with_director(params, nodes, None)
+    }
+
+    /// A straight rod at rest starting at `pose`'s position along its +x axis, with the first
+    /// edge's material director `m1` along its +y axis: a rod already matching a gripper at
+    /// `pose` on its start (see [`Rod::clamp`] for the convention).
+    ///
+    /// # Errors
+    /// As [`Rod::straight`], or [`RodError::NonFinitePose`].
+    pub fn straight_from_pose(params: RodParams, pose: &Isometry3<f64>) -> Result<Rod, RodError> {
+        params.validate()?;
+        if !pose_is_finite(pose) {
+            let t = pose.translation.vector;
+            let q = pose.rotation.coords;
+            return Err(RodError::NonFinitePose {
+                end: End::Start,
+                translation: [t.x, t.y, t.z],
+                quaternion: [q.x, q.y, q.z, q.w],
+            });
+        }
+        let t = pose.rotation * Vector3::x();
+        let l = params.edge_length();
+        let start = Point3::from(pose.translation.vector);
+        let nodes: Vec<Point3<f64>> = (0..params.num_nodes)
+            .map(|i| start + t * (l * i as f64))
+            .collect();
+        Rod::from_nodes_with_director(params, &nodes, Some(pose.rotation * Vector3::y()))
+    }
+
+    /// As [`Rod::from_nodes`], with the first edge's reference and material director `m1` set to
+    /// the component of `m1_first` orthogonal to the first edge (default as in
+    /// [`Rod::straight`] when `None`).
+    ///
+    /// # Errors
+    /// As [`Rod::from_nodes`]; also if `m1_first` is (nearly) parallel to the first edge.
+    pub fn from_nodes_with_director(
+        params: RodParams,
+        nodes: &[Point3<f64>],
+        m1_first: Option<Vector3<f64>>,
+    ) -> Result<Rod, RodError> {
+        params.validate()?;
+        let n = params.num_nodes;
+        if nodes.len() != n {
+            return Err(geometry_error(
+                "nodes",
+                format!("expected {n} nodes (params.num_nodes), got {}", nodes.len()),
+            ));
+        }
+        if !nodes.iter().all(|p| p.coords.iter().all(|v| v.is_finite())) {
+            return Err(geometry_error("nodes", "all coordinates must be finite"));
+        }
+        let ne = n - 1;
+        let mut tangents = Vec::with_capacity(ne);
+        for j in 0..ne {
+            let e = nodes[j + 1] - nodes[j];
+            let len = e.norm();
+            if !(len > 1e-9 * params.edge_length()) {
+                return Err(geometry_error(
+                    "nodes",
+                    format!("edge {j} has (near) zero length {len}"),
+                ));
+            }
+            tangents.push(e / len);
+        }
+        let mut d1 = Vec::with_capacity(ne);
+        match m1_first {
+            None => d1.push(default_director(&tangents[0])),
+            Some(m) => {
+                let v = m - tangents[0] * m.dot(&tangents[0]);
+                let len = v.norm();
+                if !(len.is_finite() && len > 1e-9 * m.norm()) {
+                    return Err(geometry_error(
+                        "m1_first",
+                        format!("must be finite and not parallel to the first edge, got {m:?}"),
+                    ));
+                }
+                d1.push(v / len);
+            }
+        }
+        for j in 1..ne {
+            if tangents[j - 1].dot(&tangents[j]) < -1.0 + 1e-6 {
+                return Err(geometry_error(
+                    "nodes",
+                    format!("edges {} and {j} fold back onto each other", j - 1),
+                ));
+            }
+            let v = transport(&tangents[j - 1], &tangents[j], &d1[j - 1]);
+            d1.push((v - tangents[j] * v.dot(&tangents[j])).normalize());
+        }
+        let mut state = State {
+            x: nodes.to_vec(),
+            theta: vec![0.0; ne],
+            d1,
+            twist: vec![0.0; n],
+        };
+        let mut frames = vec![Frame::default(); ne];
+        base_frames(&state, &mut frames);
+        for i in 1..ne {
+            state.twist[i] = raw_twist(&frames[i - 1], &frames[i]);
+        }
+        let model = build_model(&params);
+        let ws = Workspace::new(&state);
+        Ok(Rod {
+            params,
+            model,
+            settings: SolverSettings::default(),
+            state,
+            clamps: [None, None],
+            terms: Vec::new(),
+            ws,
+        })
+    }
+
+    /// The physical parameters.
+    pub fn params(&self) -> &RodParams {
+        &self.params
+    }
+
+    /// The solver settings.
+    pub fn settings(&self) -> &SolverSettings {
+        &self.settings
+    }
+
+    /// Replaces the solver settings.
+    pub fn set_settings(&mut self, settings: SolverSettings) {
+        self.settings = settings;
+    }
+
+    /// Number of nodes `N`.
+    pub fn num_nodes(&self) -> usize {
+        self.state.x.len()
+    }
+
+    /// Node positions (`N`).
+    pub fn nodes(&self) -> &[Point3<f64>] {
+        &self.state.x
+    }
+
+    /// Twist angle of each edge's material frame relative to its reference frame (`N - 1`).
+    pub fn twist_angles(&self) -> &[f64] {
+        &self.state.theta
+    }
+
+    /// Reference director `d1` of each edge (`N - 1`).
+    pub fn reference_directors(&self) -> &[Vector3<f64>] {
+        &self.state.d1
+    }
+
+    /// Reference twist at each node (`N`; the two end entries are zero).
+    pub fn reference_twists(&self) -> &[f64] {
+        &self.state.twist
+    }
+
+    /// Material frame `(t, m1, m2)` of edge `j` (tangent, first and second material director).
+    /// Returns `None` if `j >= N - 1`.
+    pub fn material_frame(&self, j: usize) -> Option<(Vector3<f64>, Vector3<f64>, Vector3<f64>)> {
+        if j + 1 >= self.state.x.len() {
+            return None;
+        }
+        let e = self.state.x[j + 1] - self.state.x[j];
+        let f = Frame::new(&e, &self.state.d1[j], self.state.theta[j]);
+        Some((f.t, f.m1, f.m2))
+    }
+
+    /// Total twist `θ_i - θ_{i-1} + reference twist` at each interior node (`N`; ends zero).
+    pub fn material_twists(&self) -> Vec<f64> {
+        let n = self.state.x.len();
+        let mut out = vec![0.0; n];
+        for i in 1..n - 1 {
+            out[i] = self.state.theta[i] - self.state.theta[i - 1] + self.state.twist[i];
+        }
+        out
+    }
+
+    /// Adds an extra energy term (contact, load); it takes part in every later solve.
+    pub fn add_term(&mut self, term: Box<dyn PositionTerm>) {
+        self.ws.tangent_valid = false;
+        self.ws.factor_ok = false;
+        self.terms.push(Arc::from(term));
+    }
+
+    /// Adds a shared extra energy term.
+    pub fn add_shared_term(&mut self, term: Arc<dyn PositionTerm>) {
+        self.ws.tangent_valid = false;
+        self.ws.factor_ok = false;
+        self.terms.push(term);
+    }
+
+    /// The extra energy terms (shared between clones of the rod).
+    pub fn terms(&self) -> &[Arc<dyn PositionTerm>] {
+        &self.terms
+    }
+
+    /// Removes every extra energy term.
+    pub fn clear_terms(&mut self) {
+        self.ws.tangent_valid = false;
+        self.ws.factor_ok = false;
+        self.terms.clear();
+    }
+
+    /// Removes and returns the extra term at `index`, if any.
+    pub fn remove_term(&mut self, index: usize) -> Option<Arc<dyn PositionTerm>> {
+        self.ws.tangent_valid = false;
+        (index < self.terms.len()).then(|| self.terms.remove(index))
+    }
+
+    /// The pose the gripper at `end` is set to, if that end is clamped.
+    pub fn clamp_pose(&self, end: End) -> Option<Isometry3<f64>> {
+        self.clamps[end.index()]
+    }
+
+    /// The current pose of the rod's end frame: position = end node, +x = tangent of the end
+    /// edge (direction of increasing arc length), +y = material director `m1` of the end edge.
+    /// After a successful solve this equals the clamp pose of a clamped end (to rounding).
+    pub fn end_pose(&self, end: End) -> Isometry3<f64> {
+        let n = self.state.x.len();
+        let (j, p) = match end {
+            End::Start => (0, self.state.x[0]),
+            End::End => (n - 2, self.state.x[n - 1]),
+        };
+        let e = self.state.x[j + 1] - self.state.x[j];
+        let f = Frame::new(&e, &self.state.d1[j], self.state.theta[j]);
+        let rot = Rotation3::from_basis_unchecked(&[f.t, f.m1, f.t.cross(&f.m1)]);
+        Isometry3::from_parts(
+            Translation3::from(p.coords),
+            UnitQuaternion::from_rotation_matrix(&rot),
+        )
+    }
+
+    /// Sets the gripper at `end` to `pose` (clamping that end if it was free). The rod is not
+    /// moved until the next [`Rod::equilibrate`] (or use [`Rod::solve_to`]), which drives the end
+    /// from where it is to `pose` in increments.
+    ///
+    /// Convention: `pose`'s position is the end node; its local +x axis is the cable tangent in
+    /// the direction of increasing arc length (for both ends); its local +y axis is the material
+    /// director `m1` of the end edge. The clamp fixes the end node, the next node (at the rest edge
+    /// length along +x, inwards) and the end edge's twist.
+    ///
+    /// # Errors
+    /// [`RodError::NonFinitePose`], [`RodError::TooFewNodesForTwoClamps`] or
+    /// [`RodError::Unreachable`]; the rod is unchanged on error.
+    pub fn clamp(&mut self, end: End, pose: Isometry3<f64>) -> Result<(), RodError> {
+        let mut clamps = self.clamps;
+        clamps[end.index()] = Some(pose);
+        self.check_clamps(&clamps)?;
+        self.clamps = clamps;
+        Ok(())
+    }
+
+    /// Clamps `end` at its current end frame ([`Rod::end_pose`]) and returns that pose.
+    ///
+    /// # Errors
+    /// As [`Rod::clamp`].
+    pub fn clamp_here(&mut self, end: End) -> Result<Isometry3<f64>, RodError> {
+        let pose = self.end_pose(end);
+        self.clamp(end, pose)?;
+        Ok(pose)
+    }
+
+    /// Releases the gripper at `end` (the end becomes free).
+    pub fn release(&mut self, end: End) {
+        self.clamps[end.index()] = None;
+    }
+
+    fn clamped_inner_point(&self, end: End, pose: &Isometry3<f64>) -> Point3<f64> {
+        let ex = pose.rotation * Vector3::x();
+        let p = Point3::from(pose.translation.vector);
+        let n = self.state.x.len();
+        match end {
+            End::Start => p + ex * self.model.rest_len[0],
+            End::End => p - ex * self.model.rest_len[n - 2],
+        }
+    }
+
+    fn check_clamps(&self, clamps: &[Option<Isometry3<f64>>; 2]) -> Result<(), RodError> {
+        for (k, end) in [End::Start, End::End].into_iter().enumerate() {
+            if let Some(p) = &clamps[k]
+                && !pose_is_finite(p)
+            {
+                let t = p.translation.vector;
+                let q = p.rotation.coords;
+                return Err(RodError::NonFinitePose {
+                    end,
+                    translation: [t.x, t.y, t.z],
+                    quaternion: [q.x, q.y, q.z, q.w],
+                });
+            }
+        }
+        if let (Some(a), Some(b)) = (&clamps[0], &clamps[1]) {
+            let n = self.state.x.len();
+            if n < 4 {
+                return Err(RodError::TooFewNodesForTwoClamps { num_nodes: n });
+            }
+            let pa = self.clamped_inner_point(End::Start, a);
+            let pb = self.clamped_inner_point(End::End, b);
+            let distance = (pb - pa).norm();
+            let max: f64 = self.model.rest_len[1..n - 2].iter().sum();
+            if distance > max * (1.0 + 1e-12) {
+                return Err(RodError::Unreachable { distance, max });
+            }
+        }
+        Ok(())
+    }
+
+    /// Force tolerance of the convergence test (see [`SolverSettings::force_tolerance_rel`]).
+    pub fn force_tolerance(&self) -> f64 {
+        self.settings.force_tolerance_rel * self.params.force_scale()
+            + self.settings.force_tolerance_abs
+    }
+
+    /// Moment tolerance of the convergence test: the force tolerance times the rod length.
+    pub fn moment_tolerance(&self) -> f64 {
+        self.force_tolerance() * self.params.length
+    }
+
+    /// Moves the grippers to `targets` (clamping any listed end that was free) and solves for the
+    /// quasi-static equilibrium reached from the current state. Ends not listed keep their clamp
+    /// (or stay free). Equivalent to [`Rod::clamp`] for each target and then [`Rod::equilibrate`],
+    /// but atomic: on error the rod (state and clamps) is exactly as before the call.
+    ///
+    /// # Errors
+    /// [`SolveError::Pose`] for rejected poses, [`SolveError::NotConverged`] if Newton's method
+    /// fails in some increment.
+    pub fn solve_to(
+        &mut self,
+        targets: &[(End, Isometry3<f64>)],
+    ) -> Result<SolveReport, SolveError> {
+        let mut clamps = self.clamps;
+        for (end, pose) in targets {
+            clamps[end.index()] = Some(*pose);
+        }
+        self.check_clamps(&clamps)?;
+        let saved = self.clamps;
+        self.clamps = clamps;
+        let r = self.equilibrate();
+        if r.is_err() {
+            self.clamps = saved;
+        }
+        r
+    }
+
+    /// Solves for the quasi-static equilibrium with the current clamps, driving each clamped end
+    /// from its current end frame to its clamp pose in increments of at most
+    /// `max_increment_translation_rel * L` and `max_increment_rotation` (rotation along the
+    /// shortest arc). Each increment is solved by Newton's method from the previous one.
+    ///
+    /// # Errors
+    /// [`SolveError::NotConverged`]; the rod is then exactly as before the call.
+    pub fn equilibrate(&mut self) -> Result<SolveReport, SolveError> {
+        self.ws.backup.copy_from(&self.state);
+        let r = self.equilibrate_inner();
+        if r.is_err() {
+            self.state.copy_from(&self.ws.backup);
+            self.ws.tangent_valid = false;
+            self.ws.factor_ok = false;
+        }
+        r
+    }
+
+    fn equilibrate_inner(&mut self) -> Result<SolveReport, SolveError> {
+        let starts = [
+            self.clamps[0].map(|_| self.end_pose(End::Start)),
+            self.clamps[1].map(|_| self.end_pose(End::End)),
+        ];
+        let max_t = self.settings.max_increment_translation_rel * self.params.length;
+        let max_r = self.settings.max_increment_rotation;
+        let mut n_inc = 1usize;
+        for k in 0..2 {
+            if let (Some(a), Some(b)) = (&starts[k], &self.clamps[k]) {
+                let d = (b.translation.vector - a.translation.vector).norm();
+                let phi = a.rotation.angle_to(&b.rotation);
+                let need = ((d / max_t).ceil().max((phi / max_r).ceil())) as usize;
+                n_inc = n_inc.max(need);
+            }
+        }
+        self.set_fixed();
+        let mut prev = starts;
+        let mut total_iter = 0;
+        let mut max_iter = 0;
+        let mut last = (0.0, 0.0);
+        for k in 1..=n_inc {
+            let s = k as f64 / n_inc as f64;
+            let mut next = [None, None];
+            for c in 0..2 {
+                if let (Some(a), Some(b)) = (&starts[c], &self.clamps[c]) {
+                    next[c] = Some(if k == n_inc { *b } else { interpolate(a, b, s) });
+                }
+            }
+            self.apply_increment(&prev, &next).map_err(|_| {
+                self.not_converged(k, n_inc, 0, FailureReason::NonFinite, (f64::NAN, f64::NAN))
+            })?;
+            let (it, res) = self.newton(k, n_inc)?;
+            total_iter += it;
+            max_iter = max_iter.max(it);
+            last = res;
+            prev = next;
+        }
+        let energy = self.energy();
+        debug!(
+            increments = n_inc,
+            iterations = total_iter,
+            energy,
+            "rod equilibrium"
+        );
+        Ok(SolveReport {
+            increments: n_inc,
+            iterations: total_iter,
+            max_increment_iterations: max_iter,
+            force_residual: last.0,
+            moment_residual: last.1,
+            force_tolerance: self.force_tolerance(),
+            moment_tolerance: self.moment_tolerance(),
+            energy,
+        })
+    }
+
+    fn not_converged(
+        &self,
+        increment: usize,
+        increments: usize,
+        iterations: usize,
+        reason: FailureReason,
+        res: (f64, f64),
+    ) -> SolveError {
+        let f = |v: f64| if v.is_finite() { v } else { f64::INFINITY };
+        SolveError::NotConverged {
+            increment,
+            increments,
+            iterations,
+            reason,
+            force_residual: f(res.0),
+            force_tolerance: self.force_tolerance(),
+            moment_residual: f(res.1),
+            moment_tolerance: self.moment_tolerance(),
+        }
+    }
+
+    fn set_fixed(&mut self) {
+        let n = self.state.x.len();
+        let nd = 4 * n - 1;
+        let is_fixed = |d: usize| {
+            // Start clamp: node 0, θ0, node 1 (DOFs 0..=6); end clamp: node N-2, θ_{N-2},
+            // node N-1 (DOFs 4(N-2)..4N-1).
+            (self.clamps[0].is_some() && d < 7) || (self.clamps[1].is_some() && d >= 4 * (n - 2))
+        };
+        let mut changed = false;
+        for d in 0..nd {
+            let f = is_fixed(d);
+            if self.ws.fixed[d] != f {
+                changed = true;
+                self.ws.fixed[d] = f;
+            }
+        }
+        if changed {
+            self.ws.factor_ok = false;
+        }
+    }
+
+    /// Moves the clamped DOFs to the poses `next`, predicts the free DOFs and re-bases the frames.
+    ///
+    /// Prediction of the free DOFs: the tangent (first-order sensitivity) predictor
+    /// `δq_f = -H_ff⁻¹ H_fc δq_c` from the Hessian of the last converged state when available
+    /// (only without extra terms); otherwise the admissible one with the lower energy of a blend
+    /// of the grippers' rigid motions along the rod and the free DOFs left where they are.
+    fn apply_increment(
+        &mut self,
+        prev: &[Option<Isometry3<f64>>; 2],
+        next: &[Option<Isometry3<f64>>; 2],
+    ) -> Result<(), ()> {
+        let n = self.state.x.len();
+        let ne = n - 1;
+        let motion: [Option<Isometry3<f64>>; 2] = [0, 1].map(|c| match (&prev[c], &next[c]) {
+            (Some(a), Some(b)) => Some(b * a.inverse()),
+            _ => None,
+        });
+        let clamp_pts: [Option<(Point3<f64>, Point3<f64>)>; 2] =
+            [End::Start, End::End].map(|end| {
+                next[end.index()].map(|pose| {
+                    (
+                        Point3::from(pose.translation.vector),
+                        self.clamped_inner_point(end, &pose),
+                    )
+                })
+            });
+        base_frames(&self.state, &mut self.ws.frames);
+        // With extra terms (contacts) a linear prediction can run into a contact that is not in
+        // the Hessian yet; there the blend / clamp-only candidates behave better.
+        let tangent_ok =
+            self.terms.is_empty() && self.ws.tangent_valid && self.tangent_step(&clamp_pts, next);
+        self.ws.tangent_valid = false;
+        let mut best: Option<(Predictor, f64)> = None;
+        let mut last = None;
+        for kind in [Predictor::Tangent, Predictor::Blend, Predictor::ClampOnly] {
+            if kind == Predictor::Tangent && !tangent_ok {
+                continue;
+            }
+            self.fill_prediction(kind, &motion, &clamp_pts);
+            last = Some(kind);
+            if let Some(e) = self.trial_energy()
+                && best.is_none_or(|(_, eb)| e < eb)
+            {
+                best = Some((kind, e));
+                if kind == Predictor::Tangent {
+                    // Without extra terms the tangent prediction is the accurate one.
+                    break;
+                }
+            }
+        }
+        let Some((kind, _)) = best else {
+            return Err(());
+        };
+        if last != Some(kind) {
+            self.fill_prediction(kind, &motion, &clamp_pts);
+            self.trial_energy().ok_or(())?;
+        }
+        self.accept_trial();
+        // Clamped twist angles, and for the blend the blended twist of the free edges.
+        let mut dtheta = [0.0; 2];
+        for (c, j) in [(0usize, 0usize), (1, ne - 1)] {
+            if let Some(pose) = &next[c] {
+                let old = self.state.theta[j];
+                let new = old + wrap_pi(self.clamp_angle(j, pose) - old);
+                dtheta[c] = new - old;
+                self.state.theta[j] = new;
+            }
+        }
+        if kind == Predictor::Blend {
+            for j in 0..ne {
+                if (j == 0 && next[0].is_some()) || (j == ne - 1 && next[1].is_some()) {
+                    continue;
+                }
+                let (w0, w1) = blend_weights(&motion, (j as f64 + 0.5) / (n - 1) as f64);
+                self.state.theta[j] += w0 * dtheta[0] + w1 * dtheta[1];
+            }
+        }
+        if self.state.theta.iter().all(|v| v.is_finite()) {
+            Ok(())
+        } else {
+            Err(())
+        }
+    }
+
+    /// Twist angle of edge `j` (relative to its current reference frame) that makes its `m1`
+    /// the gripper's +y axis.
+    fn clamp_angle(&self, j: usize, pose: &Isometry3<f64>) -> f64 {
+        let y = pose.rotation * Vector3::y();
+        let e = self.state.x[j + 1] - self.state.x[j];
+        let f = Frame::new(&e, &self.state.d1[j], 0.0);
+        y.dot(&f.d2).atan2(y.dot(&f.d1))
+    }
+
+    /// Writes a predicted configuration into the trial (positions and angles).
+    fn fill_prediction(
+        &mut self,
+        kind: Predictor,
+        motion: &[Option<Isometry3<f64>>; 2],
+        clamp_pts: &[Option<(Point3<f64>, Point3<f64>)>; 2],
+    ) {
+        let n = self.state.x.len();
+        let ws = &mut self.ws;
+        ws.trial.x.copy_from_slice(&self.state.x);
+        ws.trial.theta.copy_from_slice(&self.state.theta);
+        match kind {
+            Predictor::Tangent => {
+                let dq = &ws.tangent_dq;
+                for i in 0..n {
+                    ws.trial.x[i] += Vector3::new(dq[4 * i], dq[4 * i + 1], dq[4 * i + 2]);
+                    if i + 1 < n {
+                        ws.trial.theta[i] += dq[4 * i + 3];
+                    }
+                }
+            }
+            Predictor::Blend => {
+                for i in 0..n {
+                    let (w0, w1) = blend_weights(motion, i as f64 / (n - 1) as f64);
+                    let p = self.state.x[i];
+                    let mut u = V3::zeros();
+                    if let Some(m) = &motion[0] {
+                        u += (m * p - p) * w0;
+                    }
+                    if let Some(m) = &motion[1] {
+                        u += (m * p - p) * w1;
+                    }
+                    ws.trial.x[i] = p + u;
+                }
+            }
+            Predictor::ClampOnly => {}
+        }
+        if let Some((p, q)) = clamp_pts[0] {
+            ws.trial.x[0] = p;
+            ws.trial.x[1] = q;
+        }
+        if let Some((p, q)) = clamp_pts[1] {
+            ws.trial.x[n - 1] = p;
+            ws.trial.x[n - 2] = q;
+        }
+    }
+
+    /// Computes the tangent predictor's DOF increment into `ws.tangent_dq`. Requires `ws.hess`
+    /// to hold the unpinned Hessian of the current state and `ws.frames` its frames. Returns
+    /// `false` if unavailable.
+    fn tangent_step(
+        &mut self,
+        clamp_pts: &[Option<(Point3<f64>, Point3<f64>)>; 2],
+        next: &[Option<Isometry3<f64>>; 2],
+    ) -> bool {
+        let n = self.state.x.len();
+        let ne = n - 1;
+        let nd = 4 * n - 1;
+        let kd = HALF_BANDWIDTH;
+        let ws = &mut self.ws;
+        let dq = &mut ws.grad2;
+        dq.iter_mut().for_each(|v| *v = 0.0);
+        // Clamp DOF increments.
+        for (c, end) in [End::Start, End::End].into_iter().enumerate() {
+            let (Some((p, q)), Some(pose)) = (clamp_pts[c], next[c]) else {
+                continue;
+            };
+            let (i0, i1, j) = match end {
+                End::Start => (0, 1, 0),
+                End::End => (n - 1, n - 2, ne - 1),
+            };
+            let d0 = p - self.state.x[i0];
+            let d1 = q - self.state.x[i1];
+            for k in 0..3 {
+                dq[4 * i0 + k] = d0[k];
+                dq[4 * i1 + k] = d1[k];
+            }
+            let (a, b) = if j == 0 { (p, q) } else { (q, p) };
+            let t_new = (b - a).normalize();
+            let f = &ws.frames[j];
+            if !(t_new.dot(&f.t) > -0.5) {
+                return false;
+            }
+            let d1n = transport(&f.t, &t_new, &self.state.d1[j]);
+            let d2n = t_new.cross(&d1n);
+            let y = pose.rotation * Vector3::y();
+            let target = y.dot(&d2n).atan2(y.dot(&d1n));
+            dq[4 * j + 3] = wrap_pi(target - self.state.theta[j]);
+        }
+        // rhs_f = -(H_fc δq_c); the fixed rows get their prescribed increments after the solve.
+        let rhs = &mut ws.tangent_dq;
+        rhs.iter_mut().for_each(|v| *v = 0.0);
+        for c in 0..nd {
+            if !ws.fixed[c] || dq[c] == 0.0 {
+                continue;
+            }
+            let lo = c.saturating_sub(kd);
+            let hi = (c + kd).min(nd - 1);
+            for f in lo..=hi {
+                if !ws.fixed[f] {
+                    rhs[f] -= ws.hess_saved.get(f, c) * dq[c];
+                }
+            }
+        }
+        if !ws.factor_ok {
+            for d in 0..nd {
+                if ws.fixed[d] {
+                    ws.hess_saved.pin(d);
+                }
+            }
+            ws.shift.iter_mut().for_each(|v| *v = 0.0);
+            if !ws.factor.cholesky_from(&ws.hess_saved, &ws.shift) {
+                return false;
+            }
+        }
+        ws.factor.solve_in_place(rhs);
+        for d in 0..nd {
+            if ws.fixed[d] {
+                rhs[d] = dq[d];
+            }
+        }
+        rhs.iter().all(|v| v.is_finite())
+    }
+
+    /// Makes the trial (positions, angles, transported frames, twists) the new state.
+    fn accept_trial(&mut self) {
+        let ws = &mut self.ws;
+        self.state.x.copy_from_slice(&ws.trial.x);
+        self.state.theta.copy_from_slice(&ws.trial.theta);
+        for (d, f) in self.state.d1.iter_mut().zip(ws.trial_frames.iter()) {
+            let v = f.d1 - f.t * f.d1.dot(&f.t);
+            *d = v.normalize();
+        }
+        self.state.twist.copy_from_slice(&ws.trial_twist);
+    }
+
+    /// Gradient (and Hessian) of the total energy at the current state into the workspace.
+    /// Fixed DOFs get a zero gradient and identity rows. Returns the residual (force, moment).
+    fn assemble_all(&mut self, want_hess: bool) -> (f64, f64) {
+        let ws = &mut self.ws;
+        base_frames(&self.state, &mut ws.frames);
+        ws.grad.iter_mut().for_each(|g| *g = 0.0);
+        if want_hess {
+            ws.hess.fill_zero();
+        }
+        assemble(
+            &self.model,
+            Parts::ALL,
+            &self.state,
+            &ws.frames,
+            &mut ws.grad,
+            if want_hess { Some(&mut ws.hess) } else { None },
+        );
+        if !self.terms.is_empty() {
+            ws.node_grad.iter_mut().for_each(|g| *g = V3::zeros());
+            let mut null = crate::term::NullSink;
+            for term in &self.terms {
+                if want_hess {
+                    let mut sink = BandSink { band: &mut ws.hess };
+                    term.accumulate(&self.state.x, &mut ws.node_grad, &mut sink);
+                } else {
+                    term.accumulate(&self.state.x, &mut ws.node_grad, &mut null);
+                }
+            }
+            for (i, g) in ws.node_grad.iter().enumerate() {
+                for k in 0..3 {
+                    ws.grad[4 * i + k] += g[k];
+                }
+            }
+        }
+        let mut rf: f64 = 0.0;
+        let mut rm: f64 = 0.0;
+        for d in 0..ws.grad.len() {
+            if ws.fixed[d] {
+                ws.grad[d] = 0.0;
+            } else {
+                let g = ws.grad[d].abs();
+                if d % 4 == 3 {
+                    rm = if g.is_nan() { f64::NAN } else { rm.max(g) };
+                } else {
+                    rf = if g.is_nan() { f64::NAN } else { rf.max(g) };
+                }
+            }
+        }
+        (rf, rm)
+    }
+
+    /// Total energy of the trial in the workspace (positions/angles set) relative to the state
+    /// as base; `None` if inadmissible.
+    fn trial_energy(&mut self) -> Option<f64> {
+        let ws = &mut self.ws;
+        for term in &self.terms {
+            if !term.admissible(&ws.trial.x) {
+                return None;
+            }
+        }
+        let e = energy_trial(
+            &self.model,
+            Parts::ALL,
+            &self.state,
+            &ws.frames,
+            &ws.trial.x,
+            &ws.trial.theta,
+            &mut ws.trial_frames,
+            &mut ws.trial_twist,
+        )?;
+        let et: f64 = self.terms.iter().map(|t| t.energy(&ws.trial.x)).sum();
+        let total = e + et;
+        total.is_finite().then_some(total)
+    }
+
+    fn set_trial(&mut self, alpha: f64) {
+        let ws = &mut self.ws;
+        let n = self.state.x.len();
+        for i in 0..n {
+            ws.trial.x[i] = self.state.x[i] + ws.dx[i] * alpha;
+            if i + 1 < n {
+                ws.trial.theta[i] = self.state.theta[i] + alpha * ws.dir[4 * i + 3];
+            }
+        }
+    }
+
+    /// Newton's method for the current increment. Returns (iterations, residual).
+    fn newton(&mut self, inc: usize, n_inc: usize) -> Result<(usize, (f64, f64)), SolveError> {
+        let tol_f = self.force_tolerance();
+        let tol_m = self.moment_tolerance();
+        let max_it = self.settings.max_iterations;
+        let mut lambda_prev: f64 = 0.0;
+        let n = self.state.x.len();
+        // Normalised residuals of the last two iterates and whether the last step was a full one.
+        let mut hist: (f64, f64) = (f64::INFINITY, f64::INFINITY);
+        let mut full_step = false;
+        let mut saved_here = false;
+        let mut e_next: Option<f64> = None;
+        for iter in 0..=max_it {
+            // Speculative convergence check without the Hessian when quadratic convergence
+            // predicts that this iterate is (nearly) converged.
+            let norm = |r: (f64, f64)| (r.0 / tol_f).max(r.1 / tol_m);
+            let est = hist.1.powi(3) / (hist.0 * hist.0);
+            if full_step && est <= 100.0 && saved_here {
+                let res = self.assemble_all(false);
+                if res.0 <= tol_f && res.1 <= tol_m {
+                    // hess_saved / factor are from the previous iterate: fine for a predictor.
+                    self.ws.tangent_valid = true;
+                    return Ok((iter, res));
+                }
+            }
+            let res = self.assemble_all(true);
+            if !(res.0.is_finite() && res.1.is_finite()) {
+                return Err(self.not_converged(inc, n_inc, iter, FailureReason::NonFinite, res));
+            }
+            trace!(iter, force = res.0, moment = res.1, "newton");
+            self.ws.hess_saved.clone_from(&self.ws.hess);
+            saved_here = true;
+            if res.0 <= tol_f && res.1 <= tol_m {
+                // The converged Hessian is kept for the next tangent predictor.
+                self.ws.tangent_valid = true;
+                self.ws.factor_ok = false;
+                return Ok((iter, res));
+            }
+            hist = (hist.1, norm(res));
+            for d in 0..self.ws.fixed.len() {
+                if self.ws.fixed[d] {
+                    self.ws.hess.pin(d);
+                }
+            }
+            if iter == max_it {
+                return Err(self.not_converged(
+                    inc,
+                    n_inc,
+                    iter,
+                    FailureReason::IterationLimit,
+                    res,
+                ));
+            }
+            // Regularised factorisation.
+            let nd = self.ws.grad.len();
+            let mut lambda = 0.0;
+            let mut tries = 0;
+            let mut projected = false;
+            let mut modified = false;
+            loop {
+                for d in 0..nd {
+                    self.ws.shift[d] = if self.ws.fixed[d] {
+                        0.0
+                    } else {
+                        lambda * (self.ws.hess.diag(d).abs() + 1e-12)
+                    };
+                }
+                if self.ws.factor.cholesky_from(&self.ws.hess, &self.ws.shift) {
+                    break;
+                }
+                trace!(projected, lambda, "Cholesky failed: regularising");
+                if !projected {
+                    // First remedy: drop the negative (compressive) transverse stretching
+                    // stiffness, the usual source of indefiniteness in a slack cable.
+                    projected = true;
+                    if energy::add_stretch_projection(
+                        &self.model,
+                        &self.ws.frames,
+                        &self.ws.fixed,
+                        &mut self.ws.hess,
+                    ) {
+                        modified = true;
+                        continue;
+                    }
+                }
+                lambda = if lambda == 0.0 {
+                    (lambda_prev * 0.1).max(1e-8)
+                } else {
+                    lambda * 10.0
+                };
+                tries += 1;
+                if tries > 30 {
+                    return Err(self.not_converged(
+                        inc,
+                        n_inc,
+                        iter,
+                        FailureReason::Regularisation,
+                        res,
+                    ));
+                }
+            }
+            lambda_prev = lambda;
+            self.ws.factor_ok = lambda == 0.0 && !modified;
+            {
+                let ws = &mut self.ws;
+                for d in 0..nd {
+                    ws.dir[d] = -ws.grad[d];
+                }
+                ws.factor.solve_in_place(&mut ws.dir);
+                for i in 0..n {
+                    ws.dx[i] = V3::new(ws.dir[4 * i], ws.dir[4 * i + 1], ws.dir[4 * i + 2]);
+                }
+            }
+            let slope: f64 = self
+                .ws
+                .grad
+                .iter()
+                .zip(self.ws.dir.iter())
+                .map(|(g, d)| g * d)
+                .sum();
+            if !(slope.is_finite() && slope < 0.0) {
+                return Err(self.not_converged(inc, n_inc, iter, FailureReason::LineSearch, res));
+            }
+            // Step cap: limit the rotation of every edge and the change of every twist angle.
+            let mut alpha: f64 = 1.0;
+            let max_rot = self.settings.max_step_rotation;
+            for j in 0..n - 1 {
+                let f = &self.ws.frames[j];
+                let de = self.ws.dx[j + 1] - self.ws.dx[j];
+                let along = de.dot(&f.t);
+                let perp = (de - f.t * along).norm() / f.len;
+                if perp * alpha > max_rot {
+                    alpha = max_rot / perp;
+                }
+                if along.abs() * alpha > 0.9 * f.len {
+                    alpha = 0.9 * f.len / along.abs();
+                }
+                let dth = self.ws.dir[4 * j + 3].abs();
+                if dth * alpha > 2.0 * max_rot {
+                    alpha = 2.0 * max_rot / dth;
+                }
+            }
+            for term in &self.terms {
+                let a = term.max_step(&self.state.x, &self.ws.dx);
+                if a.is_finite() && a > 0.0 {
+                    alpha = alpha.min(a);
+                } else {
+                    alpha = 0.0;
+                }
+            }
+            // Energy at the base point: carried over from the accepted trial of the previous
+            // iteration (re-based), or evaluated exactly as the trials are.
+            let e0 = match e_next {
+                Some(e) => e,
+                None => {
+                    self.ws.trial.x.copy_from_slice(&self.state.x);
+                    self.ws.trial.theta.copy_from_slice(&self.state.theta);
+                    match self.trial_energy() {
+                        Some(e) => e,
+                        None => {
+                            return Err(self.not_converged(
+                                inc,
+                                n_inc,
+                                iter,
+                                FailureReason::NonFinite,
+                                res,
+                            ));
+                        }
+                    }
+                }
+            };
+            let c1 = self.settings.armijo;
+            let mut accepted = false;
+            let mut e_acc = f64::NAN;
+            let alpha0 = alpha;
+            let e_scale = self.params.force_scale() * self.params.length;
+            let e_noise = 1e-12 * (e0.abs() + e_scale);
+            if -slope * alpha0 <= e_noise {
+                // The predicted decrease is below the rounding noise of the energy: judge steps
+                // by the residual instead (this is where Newton converges quadratically).
+                let norm = |r: (f64, f64)| (r.0 / tol_f).max(r.1 / tol_m);
+                for _ in 0..8 {
+                    self.set_trial(alpha);
+                    if let Some(e) = self.trial_energy() {
+                        let r = self.trial_residual();
+                        if norm(r) < norm(res) {
+                            accepted = true;
+                            e_acc = e;
+                            if r.0 <= tol_f && r.1 <= tol_m {
+                                // Converged at the trial: its gradient is known, no need to
+                                // assemble again (hess_saved is from this iterate).
+                                self.accept_trial();
+                                self.ws.tangent_valid = true;
+                                return Ok((iter + 1, r));
+                            }
+                            break;
+                        }
+                    }
+                    alpha *= 0.5;
+                }
+            } else {
+                for _ in 0..self.settings.max_line_search_steps {
+                    if alpha <= 0.0 {
+                        break;
+                    }
+                    self.set_trial(alpha);
+                    if let Some(e) = self.trial_energy()
+                        && e <= e0 + c1 * alpha * slope
+                    {
+                        accepted = true;
+                        e_acc = e;
+                        break;
+                    }
+                    alpha *= 0.5;
+                }
+            }
+            if !accepted {
+                return Err(self.not_converged(
+                    inc,
+                    n_inc,
+                    iter + 1,
+                    FailureReason::LineSearch,
+                    res,
+                ));
+            }
+            trace!(alpha, alpha0, e0, slope, "line search accepted");
+            full_step = alpha == 1.0;
+            // Re-base the accepted energy: gravity was measured from the old positions.
+            let shift: f64 = self
+                .ws
+                .trial
+                .x
+                .iter()
+                .zip(self.state.x.iter())
+                .zip(self.model.mass.iter())
+                .map(|((p, q), m)| m * self.model.gravity.dot(&(p - q)))
+                .sum();
+            e_next = Some(e_acc + shift);
+            self.accept_trial();
+        }
+        Err(self.not_converged(
+            inc,
+            n_inc,
+            max_it,
+            FailureReason::IterationLimit,
+            (f64::NAN, f64::NAN),
+        ))
+    }
+
+    /// Residual (force, moment) at the trial (whose frames `trial_energy` computed), without
+    /// allocating.
+    fn trial_residual(&mut self) -> (f64, f64) {
+        let ws = &mut self.ws;
+        let st = &mut ws.scratch;
+        st.x.copy_from_slice(&ws.trial.x);
+        st.theta.copy_from_slice(&ws.trial.theta);
+        for (d, f) in st.d1.iter_mut().zip(ws.trial_frames.iter()) {
+            *d = f.d1;
+        }
+        st.twist.copy_from_slice(&ws.trial_twist);
+        base_frames(st, &mut ws.scratch_frames);
+        let g = &mut ws.grad2;
+        g.iter_mut().for_each(|v| *v = 0.0);
+        assemble(&self.model, Parts::ALL, st, &ws.scratch_frames, g, None);
+        if !self.terms.is_empty() {
+            let ng = &mut ws.node_grad;
+            ng.iter_mut().for_each(|v| *v = V3::zeros());
+            let mut null = crate::term::NullSink;
+            for term in &self.terms {
+                term.accumulate(&st.x, ng, &mut null);
+            }
+            for (i, v) in ng.iter().enumerate() {
+                for k in 0..3 {
+                    g[4 * i + k] += v[k];
+                }
+            }
+        }
+        let (mut rf, mut rm): (f64, f64) = (0.0, 0.0);
+        for d in 0..g.len() {
+            if ws.fixed[d] {
+                continue;
+            }
+            let v = g[d].abs();
+            if d % 4 != 3 {
+                rf = if v.is_nan() { f64::NAN } else { rf.max(v) };
+            } else {
+                rm = if v.is_nan() { f64::NAN } else { rm.max(v) };
+            }
+        }
+        (rf, rm)
+    }
+
+    /// Total energy of the current configuration.
+    pub fn energy(&self) -> f64 {
+        self.energy_breakdown().total()
+    }
+
+    /// Energy of the current configuration by term.
+    pub fn energy_breakdown(&self) -> EnergyBreakdown {
+        let ne = self.state.theta.len();
+        let mut frames = vec![Frame::default(); ne];
+        base_frames(&self.state, &mut frames);
+        let mut grad = vec![0.0; 4 * self.state.x.len() - 1];
+        let part =
+            |p: Parts, g: &mut Vec<f64>| assemble(&self.model, p, &self.state, &frames, g, None);
+        let none = Parts {
+            stretch: false,
+            bend: false,
+            twist: false,
+            gravity: false,
+        };
+        EnergyBreakdown {
+            stretch: part(
+                Parts {
+                    stretch: true,
+                    ..none
+                },
+                &mut grad,
+            ),
+            bend: part(Parts { bend: true, ..none }, &mut grad),
+            twist: part(
+                Parts {
+                    twist: true,
+                    ..none
+                },
+                &mut grad,
+            ),
+            gravity: gravity_energy_abs(&self.model, &self.state.x),
+            terms: self.terms.iter().map(|t| t.energy(&self.state.x)).sum(),
+        }
+    }
+
+    /// Residual of the current state: infinity norms of the free positional gradient (force)
+    /// and of the free twist gradient (moment), for the current clamps.
+    pub fn residual(&self) -> (f64, f64) {
+        let mut r = self.clone();
+        r.set_fixed();
+        r.assemble_all(false)
+    }
+
+    /// The wrench the gripper at `end` applies to the cable in the current state (torque about the
+    /// end node), or `None` if the end is free. In equilibrium it balances all other loads.
+    pub fn reaction(&self, end: End) -> Option<Wrench> {
+        self.clamps[end.index()]?;
+        let mut r = self.clone();
+        r.ws.fixed.iter_mut().for_each(|f| *f = false);
+        r.assemble_all(false);
+        let n = self.state.x.len();
+        let g = &r.ws.grad;
+        let node = |i: usize| Vector3::new(g[4 * i], g[4 * i + 1], g[4 * i + 2]);
+        let (p, q, j) = match end {
+            End::Start => (0, 1, 0),
+            End::End => (n - 1, n - 2, n - 2),
+        };
+        let xp = self.state.x[p];
+        let xq = self.state.x[q];
+        let t = (self.state.x[j + 1] - self.state.x[j]).normalize();
+        let force = node(p) + node(q);
+        let torque = (xq - xp).cross(&node(q)) + t * g[4 * j + 3];
+        Some(Wrench { force, torque })
+    }
+
+    /// `n_t` points uniformly spaced by arc length along the current centreline (the polyline of
+    /// the nodes), from node 0 to node `N - 1` inclusive: the thesis's `c(t) ∈ R^{N_t x 3}`.
+    /// `n_t = 1` gives node 0; `n_t = 0` gives no points.
+    pub fn tracking_points(&self, n_t: usize) -> Vec<Point3<f64>> {
+        let mut out = Vec::with_capacity(n_t);
+        self.tracking_points_into(n_t, &mut out);
+        out
+    }
+
+    /// As [`Rod::tracking_points`], writing into `out` (cleared first).
+    pub fn tracking_points_into(&self, n_t: usize, out: &mut Vec<Point3<f64>>) {
+        out.clear();
+        let x = &self.state.x;
+        if n_t == 0 {
+            return;
+        }
+        if n_t == 1 {
+            out.push(x[0]);
+            return;
+        }
+        let total: f64 = x.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+        let mut seg = 0;
+        let mut seg_start = 0.0;
+        let mut seg_len = (x[1] - x[0]).norm();
+        for k in 0..n_t {
+            let s = total * k as f64 / (n_t - 1) as f64;
+            while seg + 2 < x.len() && s > seg_start + seg_len {
+                seg_start += seg_len;
+                seg += 1;
+                seg_len = (x[seg + 1] - x[seg]).norm();
+            }
+            if k == n_t - 1 {
+                out.push(x[x.len() - 1]);
+                continue;
+            }
+            let u = if seg_len > 0.0 {
+                ((s - seg_start) / seg_len).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            out.push(x[seg] + (x[seg + 1] - x[seg]) * u);
+        }
+    }
+}
+
+/// Predictor for the free DOFs of an increment.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Predictor {
+    Tangent,
+    Blend,
+    ClampOnly,
+}
+
+/// Weights of the start and end grippers' rigid motions at normalised arc length `s`.
+fn blend_weights(motion: &[Option<Isometry3<f64>>; 2], s: f64) -> (f64, f64) {
+    match (&motion[0], &motion[1]) {
+        (Some(_), Some(_)) => (1.0 - s, s),
+        (Some(_), None) => (1.0, 0.0),
+        (None, Some(_)) => (0.0, 1.0),
+        (None, None) => (0.0, 0.0),
+    }
+}
+
+/// Discretises the parameters.
+fn build_model(p: &RodParams) -> Model {
+    let n = p.num_nodes;
+    let ne = n - 1;
+    let l = p.edge_length();
+    let rest_len = vec![l; ne];
+    let mut vor_len = vec![0.0; n];
+    for i in 1..ne {
+        vor_len[i] = 0.5 * (rest_len[i - 1] + rest_len[i]);
+    }
+    let rho = p.linear_density();
+    let mut mass = vec![0.0; n];
+    for j in 0..ne {
+        mass[j] += 0.5 * rho * rest_len[j];
+        mass[j + 1] += 0.5 * rho * rest_len[j];
+    }
+    let k = p.natural_curvature;
+    let kn = k.norm();
+    let mut kappa_bar = vec![[0.0; 2]; n];
+    if kn > 0.0 {
+        for i in 1..ne {
+            // A circular arc of curvature |k| turns by |k| l̄ per node: |κb| = 2 tan(|k| l̄ / 2).
+            let mag = 2.0 * (0.5 * kn * vor_len[i]).tan();
+            kappa_bar[i] = [k[0] / kn * mag, k[1] / kn * mag];
+        }
+    }
+    let s = p.stiffness();
+    Model {
+        rest_len,
+        vor_len,
+        mass,
+        kappa_bar,
+        twist_bar: vec![0.0; n],
+        ea: s.stretch,
+        ei: s.bend,
+        gj: s.twist,
+        gravity: p.gravity,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::params::RodParams;
+    use nalgebra::Matrix3;
+
+    /// A soft spring pulling node `node` to `anchor` plus a spring between `node` and `node + 1`
+    /// (to exercise the off-diagonal Hessian blocks).
+    #[derive(Debug)]
+    struct Springs {
+        node: usize,
+        anchor: Point3<f64>,
+        k: f64,
+        k_pair: f64,
+        rest: f64,
+    }
+
+    impl PositionTerm for Springs {
+        fn energy(&self, x: &[Point3<f64>]) -> f64 {
+            let d = x[self.node] - self.anchor;
+            let e = x[self.node + 1] - x[self.node];
+            0.5 * self.k * d.norm_squared() + 0.5 * self.k_pair * (e.norm() - self.rest).powi(2)
+        }
+        fn accumulate(
+            &self,
+            x: &[Point3<f64>],
+            grad: &mut [Vector3<f64>],
+            hess: &mut dyn HessianSink,
+        ) -> f64 {
+            let (i, j) = (self.node, self.node + 1);
+            grad[i] += (x[i] - self.anchor) * self.k;
+            hess.add_block(i, i, &(Matrix3::identity() * self.k));
+            let e = x[j] - x[i];
+            let l = e.norm();
+            let t = e / l;
+            let f = t * (self.k_pair * (l - self.rest));
+            grad[j] += f;
+            grad[i] -= f;
+            let tt = t * t.transpose();
+            let h =
+                tt * self.k_pair + (Matrix3::identity() - tt) * (self.k_pair * (l - self.rest) / l);
+            hess.add_block(i, i, &h);
+            hess.add_block(j, j, &h);
+            hess.add_block(i, j, &(-h));
+            hess.add_block(j, i, &(-h));
+            self.energy(x)
+        }
+    }
+
+    #[test]
+    fn position_term_enters_gradient_and_hessian_exactly() {
+        let n = 6;
+        let params = RodParams::new(5.0, n, 0.1, 1e3)
+            .with_linear_density(0.3)
+            .with_gravity(Vector3::new(0.1, 0.2, -1.0));
+        let nodes: Vec<Point3<f64>> = (0..n)
+            .map(|i| {
+                let s = i as f64;
+                Point3::new(s, 0.3 * (0.7 * s).sin(), 0.2 * s * s / 5.0)
+            })
+            .collect();
+        let mut rod = Rod::from_nodes(params, &nodes).unwrap();
+        rod.add_term(Box::new(Springs {
+            node: 2,
+            anchor: Point3::new(2.0, 0.5, -0.4),
+            k: 7.0,
+            k_pair: 3.0,
+            rest: 0.6,
+        }));
+        rod.set_fixed();
+        rod.assemble_all(true);
+        let grad = rod.ws.grad.clone();
+        let hess = rod.ws.hess.clone();
+        let nd = grad.len();
+        // Total energy E(q; q0) through the trial machinery.
+        let base = rod.clone();
+        let energy = |q: &[f64]| {
+            let mut r = base.clone();
+            base_frames(&r.state, &mut r.ws.frames);
+            for i in 0..n {
+                r.ws.trial.x[i] = Point3::new(q[4 * i], q[4 * i + 1], q[4 * i + 2]);
+                if i + 1 < n {
+                    r.ws.trial.theta[i] = q[4 * i + 3];
+                }
+            }
+            r.trial_energy().unwrap()
+        };
+        let mut q0 = vec![0.0; nd];
+        for i in 0..n {
+            for k in 0..3 {
+                q0[4 * i + k] = nodes[i][k];
+            }
+        }
+        let h = 1e-6;
+        let mut gerr: f64 = 0.0;
+        let mut gmax: f64 = 0.0;
+        for d in 0..nd {
+            let mut qp = q0.clone();
+            qp[d] += h;
+            let mut qm = q0.clone();
+            qm[d] -= h;
+            let fd = (energy(&qp) - energy(&qm)) / (2.0 * h);
+            gerr = gerr.max((fd - grad[d]).abs());
+            gmax = gmax.max(grad[d].abs());
+        }
+        assert!(gerr < 1e-6 * gmax, "gradient error {gerr} (max {gmax})");
+        let h = 1e-4;
+        let mut herr: f64 = 0.0;
+        let mut hmax: f64 = 0.0;
+        for a in 0..nd {
+            for b in 0..=a {
+                let ev = |sa: f64, sb: f64| {
+                    let mut q = q0.clone();
+                    q[a] += sa * h;
+                    q[b] += sb * h;
+                    energy(&q)
+                };
+                let fd =
+                    (ev(1.0, 1.0) - ev(1.0, -1.0) - ev(-1.0, 1.0) + ev(-1.0, -1.0)) / (4.0 * h * h);
+                herr = herr.max((fd - hess.get(a, b)).abs());
+                hmax = hmax.max(hess.get(a, b).abs());
+            }
+        }
+        assert!(herr < 1e-5 * hmax, "Hessian error {herr} (max {hmax})");
+        // Without the term the gradient differs (the hook is really used).
+        let mut bare = base.clone();
+        bare.clear_terms();
+        bare.set_fixed();
+        bare.assemble_all(false);
+        assert!((bare.ws.grad[8] - grad[8]).abs() > 1.0);
+    }
+
+    #[test]
+    fn position_term_spring_on_a_cantilever_tip_matches_beam_theory() {
+        // Tip spring k_s towards an anchor at height d: δ = k_s d / (k_s + 3 EI / L³).
+        let n = 60;
+        let r: f64 = 0.01;
+        let e = 4.0 / (std::f64::consts::PI * r.powi(4)); // EI = 1
+        let params = RodParams::new(1.0, n, r, e);
+        let mut rod = Rod::straight(params, Point3::origin(), Vector3::x()).unwrap();
+        rod.clamp(End::Start, Isometry3::identity()).unwrap();
+        let (ks, d) = (5.0, 1e-3);
+        let l_eff = 1.0 - params.edge_length() / 2.0;
+        #[derive(Debug)]
+        struct Anchor(usize, Point3<f64>, f64);
+        impl PositionTerm for Anchor {
+            fn energy(&self, x: &[Point3<f64>]) -> f64 {
+                0.5 * self.2 * (x[self.0] - self.1).norm_squared()
+            }
+            fn accumulate(
+                &self,
+                x: &[Point3<f64>],
+                g: &mut [Vector3<f64>],
+                h: &mut dyn HessianSink,
+            ) -> f64 {
+                g[self.0] += (x[self.0] - self.1) * self.2;
+                h.add_block(self.0, self.0, &(Matrix3::identity() * self.2));
+                self.energy(x)
+            }
+        }
+        rod.add_term(Box::new(Anchor(n - 1, Point3::new(1.0, 0.0, d), ks)));
+        let rep = rod.equilibrate().unwrap();
+        assert!(rep.force_residual <= rep.force_tolerance);
+        let k_beam = 3.0 / l_eff.powi(3);
+        let exact = ks * d / (ks + k_beam);
+        let tip = rod.nodes()[n - 1].z;
+        assert!((tip - exact).abs() < 1e-3 * exact, "tip {tip} vs {exact}");
+    }
+}

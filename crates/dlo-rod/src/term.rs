@@ -1,0 +1,77 @@
+//! Extra energy terms that depend only on node positions (contacts, external loads).
+//!
+//! The rod's total energy is the sum of its built-in terms (stretching, bending, twisting,
+//! gravity) and every [`PositionTerm`] added with [`Rod::add_term`](crate::Rod::add_term).
+//! The Newton solver treats all of them alike: it adds their gradients and Hessians to the
+//! system and respects [`PositionTerm::max_step`] and [`PositionTerm::admissible`] in its line
+//! search.
+
+use nalgebra::{Matrix3, Point3, Vector3};
+
+/// A sink for 3x3 Hessian blocks between node positions (node indices, not DOF indices).
+pub trait HessianSink {
+    /// Adds `block` to the Hessian entry coupling node `i` and node `j` (d²E/dx_i dx_j).
+    /// Implementations accept |i - j| <= 1. A term adds both (i,j) and (j,i) blocks for i != j.
+    fn add_block(&mut self, i: usize, j: usize, block: &nalgebra::Matrix3<f64>);
+}
+
+/// An extra energy that depends only on node positions (contacts, external fields).
+pub trait PositionTerm: Send + Sync + std::fmt::Debug {
+    /// Energy at node positions `x`.
+    fn energy(&self, x: &[nalgebra::Point3<f64>]) -> f64;
+    /// Adds the gradient into `grad` (one Vector3 per node) and the Hessian into `hess`; returns the energy.
+    fn accumulate(
+        &self,
+        x: &[nalgebra::Point3<f64>],
+        grad: &mut [nalgebra::Vector3<f64>],
+        hess: &mut dyn HessianSink,
+    ) -> f64;
+    /// Largest fraction alpha in (0, 1] of the step `dx` such that `x + alpha * dx` is guaranteed admissible
+    /// (e.g. does not cross an obstacle). The line search never tries a step beyond it.
+    fn max_step(&self, x: &[nalgebra::Point3<f64>], dx: &[nalgebra::Vector3<f64>]) -> f64 {
+        let _ = (x, dx);
+        1.0
+    }
+    /// Whether positions `x` are admissible at all (e.g. no penetration); the line search rejects inadmissible trial points.
+    fn admissible(&self, x: &[nalgebra::Point3<f64>]) -> bool {
+        let _ = x;
+        true
+    }
+}
+
+/// A constant (dead) force applied to one node: energy `-f · x_node`.
+///
+/// Useful for tip loads and as the simplest example of a [`PositionTerm`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PointLoad {
+    /// Index of the loaded node.
+    pub node: usize,
+    /// The force (scene units: mass · length / time²).
+    pub force: Vector3<f64>,
+}
+
+impl PositionTerm for PointLoad {
+    fn energy(&self, x: &[Point3<f64>]) -> f64 {
+        x.get(self.node).map_or(0.0, |p| -self.force.dot(&p.coords))
+    }
+
+    fn accumulate(
+        &self,
+        x: &[Point3<f64>],
+        grad: &mut [Vector3<f64>],
+        _hess: &mut dyn HessianSink,
+    ) -> f64 {
+        if let Some(g) = grad.get_mut(self.node) {
+            *g -= self.force;
+        }
+        self.energy(x)
+    }
+}
+
+/// A Hessian sink that discards everything (for callers that only need gradients).
+#[derive(Debug, Default, Clone, Copy)]
+pub struct NullSink;
+
+impl HessianSink for NullSink {
+    fn add_block(&mut self, _i: usize, _j: usize, _block: &Matrix3<f64>) {}
+}
