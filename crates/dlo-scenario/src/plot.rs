@@ -276,41 +276,43 @@ pub fn heat_map(
     values: &[Vec<Option<f64>>],
 ) -> Result<(), ScenarioError> {
     let (nr, nc) = (rows.len().max(1), cols.len().max(1));
-    let (w, h) = (120 + 90 * nc as u32, 100 + 50 * nr as u32);
+    let (w, h) = (140 + 100 * nc as u32, 110 + 44 * nr as u32);
     let finite: Vec<f64> = values.iter().flatten().flatten().copied().collect();
     let (vmin, vmax) = finite
         .iter()
         .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
             (a.min(v), b.max(v))
         });
+    let integral = finite.iter().all(|v| v.fract() == 0.0);
     let mut svg = String::new();
     {
         let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
         root.fill(&WHITE).map_err(plot_err)?;
+        // One extra column on the left and row on top hold the labels.
         let mut chart = ChartBuilder::on(&root)
             .caption(title, ("sans-serif", 16))
             .margin(10)
-            .x_label_area_size(40)
-            .y_label_area_size(70)
-            .build_cartesian_2d(0f64..nc as f64, 0f64..nr as f64)
+            .build_cartesian_2d(-1.3f64..nc as f64, nr as f64..-1.0f64)
             .map_err(plot_err)?;
+        let label =
+            |text: String, x: f64, y: f64| Text::new(text, (x, y), ("sans-serif", 13).into_font());
         chart
-            .configure_mesh()
-            .disable_mesh()
-            .x_desc(col_label)
-            .y_desc(row_label)
-            .x_labels(nc)
-            .y_labels(nr)
-            .x_label_formatter(&|v| {
-                let i = v.floor() as usize;
-                cols.get(i).cloned().unwrap_or_default()
-            })
-            .y_label_formatter(&|v| {
-                let i = v.floor() as usize;
-                rows.get(i).cloned().unwrap_or_default()
-            })
-            .draw()
+            .draw_series(std::iter::once(label(
+                format!("{row_label} \\ {col_label}"),
+                -1.25,
+                -0.45,
+            )))
             .map_err(plot_err)?;
+        for (c, name) in cols.iter().enumerate() {
+            chart
+                .draw_series(std::iter::once(label(name.clone(), c as f64 + 0.3, -0.45)))
+                .map_err(plot_err)?;
+        }
+        for (r, name) in rows.iter().enumerate() {
+            chart
+                .draw_series(std::iter::once(label(name.clone(), -1.0, r as f64 + 0.55)))
+                .map_err(plot_err)?;
+        }
         for (r, row) in values.iter().enumerate() {
             for (c, v) in row.iter().enumerate() {
                 let (x, y) = (c as f64, r as f64);
@@ -321,23 +323,24 @@ pub fn heat_map(
                         } else {
                             0.5
                         };
-                        let shade = (255.0 - 180.0 * t) as u8;
-                        (RGBColor(shade, shade, 255), format!("{v:.3}"))
+                        let shade = (235.0 - 150.0 * t) as u8;
+                        let text = if integral {
+                            format!("{v:.0}")
+                        } else {
+                            format!("{v:.3}")
+                        };
+                        (RGBColor(shade, shade, 255), text)
                     }
                     None => (RGBColor(200, 200, 200), "fail".to_string()),
                 };
                 chart
                     .draw_series(std::iter::once(Rectangle::new(
-                        [(x, y), (x + 1.0, y + 1.0)],
+                        [(x + 0.02, y + 0.04), (x + 0.98, y + 0.96)],
                         color.filled(),
                     )))
                     .map_err(plot_err)?;
                 chart
-                    .draw_series(std::iter::once(Text::new(
-                        text,
-                        (x + 0.2, y + 0.6),
-                        ("sans-serif", 12),
-                    )))
+                    .draw_series(std::iter::once(label(text, x + 0.2, y + 0.55)))
                     .map_err(plot_err)?;
             }
         }
