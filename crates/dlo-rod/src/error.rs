@@ -63,6 +63,15 @@ pub enum RodError {
         /// Rest length of the cable between them.
         max: f64,
     },
+    /// A term (e.g. an obstacle) refuses the clamped edge at the target pose: the gripper
+    /// would hold the cable inside an obstacle or below the table.
+    #[error("gripper pose for the {end:?} end is refused: {reason}")]
+    ClampRefused {
+        /// The end.
+        end: End,
+        /// The term's reason (naming the obstacle and the gap).
+        reason: String,
+    },
     /// Both ends clamped on a rod too short to have a free node.
     #[error(
         "clamping both ends needs num_nodes >= 4 (each clamp fixes two nodes), got {num_nodes}"

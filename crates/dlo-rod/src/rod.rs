@@ -492,8 +492,10 @@ impl Rod {
     /// length along +x, inwards) and the end edge's twist.
     ///
     /// # Errors
-    /// [`RodError::NonFinitePose`], [`RodError::TooFewNodesForTwoClamps`] or
-    /// [`RodError::Unreachable`]; the rod is unchanged on error.
+    /// [`RodError::NonFinitePose`], [`RodError::TooFewNodesForTwoClamps`],
+    /// [`RodError::Unreachable`] or [`RodError::ClampRefused`] (a term such as an obstacle
+    /// refuses the clamped edge, see [`PositionTerm::check_clamp`]); the rod is unchanged on
+    /// error.
     pub fn clamp(&mut self, end: End, pose: Isometry3<f64>) -> Result<(), RodError> {
         let mut clamps = self.clamps;
         clamps[end.index()] = Some(pose);
@@ -552,6 +554,19 @@ impl Rod {
             let max: f64 = self.model.rest_len[1..n - 2].iter().sum();
             if distance > max * (1.0 + 1e-12) {
                 return Err(RodError::Unreachable { distance, max });
+            }
+        }
+        // Every term (obstacles) must accept the clamped edge at its target.
+        for (k, end) in [End::Start, End::End].into_iter().enumerate() {
+            if let Some(pose) = &clamps[k] {
+                let nodes = [
+                    Point3::from(pose.translation.vector),
+                    self.clamped_inner_point(end, pose),
+                ];
+                for term in &self.terms {
+                    term.check_clamp(end, nodes)
+                        .map_err(|reason| RodError::ClampRefused { end, reason })?;
+                }
             }
         }
         Ok(())

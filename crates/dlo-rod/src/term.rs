@@ -37,6 +37,20 @@ pub trait PositionTerm: Send + Sync + std::fmt::Debug {
         let _ = x;
         true
     }
+
+    /// Checks a gripper target: `nodes` are the two cable nodes the clamp would hold at
+    /// `end` (the end node and the next one). A term that cannot accept them (an obstacle
+    /// around them) returns the reason; [`Rod::clamp`](crate::Rod::clamp) and
+    /// [`Rod::solve_to`](crate::Rod::solve_to) then refuse the pose with
+    /// [`RodError::ClampRefused`](crate::RodError::ClampRefused) and change nothing.
+    fn check_clamp(
+        &self,
+        end: crate::End,
+        nodes: [nalgebra::Point3<f64>; 2],
+    ) -> Result<(), String> {
+        let _ = (end, nodes);
+        Ok(())
+    }
 }
 
 /// A constant (dead) force applied to one node: energy `-f · x_node`.

@@ -1,14 +1,14 @@
 //! A gripper pose inside an obstacle is refused with an error, and the rod is unchanged.
 //!
-//! Today the rod refuses such a pose generically: the clamped nodes cannot be placed inside an
-//! obstacle (the contact term is infinite there), so Newton's method fails in the increment
-//! that would put them there, and the solve rolls back. These tests assert that contract (an
-//! error, the state and the clamps bit for bit unchanged, the next good move works) and hold
-//! whether the refusal comes from that or from an up-front check of the clamp targets.
+//! The rod asks every term to check the clamped edge at the target
+//! (`PositionTerm::check_clamp`); the contact set refuses an edge inside an obstacle, so
+//! `solve_to` returns `RodError::ClampRefused` naming the obstacle before anything moves. These
+//! tests assert that contract: the error and its reason, the state and the clamps bit for bit
+//! unchanged, and the next good move works.
 
 mod scene;
 
-use dlo_rod::{End, FailureReason, Rod, SolveError};
+use dlo_rod::{End, Rod, RodError, SolveError};
 use nalgebra::Point3;
 use scene::*;
 
@@ -38,12 +38,12 @@ fn assert_refused(rod: &mut Rod, x: f64, y: f64, z: f64, yaw: f64) -> SolveError
     err
 }
 
-/// The reason a refused move reports today: the increment that puts the clamped edge into the
-/// obstacle starts from an infinite energy.
-fn assert_refused_by_the_obstacle(e: &SolveError) {
+/// The refusal names the obstacle and comes before any solving.
+fn assert_refused_by_the_obstacle(e: &SolveError, obstacle: &str) {
     match e {
-        SolveError::NotConverged { reason, .. } => {
-            assert_eq!(*reason, FailureReason::NonFinite, "{e}")
+        SolveError::Pose(RodError::ClampRefused { end, reason }) => {
+            assert_eq!(*end, End::Start);
+            assert!(reason.contains(&format!("`{obstacle}`")), "{e}");
         }
         other => panic!("unexpected error {other:?}"),
     }
@@ -63,14 +63,14 @@ fn gripper_pose_inside_a_post_is_refused_by_the_obstacle_and_the_rod_is_unchange
     );
     let e = assert_refused(&mut rod, post.0, post.1, z, 0.0);
     eprintln!("inside the post: {e}");
-    assert_refused_by_the_obstacle(&e);
+    assert_refused_by_the_obstacle(&e, "peg2");
     // The gripper point itself outside the post, but the cable it holds (radius 2.5) in it.
     let y1 = post.1 + PEG_RADIUS + 0.5 * RADIUS;
     assert!(set.check_point(&Point3::new(x, y1, z), 0.0).is_ok());
     assert!(set.check_point(&Point3::new(x, y1, z), RADIUS).is_err());
     let e = assert_refused(&mut rod, x, y1, z, 0.0);
     eprintln!("held cable in the post: {e}");
-    assert_refused_by_the_obstacle(&e);
+    assert_refused_by_the_obstacle(&e, "peg2");
     // The rod still works: a good move (towards the post, short of touching it) solves.
     rod.solve_to(&[(End::Start, pose(x, y - 1.0, z, 0.0))])
         .unwrap();
@@ -80,17 +80,18 @@ fn gripper_pose_inside_a_post_is_refused_by_the_obstacle_and_the_rod_is_unchange
 #[test]
 fn gripper_pose_inside_a_task_c_peg_or_below_the_board_is_refused_and_the_rod_is_unchanged() {
     let (mut rod, set) = task_c(85, &PEGS);
-    // Gripper at the axis of peg 0 (today the long move may already fail to converge on the
-    // way, pushing the cable into the peg; either way it is an error and nothing changes).
+    // Gripper at the axis of peg 0.
     let inside = Point3::new(PEGS[0].0, PEGS[0].1, 30.0);
     assert!(set.check_point(&inside, 0.0).is_err());
     let e = assert_refused(&mut rod, inside.x, inside.y, inside.z, 0.0);
     eprintln!("inside peg 0: {e}");
+    assert_refused_by_the_obstacle(&e, "peg0");
     // Below the board.
     let [x, y, _] = LEFT_START;
     assert!(set.check_point(&Point3::new(x, y, -1.0), 0.0).is_err());
     let e = assert_refused(&mut rod, x, y, -1.0, 0.0);
     eprintln!("below the board: {e}");
+    assert_refused_by_the_obstacle(&e, "board");
     // The rod still works: a good (1 mm) move solves.
     rod.solve_to(&[(End::Start, pose(x + 1.0, y, LEFT_START[2], 0.0))])
         .unwrap();

@@ -571,6 +571,27 @@ fn advance(
 }
 
 impl PositionTerm for ContactSet {
+    /// Refuses a clamped edge (the capsule between the two held nodes) that touches or
+    /// enters an obstacle: its gap must be > 0 for every obstacle.
+    fn check_clamp(&self, end: crate::End, nodes: [Point3<f64>; 2]) -> Result<(), String> {
+        let report = self.report(&nodes).map_err(|e| e.to_string())?;
+        for o in &report.obstacles {
+            if let Some(gap) = o.min_gap
+                && gap <= 0.0
+            {
+                return Err(format!(
+                    "the cable it holds at the {end:?} end (nodes at {:?} and {:?}) would be \
+                     {:.4} inside obstacle `{}` (gap {gap:.4}, rule: gap > 0)",
+                    [nodes[0].x, nodes[0].y, nodes[0].z],
+                    [nodes[1].x, nodes[1].y, nodes[1].z],
+                    -gap,
+                    o.name
+                ));
+            }
+        }
+        Ok(())
+    }
+
     fn energy(&self, x: &[Point3<f64>]) -> f64 {
         self.evaluate(x, None, &|_| true)
     }
