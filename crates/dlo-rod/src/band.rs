@@ -102,11 +102,59 @@ impl BandMatrix {
         for (j, s) in shift.iter().enumerate().take(n) {
             self.data[j * w + kd] += s;
         }
+        let mut m = Modify::default();
         if kd == 10 {
-            chol_kernel::<10>(&mut self.data, &src.data, shift, n)
+            chol_kernel::<10>(&mut self.data, &src.data, shift, n, &mut m)
         } else {
-            chol_dyn(&mut self.data, &src.data, shift, n, kd)
+            chol_dyn(&mut self.data, &src.data, shift, n, kd, &mut m)
         }
+    }
+
+    /// Modified Cholesky (Gill, Murray and Wright 1981): factorises `src + E` into `self`,
+    /// where `E >= 0` is a diagonal matrix chosen during the elimination: a pivot `s` of row
+    /// `j` below `floor_rel · |src_jj|` is replaced by
+    /// `max(|s|, floor_rel · |src_jj|, θ_j² / β²)` (`θ_j` the largest entry of its column of
+    /// the Schur complement, `β² = max(γ, ξ / n, ε)` with `γ`, `ξ` the largest diagonal and
+    /// off-diagonal magnitudes of `src`; the last bound keeps the factor bounded). Pivots that
+    /// are fine are left alone, so `E` is non-zero only at the rows where the matrix is
+    /// indefinite (or nearly singular) after the elimination of the previous rows; a block
+    /// decoupled from those rows is factorised exactly.
+    ///
+    /// Returns the number of modified pivots, or `None` if the factorisation broke down
+    /// (non-finite entries, or a zero row).
+    pub(crate) fn modified_cholesky_from(
+        &mut self,
+        src: &BandMatrix,
+        floor_rel: f64,
+    ) -> Option<usize> {
+        debug_assert_eq!(self.n, src.n);
+        debug_assert_eq!(self.kd, src.kd);
+        debug_assert!(self.kd < 64);
+        let n = self.n;
+        let kd = self.kd;
+        let w = kd + 1;
+        let (mut gamma, mut xi): (f64, f64) = (0.0, 0.0);
+        for i in 0..n {
+            gamma = gamma.max(src.data[i * w + kd].abs());
+            for v in &src.data[i * w..i * w + kd] {
+                xi = xi.max(v.abs());
+            }
+        }
+        let beta2 = gamma.max(xi / (n as f64)).max(f64::EPSILON);
+        let mut m = Modify {
+            on: true,
+            floor_rel,
+            beta2,
+            count: 0,
+        };
+        self.data.copy_from_slice(&src.data);
+        let zero = vec![0.0; 0];
+        let ok = if kd == 10 {
+            chol_kernel::<10>(&mut self.data, &src.data, &zero, n, &mut m)
+        } else {
+            chol_dyn(&mut self.data, &src.data, &zero, n, kd, &mut m)
+        };
+        ok.then_some(m.count)
     }
 
     /// Solves `L Lᵀ x = b` in place, `self` holding the factor from [`Self::cholesky_from`].
@@ -139,21 +187,60 @@ fn pivot_ok(s: f64, a0: f64) -> bool {
     s.is_finite() && s > 1e-13 * a0.abs() && s > 0.0
 }
 
+/// Pivot modification of [`BandMatrix::modified_cholesky_from`] (off for the plain Cholesky).
+#[derive(Default)]
+struct Modify {
+    on: bool,
+    floor_rel: f64,
+    beta2: f64,
+    count: usize,
+}
+
+impl Modify {
+    /// The pivot to use for the Schur-complement diagonal `s` of a row with original
+    /// diagonal `a0` and largest column entry `theta`.
+    #[inline]
+    fn pivot(&mut self, s: f64, a0: f64, theta: f64) -> f64 {
+        if !self.on || !s.is_finite() {
+            return s;
+        }
+        let floor = self.floor_rel * a0.abs();
+        if s >= floor && s * self.beta2 >= theta * theta {
+            return s;
+        }
+        self.count += 1;
+        s.abs().max(floor).max(theta * theta / self.beta2)
+    }
+}
+
 /// Right-looking (outer-product) band Cholesky on the row storage, any `kd`: the trailing
 /// updates are contiguous, independent multiply-adds, not reduction chains.
-fn chol_dyn(d: &mut [f64], src: &[f64], shift: &[f64], n: usize, kd: usize) -> bool {
+fn chol_dyn(
+    d: &mut [f64],
+    src: &[f64],
+    shift: &[f64],
+    n: usize,
+    kd: usize,
+    modify: &mut Modify,
+) -> bool {
     let w = kd + 1;
     let mut col = [0.0; 64];
     for j in 0..n {
         let a0 = src[j * w + kd] + shift.get(j).copied().unwrap_or(0.0);
-        let s = d[j * w + kd];
+        let m = (j + kd).min(n - 1) - j;
+        let mut s = d[j * w + kd];
+        if modify.on {
+            let theta = (0..m)
+                .map(|r| d[(j + 1 + r) * w + kd - (r + 1)].abs())
+                .fold(0.0, f64::max);
+            s = modify.pivot(s, a0, theta);
+        }
         if !pivot_ok(s, a0) {
             return false;
         }
         let ljj = s.sqrt();
         d[j * w + kd] = ljj;
         let inv = 1.0 / ljj;
-        let m = (j + kd).min(n - 1) - j;
         for r in 0..m {
             let i = j + 1 + r;
             let k = i * w + kd - (i - j);
@@ -176,21 +263,33 @@ fn chol_dyn(d: &mut [f64], src: &[f64], shift: &[f64], n: usize, kd: usize) -> b
 }
 
 /// [`chol_dyn`] with a compile-time bandwidth: full-width columns get fixed-length loops.
-fn chol_kernel<const KD: usize>(d: &mut [f64], src: &[f64], shift: &[f64], n: usize) -> bool {
+fn chol_kernel<const KD: usize>(
+    d: &mut [f64],
+    src: &[f64],
+    shift: &[f64],
+    n: usize,
+    modify: &mut Modify,
+) -> bool {
     let w = KD + 1;
     if n <= KD {
-        return chol_dyn(d, src, shift, n, KD);
+        return chol_dyn(d, src, shift, n, KD, modify);
     }
     for j in 0..n {
         let a0 = src[j * w + KD] + shift.get(j).copied().unwrap_or(0.0);
-        let s = d[j * w + KD];
+        let m = (j + KD).min(n - 1) - j;
+        let mut s = d[j * w + KD];
+        if modify.on {
+            let theta = (0..m)
+                .map(|r| d[(j + 1 + r) * w + KD - (r + 1)].abs())
+                .fold(0.0, f64::max);
+            s = modify.pivot(s, a0, theta);
+        }
         if !pivot_ok(s, a0) {
             return false;
         }
         let ljj = s.sqrt();
         d[j * w + KD] = ljj;
         let inv = 1.0 / ljj;
-        let m = (j + KD).min(n - 1) - j;
         let mut col = [0.0; KD];
         for r in 0..m {
             let i = j + 1 + r;
@@ -322,6 +421,74 @@ mod tests {
         for i in 0..n {
             assert!((b[i] - x[i]).abs() < 1e-12, "{i}: {} vs {}", b[i], x[i]);
         }
+    }
+
+    #[test]
+    fn modified_cholesky_is_exact_on_a_decoupled_definite_block() {
+        // DOFs 0, 2, 4, ... form a definite chain, DOFs 1, 3, 5, ... an indefinite one; the
+        // two chains do not couple (like the in-plane and lateral modes of a planar cable).
+        let mut rng = ChaCha8Rng::seed_from_u64(11);
+        let (n, kd) = (40, 4);
+        let mut a = BandMatrix::new(n, kd);
+        for i in 0..n {
+            let even = i % 2 == 0;
+            a.add_lower(
+                i,
+                i,
+                if even {
+                    4.0
+                } else {
+                    -1.0 + rng.random_range(-0.5..0.5)
+                },
+            );
+            if i >= 2 {
+                a.add_lower(
+                    i,
+                    i - 2,
+                    if even {
+                        -1.0
+                    } else {
+                        rng.random_range(-1.0..1.0)
+                    },
+                );
+            }
+        }
+        let mut f = BandMatrix::new(n, kd);
+        assert!(!f.cholesky_from(&a, &vec![0.0; n]));
+        let modified = f.modified_cholesky_from(&a, 0.1).expect("factorisation");
+        assert!(modified >= n / 2, "{modified} pivots modified");
+        // A right-hand side on the definite chain gets the exact solution, zero elsewhere.
+        let x: Vec<f64> = (0..n)
+            .map(|i| {
+                if i % 2 == 0 {
+                    rng.random_range(-1.0..1.0)
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let mut b = vec![0.0; n];
+        a.mul_vec(&x, &mut b);
+        f.solve_in_place(&mut b);
+        for i in 0..n {
+            assert!((b[i] - x[i]).abs() < 1e-12, "{i}: {} vs {}", b[i], x[i]);
+        }
+        // A definite matrix is factorised without modification.
+        let mut spd = BandMatrix::new(n, kd);
+        for i in 0..n {
+            spd.add_lower(i, i, 4.0);
+            if i >= 1 {
+                spd.add_lower(i, i - 1, -1.0);
+            }
+        }
+        assert_eq!(f.modified_cholesky_from(&spd, 0.1), Some(0));
+        // Every modified factor is definite: the step -(LLᵀ)⁻¹ g is a descent direction.
+        let g: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+        f.modified_cholesky_from(&a, 0.1).unwrap();
+        let mut d = g.clone();
+        f.solve_in_place(&mut d);
+        let slope: f64 = g.iter().zip(&d).map(|(a, b)| a * b).sum();
+        assert!(slope > 0.0 && slope.is_finite());
     }
 
     #[test]

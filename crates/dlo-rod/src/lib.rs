@@ -55,21 +55,40 @@
 //! increments of at most [`SolverSettings::max_increment_translation_rel`]` · L` (default 5 % of
 //! the length) and [`SolverSettings::max_increment_rotation`] (default 0.25 rad), rotation along
 //! the shortest arc. Each increment starts from a prediction: the tangent predictor
-//! `δq_f = -H_ff⁻¹ H_fc δq_c` from the last converged Hessian (without extra terms), otherwise
-//! the lower-energy admissible one of a blend of the grippers' rigid motions and the unchanged
-//! free DOFs. Newton's method then uses a backtracking (Armijo) line search on the total energy
+//! `δq_f = -H_ff⁻¹ H_fc δq_c` from the last converged Hessian; with extra terms it is scaled
+//! back to their [`PositionTerm::max_step`] and the lowest-energy admissible one of it, a blend
+//! of the grippers' rigid motions and the unchanged free DOFs is taken. Newton's method then
+//! uses a backtracking (Armijo) line search on the total energy
 //! that never exceeds any term's [`PositionTerm::max_step`] (nor
 //! [`SolverSettings::max_step_rotation`]) and rejects inadmissible points; when the predicted
 //! decrease is below the rounding noise of the energy, steps are judged by the residual instead.
 //! An indefinite Hessian is first corrected by dropping the compressive transverse stretching
-//! stiffness of compressed edges, then by adding `λ diag|H|` with growing `λ` until the band
-//! Cholesky succeeds (these modified Hessians only change the step, not the converged solution).
+//! stiffness of compressed edges; if that is not enough, the exact Hessian is factorised by a
+//! modified Cholesky (Gill, Murray and Wright), which raises only the pivots of the rows where
+//! it is indefinite (to at least 10 % of the row's diagonal), so modes decoupled from them keep
+//! the exact Newton step; only if that breaks down is `λ diag|H|` added with growing `λ` until
+//! the band Cholesky succeeds (these modified Hessians only change the step, not the converged
+//! solution). The modified Cholesky matters at saddles held by symmetry: a planar cable pressed
+//! onto the frictionless board by a horizontally clamped end is unstable to sideways buckling
+//! (negative lateral eigenvalues of the Hessian, orthogonal to the gradient), and a uniform
+//! shift there slows the in-plane convergence to a linear rate close to 1.
 //!
 //! **Tolerance**: converged when the infinity norm of the free positional gradient (forces) is
 //! `<= rel · F + abs` and that of the free twist gradient (moments) is `<= (rel · F + abs) · L`,
 //! with the force scale `F = max(w L, EI / L²)` ([`RodParams::force_scale`]),
 //! `rel = 1e-9`, `abs = 1e-12` by default. For the Task C cable (`w L = 4205`) that is
 //! 4.2e-6 force units; node positions are then accurate to far below 1e-6 mm.
+//! **Rounding floor**: a gradient component cannot be resolved more finely than about
+//! `2 ε Σ_j |H_dj| |q_j|` (`ε` the machine epsilon, `H` the Hessian, `q` the DOF values: the
+//! stiffness times the spacing of the floating-point numbers at the coordinates). That is
+//! negligible except at stiff contacts: a barrier at a gap of 1e-5 has a stiffness of ~2e9,
+//! which at coordinates of ~100 mm gives ~3e-5 force units, above the tolerance (node contact
+//! forces are then ~2e4, 5x the cable's weight). Newton always aims at the tolerance; when it
+//! stagnates (the line search fails, the residual no longer halves per step once the energy
+//! decrease is below its rounding noise, or the iteration limit is reached) at an iterate whose
+//! every gradient component is within tolerance plus its floor, that iterate is accepted. The
+//! [`SolveReport`] then gives the largest such tolerance as `force_tolerance` /
+//! `moment_tolerance`.
 //!
 //! **Failure semantics**: if an increment does not converge, the call returns
 //! [`SolveError::NotConverged`] with the increment, iterations, residuals, tolerances and the

@@ -16,6 +16,15 @@ use crate::term::{HessianSink, PositionTerm};
 
 /// Half-bandwidth of the interleaved DOF layout `[x0, θ0, x1, θ1, ..., x_{N-1}]`: a bending /
 /// twisting stencil spans 11 consecutive DOFs.
+/// Multiple of the estimated rounding floor of a gradient component added to its tolerance.
+const NOISE_FACTOR: f64 = 2.0;
+/// Slowly contracting shifted steps in a row after which Newton switches to the modified
+/// Cholesky factorisation.
+const SLOW_STEPS: usize = 3;
+/// Relative pivot floor of the modified Cholesky: a failing pivot is replaced by at least
+/// this fraction of its row's diagonal (smaller floors let nearly singular modified factors
+/// through, whose steps are then cut to nothing by the step caps).
+const PIVOT_FLOOR: f64 = 0.1;
 pub(crate) const HALF_BANDWIDTH: usize = 10;
 
 /// One end of the rod.
@@ -80,9 +89,11 @@ pub struct SolveReport {
     pub force_residual: f64,
     /// Infinity norm of the free twist gradient (moment) at the solution.
     pub moment_residual: f64,
-    /// Force tolerance used.
+    /// Largest force tolerance used by the convergence test of the last increment (the
+    /// nominal [`Rod::force_tolerance`] raised by the rounding floor at stiff contacts; see the
+    /// crate documentation).
     pub force_tolerance: f64,
-    /// Moment tolerance used.
+    /// Largest moment tolerance used by the convergence test of the last increment.
     pub moment_tolerance: f64,
     /// Total energy at the solution.
     pub energy: f64,
@@ -101,6 +112,14 @@ struct Workspace {
     dx: Vec<V3>,
     dir: Vec<f64>,
     shift: Vec<f64>,
+    /// Per-DOF stagnation tolerance: the force (moment) tolerance plus the rounding floor of
+    /// that gradient component (see `Rod::update_tolerances`).
+    tol: Vec<f64>,
+    /// Largest per-DOF stagnation tolerance of the free force and moment DOFs.
+    floor_tol: (f64, f64),
+    /// Tolerances of the last convergence test (reported): the nominal ones, or `floor_tol`
+    /// when Newton stopped at the rounding floor.
+    eff_tol: (f64, f64),
     hess: BandMatrix,
     factor: BandMatrix,
     fixed: Vec<bool>,
@@ -135,6 +154,9 @@ impl Workspace {
             dx: vec![V3::zeros(); n],
             dir: vec![0.0; nd],
             shift: vec![0.0; nd],
+            tol: vec![0.0; nd],
+            floor_tol: (0.0, 0.0),
+            eff_tol: (0.0, 0.0),
             hess: BandMatrix::new(nd, HALF_BANDWIDTH),
             factor: BandMatrix::new(nd, HALF_BANDWIDTH),
             fixed: vec![false; nd],
@@ -648,6 +670,7 @@ impl Rod {
         let mut total_iter = 0;
         let mut max_iter = 0;
         let mut last = (0.0, 0.0);
+        let mut tol_used = (self.force_tolerance(), self.moment_tolerance());
         for k in 1..=n_inc {
             let s = k as f64 / n_inc as f64;
             let mut next = [None, None];
@@ -663,6 +686,7 @@ impl Rod {
             total_iter += it;
             max_iter = max_iter.max(it);
             last = res;
+            tol_used = self.ws.eff_tol;
             prev = next;
         }
         let energy = self.energy();
@@ -678,8 +702,8 @@ impl Rod {
             max_increment_iterations: max_iter,
             force_residual: last.0,
             moment_residual: last.1,
-            force_tolerance: self.force_tolerance(),
-            moment_tolerance: self.moment_tolerance(),
+            force_tolerance: tol_used.0,
+            moment_tolerance: tol_used.1,
             energy,
         })
     }
@@ -699,9 +723,9 @@ impl Rod {
             iterations,
             reason,
             force_residual: f(res.0),
-            force_tolerance: self.force_tolerance(),
+            force_tolerance: self.ws.eff_tol.0,
             moment_residual: f(res.1),
-            moment_tolerance: self.moment_tolerance(),
+            moment_tolerance: self.ws.eff_tol.1,
         }
     }
 
@@ -729,9 +753,11 @@ impl Rod {
     /// Moves the clamped DOFs to the poses `next`, predicts the free DOFs and re-bases the frames.
     ///
     /// Prediction of the free DOFs: the tangent (first-order sensitivity) predictor
-    /// `δq_f = -H_ff⁻¹ H_fc δq_c` from the Hessian of the last converged state when available
-    /// (only without extra terms); otherwise the admissible one with the lower energy of a blend
-    /// of the grippers' rigid motions along the rod and the free DOFs left where they are.
+    /// `δq_f = -H_ff⁻¹ H_fc δq_c` from the Hessian of the last converged state when available.
+    /// Without extra terms it is used as is; with terms it is first scaled back to their
+    /// [`PositionTerm::max_step`] and the admissible one with the lowest energy of it, a blend
+    /// of the grippers' rigid motions along the rod and the free DOFs left where they are is
+    /// taken.
     fn apply_increment(
         &mut self,
         prev: &[Option<Isometry3<f64>>; 2],
@@ -754,9 +780,12 @@ impl Rod {
             });
         base_frames(&self.state, &mut self.ws.frames);
         // With extra terms (contacts) a linear prediction can run into a contact that is not in
-        // the Hessian yet; there the blend / clamp-only candidates behave better.
-        let tangent_ok =
-            self.terms.is_empty() && self.ws.tangent_valid && self.tangent_step(&clamp_pts, next);
+        // the Hessian yet: it is scaled back to the terms' `max_step` and competes with the
+        // blend / clamp-only candidates on energy.
+        let with_terms = !self.terms.is_empty();
+        let tangent_ok = self.ws.tangent_valid
+            && self.tangent_step(&clamp_pts, next)
+            && (!with_terms || self.scale_tangent_by_max_step());
         self.ws.tangent_valid = false;
         let mut best: Option<(Predictor, f64)> = None;
         let mut last = None;
@@ -770,7 +799,7 @@ impl Rod {
                 && best.is_none_or(|(_, eb)| e < eb)
             {
                 best = Some((kind, e));
-                if kind == Predictor::Tangent {
+                if kind == Predictor::Tangent && !with_terms {
                     // Without extra terms the tangent prediction is the accurate one.
                     break;
                 }
@@ -943,6 +972,35 @@ impl Rod {
         rhs.iter().all(|v| v.is_finite())
     }
 
+    /// Scales the free DOFs of the tangent predictor back so that no term's
+    /// [`PositionTerm::max_step`] is exceeded (the clamped DOFs keep their prescribed values).
+    /// Returns `false` if nothing of it is left.
+    fn scale_tangent_by_max_step(&mut self) -> bool {
+        let n = self.state.x.len();
+        let ws = &mut self.ws;
+        for i in 0..n {
+            let dq = &ws.tangent_dq;
+            ws.dx[i] = V3::new(dq[4 * i], dq[4 * i + 1], dq[4 * i + 2]);
+        }
+        let mut a: f64 = 1.0;
+        for term in &self.terms {
+            let t = term.max_step(&self.state.x, &ws.dx);
+            a = if t.is_finite() && t > 0.0 {
+                a.min(t)
+            } else {
+                0.0
+            };
+        }
+        if a < 1.0 {
+            for d in 0..ws.tangent_dq.len() {
+                if !ws.fixed[d] {
+                    ws.tangent_dq[d] *= a;
+                }
+            }
+        }
+        a > 0.0
+    }
+
     /// Makes the trial (positions, angles, transported frames, twists) the new state.
     fn accept_trial(&mut self) {
         let ws = &mut self.ws;
@@ -1045,6 +1103,8 @@ impl Rod {
     fn newton(&mut self, inc: usize, n_inc: usize) -> Result<(usize, (f64, f64)), SolveError> {
         let tol_f = self.force_tolerance();
         let tol_m = self.moment_tolerance();
+        self.ws.eff_tol = (tol_f, tol_m);
+        let norm = |r: (f64, f64)| (r.0 / tol_f).max(r.1 / tol_m);
         let max_it = self.settings.max_iterations;
         let mut lambda_prev: f64 = 0.0;
         let n = self.state.x.len();
@@ -1053,10 +1113,12 @@ impl Rod {
         let mut full_step = false;
         let mut saved_here = false;
         let mut e_next: Option<f64> = None;
+        // Whether the last step used a shifted (λ > 0) Hessian, how many slow steps in a row
+        // it made, and whether the modified Cholesky is on.
+        let (mut shifted, mut slow, mut use_gmw) = (false, 0usize, false);
         for iter in 0..=max_it {
             // Speculative convergence check without the Hessian when quadratic convergence
             // predicts that this iterate is (nearly) converged.
-            let norm = |r: (f64, f64)| (r.0 / tol_f).max(r.1 / tol_m);
             let est = hist.1.powi(3) / (hist.0 * hist.0);
             if full_step && est <= 100.0 && saved_here {
                 let res = self.assemble_all(false);
@@ -1080,12 +1142,29 @@ impl Rod {
                 return Ok((iter, res));
             }
             hist = (hist.1, norm(res));
+            // A shifted Hessian that makes the residual contract slowly (less than halving it)
+            // for several iterations in a row: switch to the modified Cholesky for the rest of
+            // the increment.
+            if shifted && hist.1 > 0.5 * hist.0 {
+                slow += 1;
+                use_gmw |= slow >= SLOW_STEPS;
+            } else {
+                slow = 0;
+            }
+            // Whether this iterate is within the rounding floor of the gradient: then Newton
+            // may stop here when it cannot make progress any more (stagnation), see
+            // `update_tolerances`.
+            self.update_tolerances(tol_f, tol_m);
+            let at_floor = scaled_residual(&self.ws.grad, &self.ws.tol, &self.ws.fixed) <= 1.0;
             for d in 0..self.ws.fixed.len() {
                 if self.ws.fixed[d] {
                     self.ws.hess.pin(d);
                 }
             }
             if iter == max_it {
+                if at_floor {
+                    return Ok(self.stop_at_floor(iter, res));
+                }
                 return Err(self.not_converged(
                     inc,
                     n_inc,
@@ -1100,6 +1179,7 @@ impl Rod {
             let mut tries = 0;
             let mut projected = false;
             let mut modified = false;
+            let mut gmw_tried = false;
             loop {
                 for d in 0..nd {
                     self.ws.shift[d] = if self.ws.fixed[d] {
@@ -1126,6 +1206,38 @@ impl Rod {
                         continue;
                     }
                 }
+                if !gmw_tried && use_gmw {
+                    // Second remedy: a modified Cholesky factorisation of the exact Hessian,
+                    // which changes only the pivots of the rows where it is indefinite. A
+                    // saddle whose unstable modes are orthogonal to the gradient (a planar
+                    // cable pressed onto the board, unstable to sideways buckling but held in
+                    // its plane by symmetry) then still gets the exact Newton step in the
+                    // other modes and converges quadratically, where the uniform shift below
+                    // would slow every mode down (linear convergence at a rate near 1).
+                    gmw_tried = true;
+                    self.ws.hess.clone_from(&self.ws.hess_saved);
+                    for d in 0..nd {
+                        if self.ws.fixed[d] {
+                            self.ws.hess.pin(d);
+                        }
+                    }
+                    if let Some(pivots) = self
+                        .ws
+                        .factor
+                        .modified_cholesky_from(&self.ws.hess, PIVOT_FLOOR)
+                    {
+                        trace!(pivots, "modified Cholesky");
+                        modified = true;
+                        break;
+                    }
+                    // Back to the projected Hessian for the shifted factorisations.
+                    energy::add_stretch_projection(
+                        &self.model,
+                        &self.ws.frames,
+                        &self.ws.fixed,
+                        &mut self.ws.hess,
+                    );
+                }
                 lambda = if lambda == 0.0 {
                     (lambda_prev * 0.1).max(1e-8)
                 } else {
@@ -1143,6 +1255,7 @@ impl Rod {
                 }
             }
             lambda_prev = lambda;
+            shifted = lambda > 0.0;
             self.ws.factor_ok = lambda == 0.0 && !modified;
             {
                 let ws = &mut self.ws;
@@ -1221,12 +1334,15 @@ impl Rod {
             if -slope * alpha0 <= e_noise {
                 // The predicted decrease is below the rounding noise of the energy: judge steps
                 // by the residual instead (this is where Newton converges quadratically).
-                let norm = |r: (f64, f64)| (r.0 / tol_f).max(r.1 / tol_m);
                 for _ in 0..8 {
                     self.set_trial(alpha);
                     if let Some(e) = self.trial_energy() {
                         let r = self.trial_residual();
                         if norm(r) < norm(res) {
+                            if norm(r) > 1.0 && at_floor && norm(r) > 0.5 * norm(res) {
+                                // No quadratic progress within the rounding floor: stop.
+                                return Ok(self.stop_at_floor(iter, res));
+                            }
                             accepted = true;
                             e_acc = e;
                             if r.0 <= tol_f && r.1 <= tol_m {
@@ -1258,6 +1374,9 @@ impl Rod {
                 }
             }
             if !accepted {
+                if at_floor {
+                    return Ok(self.stop_at_floor(iter, res));
+                }
                 return Err(self.not_converged(
                     inc,
                     n_inc,
@@ -1288,6 +1407,66 @@ impl Rod {
             FailureReason::IterationLimit,
             (f64::NAN, f64::NAN),
         ))
+    }
+
+    /// Per-DOF stagnation tolerances from the Hessian just assembled (`ws.hess`, before
+    /// pinning): `tol_d = base_d + NOISE_FACTOR · ε Σ_j |H_dj| |q_j|`, where `base_d` is the
+    /// force (moment) tolerance. The second term is the rounding floor of the gradient
+    /// component `d`: every DOF value `q_j` is only known to about `ε |q_j|`, and the gradient
+    /// responds with the stiffness `H_dj`. Stiff contacts make it large (a barrier at a gap of
+    /// 1e-5 has a stiffness of ~2e9 at coordinates of ~100 mm: ~3e-5 force units, above the
+    /// default tolerance of 4e-6); elsewhere it is far below `base_d`. Newton still aims at
+    /// `base_d` and stops at `tol_d` only when it stagnates there.
+    fn update_tolerances(&mut self, tol_f: f64, tol_m: f64) {
+        let ws = &mut self.ws;
+        let nd = ws.tol.len();
+        let kd = HALF_BANDWIDTH;
+        let n = self.state.x.len();
+        let q = |j: usize| -> f64 {
+            let i = j / 4;
+            if j % 4 == 3 {
+                self.state.theta[i]
+            } else {
+                self.state.x[i][j % 4]
+            }
+        };
+        debug_assert_eq!(nd, 4 * n - 1);
+        let (mut ef, mut em): (f64, f64) = (tol_f, tol_m);
+        for d in 0..nd {
+            let lo = d.saturating_sub(kd);
+            let hi = (d + kd).min(nd - 1);
+            let mut sigma = 0.0;
+            for j in lo..=hi {
+                sigma += ws.hess.get(d, j).abs() * q(j).abs();
+            }
+            let noise = NOISE_FACTOR * f64::EPSILON * sigma;
+            let t = if d % 4 == 3 { tol_m } else { tol_f }
+                + if noise.is_finite() { noise } else { 0.0 };
+            ws.tol[d] = t;
+            if !ws.fixed[d] {
+                if d % 4 == 3 {
+                    em = em.max(t);
+                } else {
+                    ef = ef.max(t);
+                }
+            }
+        }
+        ws.floor_tol = (ef, em);
+    }
+
+    /// Ends Newton at the current iterate, converged to within the rounding floor of the
+    /// gradient (its Hessian is in `hess_saved`, kept for the tangent predictor).
+    fn stop_at_floor(&mut self, iter: usize, res: (f64, f64)) -> (usize, (f64, f64)) {
+        debug!(
+            iter,
+            force = res.0,
+            moment = res.1,
+            tolerance = ?self.ws.floor_tol,
+            "newton stopped at the rounding floor"
+        );
+        self.ws.eff_tol = self.ws.floor_tol;
+        self.ws.tangent_valid = true;
+        (iter, res)
     }
 
     /// Residual (force, moment) at the trial (whose frames `trial_energy` computed), without
@@ -1454,6 +1633,22 @@ enum Predictor {
     Tangent,
     Blend,
     ClampOnly,
+}
+
+/// `max_d |g_d| / tol_d` over the free DOFs (NaN propagates).
+fn scaled_residual(g: &[f64], tol: &[f64], fixed: &[bool]) -> f64 {
+    let mut m: f64 = 0.0;
+    for d in 0..g.len() {
+        if fixed[d] {
+            continue;
+        }
+        let v = g[d].abs() / tol[d];
+        if v.is_nan() {
+            return f64::NAN;
+        }
+        m = m.max(v);
+    }
+    m
 }
 
 /// Weights of the start and end grippers' rigid motions at normalised arc length `s`.

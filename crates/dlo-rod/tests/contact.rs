@@ -460,11 +460,12 @@ fn random_walk_of_the_gripper_among_the_task_c_pegs_never_penetrates_or_crosses_
          {iterations} Newton iterations (max {max_iter} per solve); min gap {worst_gap:.2e}; {elapsed:?}"
     );
     // The walk really exercises the pegs, and nearly every move solves. (A failed solve is an
-    // error with the rod unchanged, checked above. Today about 1 % of the moves fail: Newton
-    // stalls a hair above the absolute force tolerance when the cable is pulled taut around a
-    // peg (node contact forces ~2e4, 1e-10 relative), or hits the iteration limit after a bad
-    // prediction; tighten MAX_NOT_CONVERGED when the solver handles those.)
-    const MAX_NOT_CONVERGED: usize = 40;
+    // error with the rod unchanged, checked above. Newton used to stall a hair above the
+    // absolute force tolerance when the cable was pulled taut around a peg (node contact
+    // forces ~2e4, gaps ~1e-5: below the rounding floor of the gradient, now accepted there),
+    // and to crawl with a shifted Hessian (now the modified Cholesky); 2 of 2000 moves fail
+    // today.)
+    const MAX_NOT_CONVERGED: usize = 10;
     assert!(touch_peg >= 200, "only {touch_peg} solves touch a peg");
     assert!(
         solved >= moves * 95 / 100,

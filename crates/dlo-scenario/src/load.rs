@@ -240,6 +240,18 @@ fn validate_cable(c: &CableSpec) -> Result<(), ScenarioError> {
         MassSpec::Total(m) => positive("cable.mass.Total", m)?,
         MassSpec::LinearDensity(rho) => positive("cable.mass.LinearDensity", rho)?,
     }
+    let edge = c.length / (c.nodes - 1) as f64;
+    let k = c.natural_curvature;
+    for (i, v) in k.iter().enumerate() {
+        finite(&format!("cable.natural_curvature[{i}]"), *v)?;
+    }
+    if k[0].hypot(k[1]) * edge >= 1.0 {
+        return Err(invalid(
+            "cable.natural_curvature",
+            format!("{k:?}"),
+            format!("|k| times the edge length ({edge}) must be < 1"),
+        ));
+    }
     Ok(())
 }
 

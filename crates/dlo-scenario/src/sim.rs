@@ -136,7 +136,8 @@ fn obstacle_from_spec(
 pub fn rod_params(s: &Scenario) -> RodParams {
     let c = &s.cable;
     let mut p = RodParams::new(c.length, c.nodes, c.radius, c.youngs_modulus)
-        .with_gravity(Vector3::from(s.gravity));
+        .with_gravity(Vector3::from(s.gravity))
+        .with_natural_curvature(nalgebra::Vector2::from(c.natural_curvature));
     p = match c.shear {
         ShearSpec::PoissonRatio(nu) => p.with_poisson_ratio(nu),
         ShearSpec::Modulus(g) => p.with_shear_modulus(g),
@@ -512,6 +513,72 @@ impl Plant for Simulation {
         for (x, d) in r.iter_mut().zip(dr) {
             *x += d;
         }
-        self.move_to(&r)
+        match self.move_to(&r) {
+            Err(refused @ SimError::GripperRefused { .. }) => self.slide(dr).map_err(|_| refused),
+            other => other,
+        }
+    }
+}
+
+impl Simulation {
+    /// Executes what a gripper's motion controller would of a move that ends inside an
+    /// obstacle: the part of the translation that points into the nearest obstacle is
+    /// dropped (the gripper slides along its surface), and if that is still refused, the
+    /// largest admissible fraction of it is taken. The planner records what was executed.
+    fn slide(&mut self, dr: &[f64]) -> Result<(), SimError> {
+        let mut tangential = dr.to_vec();
+        if let Some(contacts) = self.contacts.clone() {
+            let mut k = 0;
+            for g in &self.grippers {
+                let idx: Vec<Option<usize>> = [Dof::X, Dof::Y, Dof::Z]
+                    .iter()
+                    .map(|d| g.actuated.iter().position(|a| a == d).map(|i| k + i))
+                    .collect();
+                k += g.actuated.len();
+                let p = Point3::new(g.pose[0], g.pose[1], g.pose[2]);
+                // Outward normal of the nearest obstacle (central differences of its
+                // signed distance).
+                let nearest = contacts
+                    .obstacles()
+                    .iter()
+                    .min_by(|a, b| a.signed_distance(&p).total_cmp(&b.signed_distance(&p)));
+                let Some(o) = nearest else { continue };
+                let h = 1e-5;
+                let n = Vector3::from_fn(|i, _| {
+                    let mut e = Vector3::zeros();
+                    e[i] = h;
+                    (o.signed_distance(&(p + e)) - o.signed_distance(&(p - e))) / (2.0 * h)
+                });
+                let Some(n) = n.try_normalize(1e-12) else {
+                    continue;
+                };
+                let t = Vector3::from_fn(|i, _| idx[i].map_or(0.0, |j| dr[j]));
+                let inward = t.dot(&n);
+                if inward < 0.0 {
+                    for i in 0..3 {
+                        if let Some(j) = idx[i] {
+                            tangential[j] -= inward * n[i];
+                        }
+                    }
+                }
+            }
+        }
+        let base = self.r();
+        let mut scale = 1.0;
+        for _ in 0..12 {
+            let r: Vec<f64> = base
+                .iter()
+                .zip(&tangential)
+                .map(|(x, d)| x + scale * d)
+                .collect();
+            match self.move_to(&r) {
+                Ok(()) => return Ok(()),
+                Err(SimError::GripperRefused { .. }) => scale *= 0.5,
+                Err(e) => return Err(e),
+            }
+        }
+        Err(SimError::BadIncrement(
+            "no admissible part of the move".into(),
+        ))
     }
 }

@@ -63,6 +63,14 @@ pub struct CableSpec {
     pub shear: ShearSpec,
     /// Mass, as a total or per unit length.
     pub mass: MassSpec,
+    /// Natural (rest) curvature `(k1, k2)` in 1/length, in the material frame (`k1`
+    /// bends towards the director `m1`, which is the gripper's local +y axis at a clamped
+    /// end). Default zero: a straight rest shape. A real cable is never perfectly
+    /// straight; a tiny curvature decides which way a slack cable buckles sideways on a
+    /// frictionless table, where a perfectly straight one would stay in its vertical plane
+    /// by symmetry, in an equilibrium that is unstable sideways.
+    #[serde(default)]
+    pub natural_curvature: [f64; 2],
 }
 
 /// How the shear modulus is given.
