@@ -135,15 +135,21 @@ fn goals_from_csv_files_equal_the_taught_ones() {
 }
 
 #[test]
-fn task_b_first_goal_around_the_peg() {
-    let record = quiet_run(&first_goals("task-b", 1));
+fn task_b_reaches_all_three_goals_around_the_peg() {
+    let loaded = load("task-b").unwrap();
+    let record = quiet_run(&loaded);
     assert!(record.summary.success, "{}", record.report());
-    assert!(record.summary.max_penetration <= 0.025);
+    assert_eq!(record.summary.goals.len(), 3);
+    assert!(record.summary.max_penetration <= 0.01 * loaded.scenario.cable.radius);
 }
 
+/// The first three goals of Task C (the whole task runs in `dlo run task-c`; it is
+/// cut here to keep the debug-build test short).
 #[test]
-fn task_c_first_goal_between_the_pegs() {
-    let record = quiet_run(&first_goals("task-c", 1));
+fn task_c_first_three_goals_between_the_pegs() {
+    let loaded = first_goals("task-c", 3);
+    let record = quiet_run(&loaded);
     assert!(record.summary.success, "{}", record.report());
-    assert!(record.summary.max_penetration <= 0.025);
+    assert!(record.summary.goals.iter().all(|g| g.reached));
+    assert!(record.summary.max_penetration <= 0.01 * loaded.scenario.cable.radius);
 }
