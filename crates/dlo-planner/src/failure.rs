@@ -49,7 +49,7 @@ impl std::fmt::Display for PlantOperation {
 pub enum Failure {
     /// The goal used its whole sample budget (`max_samples_per_goal`).
     #[error(
-        "goal {goal}: sample budget exhausted ({samples} samples, budget {budget}); MSE {mse:.6} still above eps {eps}"
+        "goal index {goal}: sample budget exhausted ({samples} samples, budget {budget}); MSE {mse:.6} still above eps {eps}"
     )]
     GoalBudgetExhausted {
         /// Goal index.
@@ -65,7 +65,7 @@ pub enum Failure {
     },
     /// The run used its whole sample budget (`max_samples_total`).
     #[error(
-        "total sample budget exhausted ({samples} samples, budget {budget}) while working on goal {goal} (MSE {mse:.6})"
+        "total sample budget exhausted ({samples} samples, budget {budget}) while working on goal index {goal} (MSE {mse:.6})"
     )]
     TotalBudgetExhausted {
         /// Samples in the run.
@@ -79,7 +79,7 @@ pub enum Failure {
     },
     /// No MSE progress over the stall window (a plateau or an oscillation).
     #[error(
-        "goal {goal}: stalled: no MSE decrease of {min_relative_improvement} (relative) below {reference_mse:.6} in the last {window} samples (best {best_mse:.6}, now {mse:.6}, eps {eps})"
+        "goal index {goal}: stalled: no MSE decrease of {min_relative_improvement} (relative) below {reference_mse:.6} in the last {window} samples (best {best_mse:.6}, now {mse:.6}, eps {eps})"
     )]
     Stalled {
         /// Goal index.
@@ -161,7 +161,7 @@ pub enum Failure {
     /// The model proposes no motion: the remaining error lies where, according to the
     /// model, the grippers have no effect.
     #[error(
-        "goal {goal}: the model proposes a zero step (norm {norm:.3e}) at MSE {mse:.6} above eps {eps}"
+        "goal index {goal}: the model proposes a zero step (norm {norm:.3e}) at MSE {mse:.6} above eps {eps}"
     )]
     ZeroStep {
         /// Goal index.
