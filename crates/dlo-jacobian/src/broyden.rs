@@ -30,7 +30,7 @@
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{JacobianError, check_vector};
+use crate::error::{JacobianError, check_samples};
 use crate::estimator::{DofScales, Estimator, FitReport};
 use crate::forward_ls::batch_forward;
 use crate::linalg::{SymEig, axpy, check_window, damped_inverse, dot, forward_rss};
@@ -202,8 +202,7 @@ impl Estimator for Broyden {
         pushed: Sample<'_>,
         _evicted: Option<Sample<'_>>,
     ) -> Result<(), JacobianError> {
-        check_vector("dr", pushed.dr, self.m)?;
-        check_vector("dc", pushed.dc, self.d)?;
+        check_samples(pushed, None, self.m, self.d)?;
         if !self.initialised {
             return Ok(());
         }

@@ -136,6 +136,18 @@ impl EstimatorConfig {
         }
     }
 
+    /// The per-DOF scales of `dr` in this configuration (`None`: unit scales), for
+    /// callers that set them once for whichever estimator was chosen.
+    pub fn scales_mut(&mut self) -> &mut Option<crate::DofScales> {
+        match self {
+            Self::InverseLs(c) => &mut c.scales,
+            Self::ForwardLs(c) => &mut c.scales,
+            Self::Rls(c) => &mut c.scales,
+            Self::Broyden(c) => &mut c.scales,
+            Self::RobustLs(c) => &mut c.scales,
+        }
+    }
+
     /// Checks the configuration for `m` DOF without building anything.
     ///
     /// # Errors

@@ -88,3 +88,20 @@ pub(crate) fn check_vector(
     }
     Ok(())
 }
+
+/// Checks a sample given to [`Estimator::observe`](crate::Estimator::observe) and, when
+/// given, the sample it evicts: lengths `m` and `d`, finite entries.
+pub(crate) fn check_samples(
+    pushed: crate::Sample<'_>,
+    evicted: Option<crate::Sample<'_>>,
+    m: usize,
+    d: usize,
+) -> Result<(), JacobianError> {
+    check_vector("dr", pushed.dr, m)?;
+    check_vector("dc", pushed.dc, d)?;
+    if let Some(e) = evicted {
+        check_vector("evicted.dr", e.dr, m)?;
+        check_vector("evicted.dc", e.dc, d)?;
+    }
+    Ok(())
+}

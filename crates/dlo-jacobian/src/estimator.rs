@@ -178,5 +178,5 @@ pub fn record(
         None
     };
     estimator.observe(Sample { dr, dc }, evicted)?;
-    window.push(dr, dc)
+    Ok(window.push_validated(dr, dc))
 }

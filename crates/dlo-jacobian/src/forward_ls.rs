@@ -28,7 +28,7 @@
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{JacobianError, check_vector};
+use crate::error::{JacobianError, check_samples};
 use crate::estimator::{DofScales, Estimator, FitReport};
 use crate::linalg::{Moments, SymEig, check_window, damped_inverse, forward_from_moments};
 use crate::params::{check_at_least, check_dims, check_f64, check_rcond, resolve_scales};
@@ -216,12 +216,7 @@ impl Estimator for ForwardLeastSquares {
         pushed: Sample<'_>,
         evicted: Option<Sample<'_>>,
     ) -> Result<(), JacobianError> {
-        check_vector("dr", pushed.dr, self.m)?;
-        check_vector("dc", pushed.dc, self.d)?;
-        if let Some(e) = &evicted {
-            check_vector("evicted.dr", e.dr, self.m)?;
-            check_vector("evicted.dc", e.dc, self.d)?;
-        }
+        check_samples(pushed, evicted, self.m, self.d)?;
         self.moments.update(pushed, evicted);
         Ok(())
     }

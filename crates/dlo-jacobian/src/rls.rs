@@ -44,7 +44,7 @@ use faer::Mat;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{JacobianError, check_vector};
+use crate::error::{JacobianError, check_samples};
 use crate::estimator::{DofScales, Estimator, FitReport};
 use crate::forward_ls::batch_forward;
 use crate::linalg::{SymEig, axpy, check_window, damped_inverse, dot, forward_rss};
@@ -292,8 +292,7 @@ impl Estimator for RecursiveLeastSquares {
         pushed: Sample<'_>,
         _evicted: Option<Sample<'_>>,
     ) -> Result<(), JacobianError> {
-        check_vector("dr", pushed.dr, self.m)?;
-        check_vector("dc", pushed.dc, self.d)?;
+        check_samples(pushed, None, self.m, self.d)?;
         let (m, d) = (self.m, self.d);
         for k in 0..m {
             self.x[k] = pushed.dr[k] / self.scales[k];

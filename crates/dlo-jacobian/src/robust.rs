@@ -32,7 +32,7 @@ use faer::Mat;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{JacobianError, check_vector};
+use crate::error::{JacobianError, check_samples};
 use crate::estimator::{DofScales, Estimator, FitReport};
 use crate::linalg::{SymEig, axpy, check_window, damped_inverse, dot, gram_condition, gram_rank};
 use crate::params::{check_at_least, check_dims, check_f64, check_rcond, resolve_scales};
@@ -338,8 +338,7 @@ impl Estimator for RobustLeastSquares {
         pushed: Sample<'_>,
         _evicted: Option<Sample<'_>>,
     ) -> Result<(), JacobianError> {
-        check_vector("dr", pushed.dr, self.m)?;
-        check_vector("dc", pushed.dc, self.d)
+        check_samples(pushed, None, self.m, self.d)
     }
 
     fn refit(&mut self, window: &SampleWindow) -> Result<FitReport, JacobianError> {

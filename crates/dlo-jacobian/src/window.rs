@@ -164,11 +164,18 @@ impl SampleWindow {
     /// A wrong length or a non-finite entry; the window is then unchanged.
     pub fn push(&mut self, dr: &[f64], dc: &[f64]) -> Result<PushOutcome, JacobianError> {
         self.validate(dr, dc)?;
+        Ok(self.push_validated(dr, dc))
+    }
+
+    /// [`push`](Self::push) for a sample the caller has just checked with
+    /// [`validate`](Self::validate) (used by [`record`](crate::record), so the push path
+    /// scans the sample once).
+    pub(crate) fn push_validated(&mut self, dr: &[f64], dc: &[f64]) -> PushOutcome {
         let slot = self.write_slot();
         if let Some(abs) = &mut self.absolute {
             abs.present[slot] = false;
         }
-        Ok(self.commit(slot, dr, dc))
+        self.commit(slot, dr, dc)
     }
 
     /// Records absolute configurations `r` (length `m`) and `c` (length `d`).

@@ -302,8 +302,9 @@ fn planner_for(
     }
     let spec = opts.estimator.as_ref().unwrap_or(&p.estimator);
     let mut est_config = spec.to_config();
+    // The estimator takes the planner's DOF scales unless it has its own.
     if let Some(scales) = scales {
-        est_config = with_scales(est_config, scales);
+        est_config.scales_mut().get_or_insert(scales);
     }
     let estimator =
         est_config
@@ -318,41 +319,6 @@ fn planner_for(
         value: s.name.clone(),
         rule: e.to_string(),
     })
-}
-
-/// Gives the estimator the planner's DOF scales unless it has its own.
-fn with_scales(
-    config: dlo_jacobian::EstimatorConfig,
-    scales: DofScales,
-) -> dlo_jacobian::EstimatorConfig {
-    use dlo_jacobian::EstimatorConfig as C;
-    let fill = |s: &mut Option<DofScales>| {
-        if s.is_none() {
-            *s = Some(scales.clone());
-        }
-    };
-    match config {
-        C::InverseLs(mut c) => {
-            fill(&mut c.scales);
-            C::InverseLs(c)
-        }
-        C::ForwardLs(mut c) => {
-            fill(&mut c.scales);
-            C::ForwardLs(c)
-        }
-        C::Rls(mut c) => {
-            fill(&mut c.scales);
-            C::Rls(c)
-        }
-        C::Broyden(mut c) => {
-            fill(&mut c.scales);
-            C::Broyden(c)
-        }
-        C::RobustLs(mut c) => {
-            fill(&mut c.scales);
-            C::RobustLs(c)
-        }
-    }
 }
 
 /// Runs a scenario end to end: builds the simulator, teaches the goals, resets the

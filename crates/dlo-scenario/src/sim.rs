@@ -413,23 +413,30 @@ impl Simulation {
         for g in &target {
             self.check_gripper(g)?;
         }
-        let saved_rod = self.rod.clone();
-        let saved_grippers = self.grippers.clone();
         let from = self.r();
         let mut iterations = 0;
-        let result = self.move_bisecting(&from, r, 0, &mut iterations);
-        match result {
-            Ok(()) => {
-                self.last_iterations = iterations;
-                self.refresh_report();
-                Ok(())
+        // The rod restores itself when a solve fails, so the state is saved only when a
+        // move must be split (a half that succeeded is undone if a later one fails).
+        let result = match self.solve_at(r, &mut iterations) {
+            Ok(()) => Ok(()),
+            Err(_) => {
+                let saved_rod = self.rod.clone();
+                let saved_grippers = self.grippers.clone();
+                let mid: Vec<f64> = from.iter().zip(r).map(|(a, b)| 0.5 * (a + b)).collect();
+                let halves = self
+                    .move_bisecting(&from, &mid, 1, &mut iterations)
+                    .and_then(|()| self.move_bisecting(&mid, r, 1, &mut iterations));
+                if halves.is_err() {
+                    self.rod = saved_rod;
+                    self.grippers = saved_grippers;
+                }
+                halves
             }
-            Err(e) => {
-                self.rod = saved_rod;
-                self.grippers = saved_grippers;
-                Err(e)
-            }
-        }
+        };
+        result?;
+        self.last_iterations = iterations;
+        self.refresh_report();
+        Ok(())
     }
 
     fn grippers_at(&self, r: &[f64]) -> Vec<Gripper> {
@@ -444,6 +451,23 @@ impl Simulation {
         grippers
     }
 
+    /// One solve to the configuration `r`; on success the grippers are updated.
+    fn solve_at(&mut self, r: &[f64], iterations: &mut usize) -> Result<(), SimError> {
+        let grippers = self.grippers_at(r);
+        let targets: Vec<(End, Isometry3<f64>)> = grippers
+            .iter()
+            .filter(|g| !g.actuated.is_empty())
+            .map(|g| (g.end, isometry(&g.pose)))
+            .collect();
+        let report = self
+            .rod
+            .solve_to(&targets)
+            .map_err(|e| SimError::Solve(e.to_string()))?;
+        *iterations += report.iterations;
+        self.grippers = grippers;
+        Ok(())
+    }
+
     fn move_bisecting(
         &mut self,
         from: &[f64],
@@ -451,19 +475,9 @@ impl Simulation {
         depth: usize,
         iterations: &mut usize,
     ) -> Result<(), SimError> {
-        let grippers = self.grippers_at(to);
-        let targets: Vec<(End, Isometry3<f64>)> = grippers
-            .iter()
-            .filter(|g| !g.actuated.is_empty())
-            .map(|g| (g.end, isometry(&g.pose)))
-            .collect();
-        match self.rod.solve_to(&targets) {
-            Ok(report) => {
-                *iterations += report.iterations;
-                self.grippers = grippers;
-                Ok(())
-            }
-            Err(e) if depth >= MAX_BISECTIONS => Err(SimError::Solve(e.to_string())),
+        match self.solve_at(to, iterations) {
+            Ok(()) => Ok(()),
+            Err(e) if depth >= MAX_BISECTIONS => Err(e),
             Err(_) => {
                 let mid: Vec<f64> = from.iter().zip(to).map(|(a, b)| 0.5 * (a + b)).collect();
                 self.move_bisecting(from, &mid, depth + 1, iterations)?;
