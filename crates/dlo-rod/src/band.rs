@@ -89,7 +89,9 @@ impl BandMatrix {
         self.data[i * (self.kd + 1) + self.kd]
     }
 
-    /// Factorises `src + diag(shift)` into `self` as `L Lᵀ` (band Cholesky, `O(n kd²)`).
+    /// Factorises `src + diag(shift)` into `self` as `L Lᵀ` (band Cholesky, `O(n kd²)`). The
+    /// factor's diagonal slots hold the reciprocals `1 / L_jj` (the solves multiply by them
+    /// instead of dividing); the strictly lower band holds `L`.
     /// Returns `false` if a pivot is not positive (relative to the diagonal) or not finite.
     pub(crate) fn cholesky_from(&mut self, src: &BandMatrix, shift: &[f64]) -> bool {
         debug_assert_eq!(self.n, src.n);
@@ -238,9 +240,8 @@ fn chol_dyn(
         if !pivot_ok(s, a0) {
             return false;
         }
-        let ljj = s.sqrt();
-        d[j * w + kd] = ljj;
-        let inv = 1.0 / ljj;
+        let inv = 1.0 / s.sqrt();
+        d[j * w + kd] = inv;
         for r in 0..m {
             let i = j + 1 + r;
             let k = i * w + kd - (i - j);
@@ -287,9 +288,8 @@ fn chol_kernel<const KD: usize>(
         if !pivot_ok(s, a0) {
             return false;
         }
-        let ljj = s.sqrt();
-        d[j * w + KD] = ljj;
-        let inv = 1.0 / ljj;
+        let inv = 1.0 / s.sqrt();
+        d[j * w + KD] = inv;
         let mut col = [0.0; KD];
         for r in 0..m {
             let i = j + 1 + r;
@@ -331,11 +331,11 @@ fn solve_dyn(d: &[f64], b: &mut [f64], n: usize, kd: usize) {
         let m = i - lo;
         let row = &d[i * w + kd - m..i * w + kd];
         let dot: f64 = row.iter().zip(b[lo..i].iter()).map(|(l, y)| l * y).sum();
-        b[i] = (b[i] - dot) / d[i * w + kd];
+        b[i] = (b[i] - dot) * d[i * w + kd];
     }
     // Backward: Lᵀ x = y, column-oriented with the rows of L.
     for i in (0..n).rev() {
-        let xi = b[i] / d[i * w + kd];
+        let xi = b[i] * d[i * w + kd];
         b[i] = xi;
         let lo = i.saturating_sub(kd);
         let m = i - lo;
@@ -355,19 +355,22 @@ fn solve_kernel<const KD: usize>(d: &[f64], b: &mut [f64], n: usize) {
     for i in 0..KD {
         let row = &d[i * w + KD - i..i * w + KD];
         let dot: f64 = row.iter().zip(b[..i].iter()).map(|(l, y)| l * y).sum();
-        b[i] = (b[i] - dot) / d[i * w + KD];
+        b[i] = (b[i] - dot) * d[i * w + KD];
     }
     for i in KD..n {
         let row: &[f64; KD] = d[i * w..i * w + KD].try_into().expect("band row");
         let y: &[f64; KD] = b[i - KD..i].try_into().expect("band window");
+        // The sum over the older entries does not depend on the row just solved, so only
+        // the last product is on the row-to-row dependency chain.
         let mut acc = [0.0; 2];
-        for k in 0..KD {
+        for k in 0..KD - 1 {
             acc[k % 2] += row[k] * y[k];
         }
-        b[i] = (b[i] - (acc[0] + acc[1])) / d[i * w + KD];
+        let older = b[i] - (acc[0] + acc[1]);
+        b[i] = (older - row[KD - 1] * y[KD - 1]) * d[i * w + KD];
     }
     for i in (KD..n).rev() {
-        let xi = b[i] / d[i * w + KD];
+        let xi = b[i] * d[i * w + KD];
         b[i] = xi;
         let row: &[f64; KD] = d[i * w..i * w + KD].try_into().expect("band row");
         let y: &mut [f64; KD] = (&mut b[i - KD..i]).try_into().expect("band window");
@@ -376,7 +379,7 @@ fn solve_kernel<const KD: usize>(d: &[f64], b: &mut [f64], n: usize) {
         }
     }
     for i in (0..KD).rev() {
-        let xi = b[i] / d[i * w + KD];
+        let xi = b[i] * d[i * w + KD];
         b[i] = xi;
         let row = &d[i * w + KD - i..i * w + KD];
         for (bk, l) in b[..i].iter_mut().zip(row.iter()) {

@@ -422,13 +422,16 @@ fn reference_twist_derivs(fa: &Frame, fb: &Frame, want_hess: bool) -> (V6, M6) {
     (grad * HOLONOMY_SIGN, h * HOLONOMY_SIGN)
 }
 
-/// `h += s · a aᵀ` in place.
+/// `h += s · a aᵀ` in place, lower triangle only (`r >= c`; the stencil scatter reads only
+/// that triangle of the local Hessian, and the upper one is left untouched).
 #[inline]
 fn add_sym_outer(h: &mut M8, a: &V8, s: f64) {
-    for c in 0..8 {
+    let a = a.as_slice();
+    // Column-major storage: column c is h[8c .. 8c + 8].
+    for (c, col) in h.as_mut_slice().chunks_exact_mut(8).enumerate() {
         let ac = a[c] * s;
-        for r in 0..8 {
-            h[(r, c)] += a[r] * ac;
+        for (hv, av) in col[c..].iter_mut().zip(a[c..].iter()) {
+            *hv += av * ac;
         }
     }
 }
@@ -438,6 +441,8 @@ const IDX_B: [usize; 4] = [3, 4, 5, 7];
 
 /// Bending and/or twisting energy of the stencil at interior node `i` with its exact gradient
 /// and Hessian in local variables `[a (3), b (3), θa, θb]` (`a`, `b` the two edge vectors).
+/// Only the lower triangle (`r >= c`) of the returned Hessian is complete: that is all the
+/// scatter into the symmetric band reads.
 pub(crate) fn bend_twist_local(
     model: &Model,
     i: usize,
@@ -501,9 +506,13 @@ pub(crate) fn bend_twist_local(
         }
         if want_hess {
             let hw = cb.weighted_hess(&w_tot);
-            for r in 0..6 {
-                for c in 0..6 {
-                    h[(r, c)] += hw[(r, c)];
+            for (hc, wc) in h
+                .as_mut_slice()
+                .chunks_exact_mut(8)
+                .zip(hw.as_slice().chunks_exact(6))
+            {
+                for (a, b) in hc[..6].iter_mut().zip(wc.iter()) {
+                    *a += b;
                 }
             }
             let ha = director_weighted_hess(fa, &ma_tot, &cb.kb);
@@ -540,14 +549,83 @@ pub(crate) fn bend_twist_local(
         g += gm * (kt * m);
         if want_hess {
             add_sym_outer(&mut h, &gm, kt);
-            for r in 0..6 {
-                for c in 0..6 {
-                    h[(r, c)] += kt * m * hmu[(r, c)];
+            let c = kt * m;
+            for (hc, wc) in h
+                .as_mut_slice()
+                .chunks_exact_mut(8)
+                .zip(hmu.as_slice().chunks_exact(6))
+            {
+                for (a, b) in hc[..6].iter_mut().zip(wc.iter()) {
+                    *a += c * b;
                 }
             }
         }
     }
     (e, g, h)
+}
+
+/// [`bend_twist_local`] without the Hessian, from the closed-form curvature gradients
+/// (Bergou et al. 2010, "Discrete viscous threads", with `χ = 1 + ta·tb`,
+/// `t̃ = (ta + tb) / χ`, `m̃_k = (m_k,a + m_k,b) / χ`):
+/// `∂κ1/∂a = (-κ1 t̃ + tb × m̃2) / |a|`, `∂κ1/∂b = (-κ1 t̃ - ta × m̃2) / |b|`,
+/// `∂κ2/∂a = (-κ2 t̃ - tb × m̃1) / |a|`, `∂κ2/∂b = (-κ2 t̃ + ta × m̃1) / |b|`,
+/// `∂κ1/∂θ = -κb·m1 / 2`, `∂κ2/∂θ = -κb·m2 / 2` (per edge), and the reference twist's
+/// `∂μ/∂a = κb / (2|a|)`, `∂μ/∂b = κb / (2|b|)`. About a quarter of the flops of the
+/// general path; equal to it up to rounding (tested).
+#[inline]
+pub(crate) fn bend_twist_grad_local(
+    model: &Model,
+    i: usize,
+    fa: &Frame,
+    fb: &Frame,
+    theta_a: f64,
+    theta_b: f64,
+    mu: f64,
+    bend: bool,
+    twist: bool,
+) -> (f64, V8) {
+    let lbar = model.vor_len[i];
+    let (ta, tb) = (&fa.t, &fb.t);
+    let chi = 1.0 + ta.dot(tb);
+    let kb = ta.cross(tb) * (2.0 / chi);
+    let (ia, ib) = (1.0 / fa.len, 1.0 / fb.len);
+    let mut e = 0.0;
+    let mut g = V8::zeros();
+    if bend {
+        let tt = (ta + tb) / chi;
+        let m1s = fa.m1 + fb.m1;
+        let m2s = fa.m2 + fb.m2;
+        let k1 = 0.5 * kb.dot(&m2s);
+        let k2 = -0.5 * kb.dot(&m1s);
+        let c1 = model.ei[0] / lbar * (k1 - model.kappa_bar[i][0]);
+        let c2 = model.ei[1] / lbar * (k2 - model.kappa_bar[i][1]);
+        e += 0.5 * (c1 * (k1 - model.kappa_bar[i][0]) + c2 * (k2 - model.kappa_bar[i][1]));
+        // Σ_k c_k ∇κ_k, combined: -(c1 κ1 + c2 κ2) t̃ plus the cross terms with
+        // w = (c1 m2s - c2 m1s) / χ.
+        let ck = c1 * k1 + c2 * k2;
+        let w = (m2s * c1 - m1s * c2) / chi;
+        let ga = (tb.cross(&w) - tt * ck) * ia;
+        let gb = (-ta.cross(&w) - tt * ck) * ib;
+        for r in 0..3 {
+            g[r] = ga[r];
+            g[3 + r] = gb[r];
+        }
+        g[6] = -0.5 * (c1 * kb.dot(&fa.m1) + c2 * kb.dot(&fa.m2));
+        g[7] = -0.5 * (c1 * kb.dot(&fb.m1) + c2 * kb.dot(&fb.m2));
+    }
+    if twist && model.gj != 0.0 {
+        let m = theta_b - theta_a + mu - model.twist_bar[i];
+        let kt = model.gj / lbar;
+        e += 0.5 * kt * m * m;
+        let c = kt * m * HOLONOMY_SIGN * 0.5;
+        for r in 0..3 {
+            g[r] += c * kb[r] * ia;
+            g[3 + r] += c * kb[r] * ib;
+        }
+        g[6] -= kt * m;
+        g[7] += kt * m;
+    }
+    (e, g)
 }
 
 /// Local variables that each stencil DOF `[x_{i-1}, θ_{i-1}, x_i, θ_i, x_{i+1}]` enters, with
@@ -567,7 +645,8 @@ const STENCIL_MAP: [[(u8, f64); 2]; 11] = [
     [(5, 1.0), (255, 0.0)],
 ];
 
-/// Adds the local `[a, b, θa, θb]` gradient and Hessian of the stencil at node `i` to the global
+/// Adds the local `[a, b, θa, θb]` gradient and Hessian (its lower triangle) of the stencil at
+/// node `i` to the global
 /// interleaved gradient and band Hessian (`Bᵀ g`, `Bᵀ H B` with the ±1 map `B`: the stencil DOFs
 /// are `[x_{i-1}, θ_{i-1}, x_i, θ_i, x_{i+1}]`, `a = x_i - x_{i-1}`, `b = x_{i+1} - x_i`).
 #[inline]
@@ -587,9 +666,16 @@ pub(crate) fn scatter_stencil(
     grad[off + 3] += g8[6];
     grad[off + 7] += g8[7];
     if let Some(hm) = hess {
-        let haa = h8.fixed_view::<3, 3>(0, 0);
+        // Only the lower triangle of `h8` is read (the diagonal blocks are mirrored).
+        let lower = |o: usize| {
+            M3::from_fn(|r, c| {
+                let (r, c) = if r >= c { (r, c) } else { (c, r) };
+                h8[(o + r, o + c)]
+            })
+        };
+        let haa = lower(0);
         let hba = h8.fixed_view::<3, 3>(3, 0);
-        let hbb = h8.fixed_view::<3, 3>(3, 3);
+        let hbb = lower(3);
         let mut h = M11::zeros();
         // Position blocks.
         let x1x0 = hba - haa;
@@ -735,6 +821,22 @@ pub(crate) fn assemble(
     if parts.bend || parts.twist {
         let want_hess = hess.is_some();
         for i in 1..ne {
+            if !want_hess {
+                let (e, g8) = bend_twist_grad_local(
+                    model,
+                    i,
+                    &frames[i - 1],
+                    &frames[i],
+                    state.theta[i - 1],
+                    state.theta[i],
+                    state.twist[i],
+                    parts.bend,
+                    parts.twist,
+                );
+                e_total += e;
+                scatter_stencil(i, &g8, &M8::zeros(), grad, None);
+                continue;
+            }
             let (e, g8, h8) = bend_twist_local(
                 model,
                 i,

@@ -154,6 +154,16 @@ fn check_part(seed: u64, parts: Parts, name: &str) {
         gerr <= 1e-6 * gmax,
         "{name}: gradient error {gerr:e} (max {gmax:e})"
     );
+    // The gradient-only path (closed-form curvature gradients) equals the general one.
+    let path_err = g0
+        .iter()
+        .zip(grad.iter())
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
+    assert!(
+        path_err <= 1e-12 * gmax,
+        "{name}: gradient-only path differs by {path_err:e} (max {gmax:e})"
+    );
     // Hessian by the 4-point second difference of E(q; q0).
     let h = 2e-4;
     let mut hmax: f64 = 0.0;

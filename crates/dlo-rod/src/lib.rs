@@ -55,11 +55,17 @@
 //! increments of at most [`SolverSettings::max_increment_translation_rel`]` · L` (default 5 % of
 //! the length) and [`SolverSettings::max_increment_rotation`] (default 0.25 rad), rotation along
 //! the shortest arc. Each increment starts from a prediction: the tangent predictor
-//! `δq_f = -H_ff⁻¹ H_fc δq_c` from the last converged Hessian; with extra terms it is scaled
-//! back to their [`PositionTerm::max_step`] and the lowest-energy admissible one of it, a blend
-//! of the grippers' rigid motions and the unchanged free DOFs is taken. Newton's method then
+//! `δq_f = -H_ff⁻¹ H_fc δq_c` from the last converged Hessian. With extra terms, each term
+//! first corrects it for what is not linear in it ([`PositionTerm::correct_prediction`]: a
+//! contact sliding around a peg keeps its gap) and it is scaled back to the terms'
+//! [`PositionTerm::max_jump`]; then the lowest-energy admissible one of it, a blend of the
+//! grippers' rigid motions and the unchanged free DOFs is taken. Without extra terms, chord
+//! steps come first: the factor of the last converged Hessian (or of the last Newton
+//! iterate) with the new gradient, taken only as a full step that passes the line-search test
+//! and halves the residual, which saves a Hessian and a factorisation where they contract
+//! well (a 1 mm move: a chord step, a Newton step, a chord step). Newton's method
 //! uses a backtracking (Armijo) line search on the total energy
-//! that never exceeds any term's [`PositionTerm::max_step`] (nor
+//! that never exceeds any term's [`PositionTerm::max_jump`] (nor
 //! [`SolverSettings::max_step_rotation`]) and rejects inadmissible points; when the predicted
 //! decrease is below the rounding noise of the energy, steps are judged by the residual instead.
 //! An indefinite Hessian is first corrected by dropping the compressive transverse stretching

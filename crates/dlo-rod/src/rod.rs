@@ -25,6 +25,26 @@ const SLOW_STEPS: usize = 3;
 /// this fraction of its row's diagonal (smaller floors let nearly singular modified factors
 /// through, whose steps are then cut to nothing by the step caps).
 const PIVOT_FLOOR: f64 = 0.1;
+/// A chord step is taken only if it contracts the normalised residual below this ratio.
+const CHORD_ACCEPT_RATIO: f64 = 0.5;
+/// Chord steps go on while each contracts the residual by at least this ratio; after a slower
+/// one the increment continues with Newton steps.
+const CHORD_KEEP_RATIO: f64 = 0.01;
+
+/// Outcome of [`Rod::chord_step`].
+enum Chord {
+    /// The trial is converged (residual and trial energy given); accept it and stop.
+    Converged((f64, f64), f64),
+    /// The trial passed the line-search test and contracted the residual by `ratio` to
+    /// `residual` (its gradient is in `ws.grad2`).
+    Accepted {
+        energy: f64,
+        ratio: f64,
+        residual: (f64, f64),
+    },
+    /// Not a usable step: Newton goes on from the current state.
+    Rejected,
+}
 pub(crate) const HALF_BANDWIDTH: usize = 10;
 
 /// One end of the rod.
@@ -136,6 +156,12 @@ struct Workspace {
     /// `factor` holds an unregularised factorisation of the pinned Hessian at (or one Newton
     /// step before) the current state, for the current fixed DOFs.
     factor_ok: bool,
+    /// Last observed quadratic-convergence constant `r_k / r_(k-1)²` of the normalised
+    /// residual after a full Newton step (infinite until one is seen); predicts whether the
+    /// second iterate of an increment may already be converged.
+    quad_c: f64,
+    /// Total energy of the converged state when Newton knew it (from the accepted trial).
+    solved_energy: Option<f64>,
 }
 
 impl Workspace {
@@ -166,6 +192,8 @@ impl Workspace {
             scratch_frames: vec![Frame::default(); n - 1],
             tangent_dq: vec![0.0; nd],
             factor_ok: false,
+            quad_c: f64::INFINITY,
+            solved_energy: None,
         }
     }
 }
@@ -679,17 +707,20 @@ impl Rod {
                     next[c] = Some(if k == n_inc { *b } else { interpolate(a, b, s) });
                 }
             }
-            self.apply_increment(&prev, &next).map_err(|_| {
+            let e_pred = self.apply_increment(&prev, &next).map_err(|_| {
                 self.not_converged(k, n_inc, 0, FailureReason::NonFinite, (f64::NAN, f64::NAN))
             })?;
-            let (it, res) = self.newton(k, n_inc)?;
+            let (it, res) = self.newton(k, n_inc, e_pred)?;
             total_iter += it;
             max_iter = max_iter.max(it);
             last = res;
             tol_used = self.ws.eff_tol;
             prev = next;
         }
-        let energy = self.energy();
+        let energy = match self.ws.solved_energy.take() {
+            Some(e) => e,
+            None => self.solved_energy(),
+        };
         debug!(
             increments = n_inc,
             iterations = total_iter,
@@ -706,6 +737,19 @@ impl Rod {
             moment_tolerance: tol_used.1,
             energy,
         })
+    }
+
+    /// Total energy of the current state for the solve report: one energy-only pass (the
+    /// trial evaluation at the state itself) instead of [`Rod::energy_breakdown`]'s passes per
+    /// part; equal to [`Rod::energy`] up to rounding.
+    fn solved_energy(&mut self) -> f64 {
+        base_frames(&self.state, &mut self.ws.frames);
+        self.ws.trial.x.copy_from_slice(&self.state.x);
+        self.ws.trial.theta.copy_from_slice(&self.state.theta);
+        match self.trial_energy() {
+            Some(e) => e + gravity_energy_abs(&self.model, &self.state.x),
+            None => self.energy(),
+        }
     }
 
     fn not_converged(
@@ -754,15 +798,17 @@ impl Rod {
     ///
     /// Prediction of the free DOFs: the tangent (first-order sensitivity) predictor
     /// `δq_f = -H_ff⁻¹ H_fc δq_c` from the Hessian of the last converged state when available.
-    /// Without extra terms it is used as is; with terms it is first scaled back to their
-    /// [`PositionTerm::max_step`] and the admissible one with the lowest energy of it, a blend
-    /// of the grippers' rigid motions along the rod and the free DOFs left where they are is
-    /// taken.
+    /// Without extra terms it is used as is; with terms it is corrected by them
+    /// ([`PositionTerm::correct_prediction`]), scaled back to their
+    /// [`PositionTerm::max_jump`], and the admissible one with the lowest energy of it, a
+    /// blend of the grippers' rigid motions along the rod and the free DOFs left where they
+    /// are is taken. Returns the energy of the new state on the trials' scale when it is
+    /// exactly that of the chosen prediction (the tangent one), else `None`.
     fn apply_increment(
         &mut self,
         prev: &[Option<Isometry3<f64>>; 2],
         next: &[Option<Isometry3<f64>>; 2],
-    ) -> Result<(), ()> {
+    ) -> Result<Option<f64>, ()> {
         let n = self.state.x.len();
         let ne = n - 1;
         let motion: [Option<Isometry3<f64>>; 2] = [0, 1].map(|c| match (&prev[c], &next[c]) {
@@ -779,13 +825,14 @@ impl Rod {
                 })
             });
         base_frames(&self.state, &mut self.ws.frames);
-        // With extra terms (contacts) a linear prediction can run into a contact that is not in
-        // the Hessian yet: it is scaled back to the terms' `max_step` and competes with the
-        // blend / clamp-only candidates on energy.
+        // With extra terms (contacts) a linear prediction misses what is not linear in them
+        // (a contact sliding around a curved obstacle, a barrier's stiffening): every term
+        // corrects it (`PositionTerm::correct_prediction`), and it competes with the blend /
+        // clamp-only candidates on energy.
         let with_terms = !self.terms.is_empty();
         let tangent_ok = self.ws.tangent_valid
             && self.tangent_step(&clamp_pts, next)
-            && (!with_terms || self.scale_tangent_by_max_step());
+            && (!with_terms || self.fit_tangent_to_terms(&motion, &clamp_pts));
         self.ws.tangent_valid = false;
         let mut best: Option<(Predictor, f64)> = None;
         let mut last = None;
@@ -805,13 +852,14 @@ impl Rod {
                 }
             }
         }
-        let Some((kind, _)) = best else {
+        let Some((kind, mut e_kind)) = best else {
             return Err(());
         };
         if last != Some(kind) {
             self.fill_prediction(kind, &motion, &clamp_pts);
-            self.trial_energy().ok_or(())?;
+            e_kind = self.trial_energy().ok_or(())?;
         }
+        let e_kind = e_kind + self.gravity_rebase();
         self.accept_trial();
         // Clamped twist angles, and for the blend the blended twist of the free edges.
         let mut dtheta = [0.0; 2];
@@ -823,6 +871,12 @@ impl Rod {
                 self.state.theta[j] = new;
             }
         }
+        // The tangent prediction already turned the clamped edges to their clamp angles (up
+        // to rounding): its energy is then that of the state, and Newton need not evaluate it.
+        let exact = kind == Predictor::Tangent
+            && [(0usize, 0usize), (1, ne - 1)]
+                .iter()
+                .all(|&(c, j)| dtheta[c].abs() <= 1e-12 * (1.0 + self.state.theta[j].abs()));
         if kind == Predictor::Blend {
             for j in 0..ne {
                 if (j == 0 && next[0].is_some()) || (j == ne - 1 && next[1].is_some()) {
@@ -833,7 +887,7 @@ impl Rod {
             }
         }
         if self.state.theta.iter().all(|v| v.is_finite()) {
-            Ok(())
+            Ok(exact.then_some(e_kind))
         } else {
             Err(())
         }
@@ -884,6 +938,11 @@ impl Rod {
                 }
             }
             Predictor::ClampOnly => {}
+        }
+        if kind != Predictor::ClampOnly {
+            for term in &self.terms {
+                term.correct_prediction(&self.state.x, &mut ws.trial.x);
+            }
         }
         if let Some((p, q)) = clamp_pts[0] {
             ws.trial.x[0] = p;
@@ -962,6 +1021,7 @@ impl Rod {
             if !ws.factor.cholesky_from(&ws.hess_saved, &ws.shift) {
                 return false;
             }
+            ws.factor_ok = true;
         }
         ws.factor.solve_in_place(rhs);
         for d in 0..nd {
@@ -972,33 +1032,43 @@ impl Rod {
         rhs.iter().all(|v| v.is_finite())
     }
 
-    /// Scales the free DOFs of the tangent predictor back so that no term's
-    /// [`PositionTerm::max_step`] is exceeded (the clamped DOFs keep their prescribed values).
-    /// Returns `false` if nothing of it is left.
-    fn scale_tangent_by_max_step(&mut self) -> bool {
-        let n = self.state.x.len();
-        let ws = &mut self.ws;
-        for i in 0..n {
-            let dq = &ws.tangent_dq;
-            ws.dx[i] = V3::new(dq[4 * i], dq[4 * i + 1], dq[4 * i + 2]);
-        }
-        let mut a: f64 = 1.0;
-        for term in &self.terms {
-            let t = term.max_step(&self.state.x, &ws.dx);
-            a = if t.is_finite() && t > 0.0 {
-                a.min(t)
-            } else {
-                0.0
-            };
-        }
-        if a < 1.0 {
+    /// Scales the free DOFs of the tangent predictor back until its jump (with the terms'
+    /// [`PositionTerm::correct_prediction`]) is within every term's [`PositionTerm::max_jump`]
+    /// (the clamped DOFs keep their prescribed values). Returns `false` if nothing of it is
+    /// left.
+    fn fit_tangent_to_terms(
+        &mut self,
+        motion: &[Option<Isometry3<f64>>; 2],
+        clamp_pts: &[Option<(Point3<f64>, Point3<f64>)>; 2],
+    ) -> bool {
+        for _ in 0..4 {
+            self.fill_prediction(Predictor::Tangent, motion, clamp_pts);
+            let ws = &mut self.ws;
+            for (d, (a, b)) in ws.dx.iter_mut().zip(ws.trial.x.iter().zip(&self.state.x)) {
+                *d = a - b;
+            }
+            let mut a: f64 = 1.0;
+            for term in &self.terms {
+                let t = term.max_jump(&self.state.x, &ws.dx);
+                a = if t.is_finite() && t > 0.0 {
+                    a.min(t)
+                } else {
+                    0.0
+                };
+            }
+            if a >= 1.0 {
+                return true;
+            }
+            if !(a > 1e-6) {
+                return false;
+            }
             for d in 0..ws.tangent_dq.len() {
                 if !ws.fixed[d] {
-                    ws.tangent_dq[d] *= a;
+                    ws.tangent_dq[d] *= 0.99 * a;
                 }
             }
         }
-        a > 0.0
+        false
     }
 
     /// Makes the trial (positions, angles, transported frames, twists) the new state.
@@ -1100,26 +1170,44 @@ impl Rod {
     }
 
     /// Newton's method for the current increment. Returns (iterations, residual).
-    fn newton(&mut self, inc: usize, n_inc: usize) -> Result<(usize, (f64, f64)), SolveError> {
+    /// `e_pred`: the energy of the current state on the trials' scale if the predictor knows
+    /// it exactly (see [`Self::base_energy`]).
+    fn newton(
+        &mut self,
+        inc: usize,
+        n_inc: usize,
+        e_pred: Option<f64>,
+    ) -> Result<(usize, (f64, f64)), SolveError> {
         let tol_f = self.force_tolerance();
         let tol_m = self.moment_tolerance();
         self.ws.eff_tol = (tol_f, tol_m);
+        self.ws.solved_energy = None;
         let norm = |r: (f64, f64)| (r.0 / tol_f).max(r.1 / tol_m);
         let max_it = self.settings.max_iterations;
         let mut lambda_prev: f64 = 0.0;
-        let n = self.state.x.len();
         // Normalised residuals of the last two iterates and whether the last step was a full one.
         let mut hist: (f64, f64) = (f64::INFINITY, f64::INFINITY);
         let mut full_step = false;
         let mut saved_here = false;
-        let mut e_next: Option<f64> = None;
+        let mut e_next: Option<f64> = e_pred;
         // Whether the last step used a shifted (λ > 0) Hessian, how many slow steps in a row
         // it made, and whether the modified Cholesky is on.
         let (mut shifted, mut slow, mut use_gmw) = (false, 0usize, false);
+        // Chord steps are tried while they pay: after a rejected one, not again in this
+        // increment. Not with extra terms: a contact's barrier stiffens too fast for an old
+        // Hessian (measured: more iterations and more failed solves with chord steps).
+        let (mut chord_on, mut chord_failed) = (self.terms.is_empty(), false);
+        // Residual of the last accepted trial when `ws.grad2` holds its gradient.
+        let mut trial_grad: Option<(f64, f64)> = None;
         for iter in 0..=max_it {
             // Speculative convergence check without the Hessian when quadratic convergence
             // predicts that this iterate is (nearly) converged.
-            let est = hist.1.powi(3) / (hist.0 * hist.0);
+            // Without two residuals of this increment yet, the constant of the last one.
+            let est = if hist.0.is_finite() {
+                hist.1.powi(3) / (hist.0 * hist.0)
+            } else {
+                self.ws.quad_c * hist.1 * hist.1
+            };
             if full_step && est <= 100.0 && saved_here {
                 let res = self.assemble_all(false);
                 if res.0 <= tol_f && res.1 <= tol_m {
@@ -1128,6 +1216,56 @@ impl Rod {
                     return Ok((iter, res));
                 }
             }
+            // Chord (simplified Newton) step: the factor of an earlier Hessian (the last
+            // converged state's, used by the tangent predictor, or an earlier iterate's) with
+            // the gradient here, which costs a gradient instead of a Hessian and a
+            // factorisation. Taken only as a full step that passes the line-search test and
+            // contracts the residual; otherwise Newton goes on from this iterate as usual.
+            if chord_on && self.ws.factor_ok && iter < max_it {
+                let res = match trial_grad.take() {
+                    Some(r) => self.take_trial_gradient(r),
+                    None => self.assemble_all(false),
+                };
+                if !(res.0.is_finite() && res.1.is_finite()) {
+                    return Err(self.not_converged(
+                        inc,
+                        n_inc,
+                        iter,
+                        FailureReason::NonFinite,
+                        res,
+                    ));
+                }
+                if res.0 <= tol_f && res.1 <= tol_m {
+                    self.ws.tangent_valid = true;
+                    return Ok((iter, res));
+                }
+                match self.chord_step(res, e_next, &norm) {
+                    Chord::Converged(r, e) => {
+                        self.ws.solved_energy =
+                            Some(e + gravity_energy_abs(&self.model, &self.state.x));
+                        self.accept_trial();
+                        self.ws.tangent_valid = true;
+                        return Ok((iter + 1, r));
+                    }
+                    Chord::Accepted {
+                        energy,
+                        ratio,
+                        residual,
+                    } => {
+                        e_next = Some(energy + self.gravity_rebase());
+                        self.accept_trial();
+                        trial_grad = Some(residual);
+                        // Newton's quadratic prediction does not apply to chord steps.
+                        hist = (f64::INFINITY, f64::INFINITY);
+                        full_step = false;
+                        chord_on = ratio <= CHORD_KEEP_RATIO;
+                        continue;
+                    }
+                    // Newton from this iterate.
+                    Chord::Rejected => chord_failed = true,
+                }
+            }
+            trial_grad = None;
             let res = self.assemble_all(true);
             if !(res.0.is_finite() && res.1.is_finite()) {
                 return Err(self.not_converged(inc, n_inc, iter, FailureReason::NonFinite, res));
@@ -1142,6 +1280,9 @@ impl Rod {
                 return Ok((iter, res));
             }
             hist = (hist.1, norm(res));
+            if full_step && hist.0.is_finite() && hist.0 > 0.0 {
+                self.ws.quad_c = hist.1 / (hist.0 * hist.0);
+            }
             // A shifted Hessian that makes the residual contract slowly (less than halving it)
             // for several iterations in a row: switch to the modified Cholesky for the rest of
             // the increment.
@@ -1153,16 +1294,20 @@ impl Rod {
             }
             // Whether this iterate is within the rounding floor of the gradient: then Newton
             // may stop here when it cannot make progress any more (stagnation), see
-            // `update_tolerances`.
-            self.update_tolerances(tol_f, tol_m);
-            let at_floor = scaled_residual(&self.ws.grad, &self.ws.tol, &self.ws.fixed) <= 1.0;
+            // `update_tolerances`. Only needed when Newton stagnates, so computed on demand.
+            let mut floor_known: Option<bool> = None;
+            macro_rules! at_floor {
+                () => {
+                    *floor_known.get_or_insert_with(|| self.at_rounding_floor(tol_f, tol_m))
+                };
+            }
             for d in 0..self.ws.fixed.len() {
                 if self.ws.fixed[d] {
                     self.ws.hess.pin(d);
                 }
             }
             if iter == max_it {
-                if at_floor {
+                if at_floor!() {
                     return Ok(self.stop_at_floor(iter, res));
                 }
                 return Err(self.not_converged(
@@ -1257,73 +1402,15 @@ impl Rod {
             lambda_prev = lambda;
             shifted = lambda > 0.0;
             self.ws.factor_ok = lambda == 0.0 && !modified;
-            {
-                let ws = &mut self.ws;
-                for d in 0..nd {
-                    ws.dir[d] = -ws.grad[d];
-                }
-                ws.factor.solve_in_place(&mut ws.dir);
-                for i in 0..n {
-                    ws.dx[i] = V3::new(ws.dir[4 * i], ws.dir[4 * i + 1], ws.dir[4 * i + 2]);
-                }
-            }
-            let slope: f64 = self
-                .ws
-                .grad
-                .iter()
-                .zip(self.ws.dir.iter())
-                .map(|(g, d)| g * d)
-                .sum();
+            let slope = self.factor_direction();
             if !(slope.is_finite() && slope < 0.0) {
                 return Err(self.not_converged(inc, n_inc, iter, FailureReason::LineSearch, res));
             }
-            // Step cap: limit the rotation of every edge and the change of every twist angle.
-            let mut alpha: f64 = 1.0;
-            let max_rot = self.settings.max_step_rotation;
-            for j in 0..n - 1 {
-                let f = &self.ws.frames[j];
-                let de = self.ws.dx[j + 1] - self.ws.dx[j];
-                let along = de.dot(&f.t);
-                let perp = (de - f.t * along).norm() / f.len;
-                if perp * alpha > max_rot {
-                    alpha = max_rot / perp;
-                }
-                if along.abs() * alpha > 0.9 * f.len {
-                    alpha = 0.9 * f.len / along.abs();
-                }
-                let dth = self.ws.dir[4 * j + 3].abs();
-                if dth * alpha > 2.0 * max_rot {
-                    alpha = 2.0 * max_rot / dth;
-                }
-            }
-            for term in &self.terms {
-                let a = term.max_step(&self.state.x, &self.ws.dx);
-                if a.is_finite() && a > 0.0 {
-                    alpha = alpha.min(a);
-                } else {
-                    alpha = 0.0;
-                }
-            }
+            let mut alpha = self.step_cap();
             // Energy at the base point: carried over from the accepted trial of the previous
             // iteration (re-based), or evaluated exactly as the trials are.
-            let e0 = match e_next {
-                Some(e) => e,
-                None => {
-                    self.ws.trial.x.copy_from_slice(&self.state.x);
-                    self.ws.trial.theta.copy_from_slice(&self.state.theta);
-                    match self.trial_energy() {
-                        Some(e) => e,
-                        None => {
-                            return Err(self.not_converged(
-                                inc,
-                                n_inc,
-                                iter,
-                                FailureReason::NonFinite,
-                                res,
-                            ));
-                        }
-                    }
-                }
+            let Some(e0) = self.base_energy(e_next) else {
+                return Err(self.not_converged(inc, n_inc, iter, FailureReason::NonFinite, res));
             };
             let c1 = self.settings.armijo;
             let mut accepted = false;
@@ -1339,15 +1426,18 @@ impl Rod {
                     if let Some(e) = self.trial_energy() {
                         let r = self.trial_residual();
                         if norm(r) < norm(res) {
-                            if norm(r) > 1.0 && at_floor && norm(r) > 0.5 * norm(res) {
+                            if norm(r) > 1.0 && norm(r) > 0.5 * norm(res) && at_floor!() {
                                 // No quadratic progress within the rounding floor: stop.
                                 return Ok(self.stop_at_floor(iter, res));
                             }
                             accepted = true;
                             e_acc = e;
+                            trial_grad = Some(r);
                             if r.0 <= tol_f && r.1 <= tol_m {
                                 // Converged at the trial: its gradient is known, no need to
                                 // assemble again (hess_saved is from this iterate).
+                                self.ws.solved_energy =
+                                    Some(e + gravity_energy_abs(&self.model, &self.state.x));
                                 self.accept_trial();
                                 self.ws.tangent_valid = true;
                                 return Ok((iter + 1, r));
@@ -1374,7 +1464,7 @@ impl Rod {
                 }
             }
             if !accepted {
-                if at_floor {
+                if at_floor!() {
                     return Ok(self.stop_at_floor(iter, res));
                 }
                 return Err(self.not_converged(
@@ -1387,18 +1477,10 @@ impl Rod {
             }
             trace!(alpha, alpha0, e0, slope, "line search accepted");
             full_step = alpha == 1.0;
-            // Re-base the accepted energy: gravity was measured from the old positions.
-            let shift: f64 = self
-                .ws
-                .trial
-                .x
-                .iter()
-                .zip(self.state.x.iter())
-                .zip(self.model.mass.iter())
-                .map(|((p, q), m)| m * self.model.gravity.dot(&(p - q)))
-                .sum();
-            e_next = Some(e_acc + shift);
+            e_next = Some(e_acc + self.gravity_rebase());
             self.accept_trial();
+            // A fresh unregularised factor is good for a chord step from the next iterate.
+            chord_on = self.ws.factor_ok && !chord_failed && self.terms.is_empty();
         }
         Err(self.not_converged(
             inc,
@@ -1409,8 +1491,142 @@ impl Rod {
         ))
     }
 
-    /// Per-DOF stagnation tolerances from the Hessian just assembled (`ws.hess`, before
-    /// pinning): `tol_d = base_d + NOISE_FACTOR · ε Σ_j |H_dj| |q_j|`, where `base_d` is the
+    /// Makes the gradient that [`Self::trial_residual`] left in `ws.grad2` for the trial just
+    /// accepted the current gradient (fixed DOFs zeroed) and re-bases the frames, instead of
+    /// assembling it again. Returns its residual `res`.
+    fn take_trial_gradient(&mut self, res: (f64, f64)) -> (f64, f64) {
+        let ws = &mut self.ws;
+        base_frames(&self.state, &mut ws.frames);
+        for ((g, g2), f) in ws.grad.iter_mut().zip(ws.grad2.iter()).zip(ws.fixed.iter()) {
+            *g = if *f { 0.0 } else { *g2 };
+        }
+        res
+    }
+
+    /// The step `ws.dir = -F⁻¹ g` with the factor in `ws.factor` and the gradient in
+    /// `ws.grad`, its node part in `ws.dx`; returns the slope `g · dir`.
+    fn factor_direction(&mut self) -> f64 {
+        let n = self.state.x.len();
+        let ws = &mut self.ws;
+        for (d, g) in ws.dir.iter_mut().zip(ws.grad.iter()) {
+            *d = -g;
+        }
+        ws.factor.solve_in_place(&mut ws.dir);
+        for i in 0..n {
+            ws.dx[i] = V3::new(ws.dir[4 * i], ws.dir[4 * i + 1], ws.dir[4 * i + 2]);
+        }
+        ws.grad.iter().zip(ws.dir.iter()).map(|(g, d)| g * d).sum()
+    }
+
+    /// One chord step from the current state with the factor in `ws.factor` and the gradient
+    /// in `ws.grad` (residual `res`), leaving the trial in the workspace. See [`Chord`].
+    fn chord_step(
+        &mut self,
+        res: (f64, f64),
+        carried: Option<f64>,
+        norm: &dyn Fn((f64, f64)) -> f64,
+    ) -> Chord {
+        let slope = self.factor_direction();
+        if !(slope.is_finite() && slope < 0.0) || self.step_cap() < 1.0 {
+            return Chord::Rejected;
+        }
+        let Some(e0) = self.base_energy(carried) else {
+            return Chord::Rejected;
+        };
+        self.set_trial(1.0);
+        let Some(e) = self.trial_energy() else {
+            return Chord::Rejected;
+        };
+        let e_noise = 1e-12 * (e0.abs() + self.params.force_scale() * self.params.length);
+        let descent = e <= e0 + self.settings.armijo * slope || -slope <= e_noise;
+        if !descent {
+            return Chord::Rejected;
+        }
+        let r = self.trial_residual();
+        let ratio = norm(r) / norm(res);
+        if !(ratio < CHORD_ACCEPT_RATIO) {
+            return Chord::Rejected;
+        }
+        trace!(ratio, force = r.0, moment = r.1, "chord step accepted");
+        if r.0 <= self.ws.eff_tol.0 && r.1 <= self.ws.eff_tol.1 {
+            Chord::Converged(r, e)
+        } else {
+            Chord::Accepted {
+                energy: e,
+                ratio,
+                residual: r,
+            }
+        }
+    }
+
+    /// Energy at the current state on the trial's scale: `carried` (the accepted trial's
+    /// energy, re-based) if known, else evaluated exactly as the trials are. `None` if not
+    /// finite or inadmissible.
+    fn base_energy(&mut self, carried: Option<f64>) -> Option<f64> {
+        if carried.is_some() {
+            return carried;
+        }
+        self.ws.trial.x.copy_from_slice(&self.state.x);
+        self.ws.trial.theta.copy_from_slice(&self.state.theta);
+        self.trial_energy()
+    }
+
+    /// What to add to a trial's energy to measure it from the trial as the new base: the
+    /// gravity potential is measured from the current positions.
+    fn gravity_rebase(&self) -> f64 {
+        self.ws
+            .trial
+            .x
+            .iter()
+            .zip(self.state.x.iter())
+            .zip(self.model.mass.iter())
+            .map(|((p, q), m)| m * self.model.gravity.dot(&(p - q)))
+            .sum()
+    }
+
+    /// Largest step fraction (at most 1) along `ws.dx` / `ws.dir` that keeps the rotation of
+    /// every edge, its stretch and the change of every twist angle within the settings, and
+    /// every term within its [`PositionTerm::max_jump`] (0 if a term refuses the step).
+    fn step_cap(&self) -> f64 {
+        let n = self.state.x.len();
+        let mut alpha: f64 = 1.0;
+        let max_rot = self.settings.max_step_rotation;
+        for j in 0..n - 1 {
+            let f = &self.ws.frames[j];
+            let de = self.ws.dx[j + 1] - self.ws.dx[j];
+            let along = de.dot(&f.t);
+            let perp = (de - f.t * along).norm() / f.len;
+            if perp * alpha > max_rot {
+                alpha = max_rot / perp;
+            }
+            if along.abs() * alpha > 0.9 * f.len {
+                alpha = 0.9 * f.len / along.abs();
+            }
+            let dth = self.ws.dir[4 * j + 3].abs();
+            if dth * alpha > 2.0 * max_rot {
+                alpha = 2.0 * max_rot / dth;
+            }
+        }
+        for term in &self.terms {
+            let a = term.max_jump(&self.state.x, &self.ws.dx);
+            if a.is_finite() && a > 0.0 {
+                alpha = alpha.min(a);
+            } else {
+                alpha = 0.0;
+            }
+        }
+        alpha
+    }
+
+    /// Whether the current iterate's gradient (`ws.grad`) is within its rounding floor
+    /// (after [`Self::update_tolerances`]).
+    fn at_rounding_floor(&mut self, tol_f: f64, tol_m: f64) -> bool {
+        self.update_tolerances(tol_f, tol_m);
+        scaled_residual(&self.ws.grad, &self.ws.tol, &self.ws.fixed) <= 1.0
+    }
+
+    /// Per-DOF stagnation tolerances from the Hessian of the current iterate (`ws.hess_saved`,
+    /// unpinned): `tol_d = base_d + NOISE_FACTOR · ε Σ_j |H_dj| |q_j|`, where `base_d` is the
     /// force (moment) tolerance. The second term is the rounding floor of the gradient
     /// component `d`: every DOF value `q_j` is only known to about `ε |q_j|`, and the gradient
     /// responds with the stiffness `H_dj`. Stiff contacts make it large (a barrier at a gap of
@@ -1437,7 +1653,7 @@ impl Rod {
             let hi = (d + kd).min(nd - 1);
             let mut sigma = 0.0;
             for j in lo..=hi {
-                sigma += ws.hess.get(d, j).abs() * q(j).abs();
+                sigma += ws.hess_saved.get(d, j).abs() * q(j).abs();
             }
             let noise = NOISE_FACTOR * f64::EPSILON * sigma;
             let t = if d % 4 == 3 { tol_m } else { tol_f }
@@ -1480,7 +1696,9 @@ impl Rod {
             *d = f.d1;
         }
         st.twist.copy_from_slice(&ws.trial_twist);
-        base_frames(st, &mut ws.scratch_frames);
+        // `trial_energy` built these frames from the same edges, directors and angles: they
+        // are the scratch state's own frames.
+        ws.scratch_frames.clone_from_slice(&ws.trial_frames);
         let g = &mut ws.grad2;
         g.iter_mut().for_each(|v| *v = 0.0);
         assemble(&self.model, Parts::ALL, st, &ws.scratch_frames, g, None);

@@ -38,6 +38,31 @@ pub trait PositionTerm: Send + Sync + std::fmt::Debug {
         true
     }
 
+    /// Corrects a predicted configuration `x_new`, extrapolated linearly from the converged
+    /// `x_old`, for what a linear prediction misses in this term. The solver calls it on its
+    /// predictors before Newton's method starts; it changes where Newton starts, never the
+    /// equilibrium. Default: nothing. [`ContactSet`](crate::contact::ContactSet) keeps the
+    /// gap of every segment in contact with a curved obstacle: a tangent prediction moves a
+    /// cable wrapped on a peg along the tangent and opens its gaps by `δ² / 2R`, which a stiff
+    /// barrier answers with a large residual.
+    fn correct_prediction(
+        &self,
+        x_old: &[nalgebra::Point3<f64>],
+        x_new: &mut [nalgebra::Point3<f64>],
+    ) {
+        let _ = (x_old, x_new);
+    }
+
+    /// Largest fraction alpha in (0, 1] of the step `dx` such that, *if* `x + alpha' dx` is
+    /// [`admissible`](Self::admissible) for some `alpha' <= alpha`, the cable cannot have got
+    /// there by crossing what this term guards (it may graze it on the straight path: a
+    /// contact sliding along a curved surface cuts a thin chord). The Newton line search and
+    /// the predictors step within it and reject inadmissible trials. Default:
+    /// [`max_step`](Self::max_step), which guarantees admissibility along the whole path.
+    fn max_jump(&self, x: &[nalgebra::Point3<f64>], dx: &[nalgebra::Vector3<f64>]) -> f64 {
+        self.max_step(x, dx)
+    }
+
     /// Checks a gripper target: `nodes` are the two cable nodes the clamp would hold at
     /// `end` (the end node and the next one). A term that cannot accept them (an obstacle
     /// around them) returns the reason; [`Rod::clamp`](crate::Rod::clamp) and

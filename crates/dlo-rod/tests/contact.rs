@@ -463,8 +463,9 @@ fn random_walk_of_the_gripper_among_the_task_c_pegs_never_penetrates_or_crosses_
     // error with the rod unchanged, checked above. Newton used to stall a hair above the
     // absolute force tolerance when the cable was pulled taut around a peg (node contact
     // forces ~2e4, gaps ~1e-5: below the rounding floor of the gradient, now accepted there),
-    // and to crawl with a shifted Hessian (now the modified Cholesky); 2 of 2000 moves fail
-    // today.)
+    // to crawl with a shifted Hessian (now the modified Cholesky), and to crawl with steps of
+    // 1-3 % under the conservative advancement near a peg (now `max_jump`); 1 of 2000 moves
+    // fails today.)
     const MAX_NOT_CONVERGED: usize = 10;
     assert!(touch_peg >= 200, "only {touch_peg} solves touch a peg");
     assert!(

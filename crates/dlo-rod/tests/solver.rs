@@ -361,3 +361,32 @@ fn rod_is_clone_and_send_and_clones_are_independent() {
     let handle = std::thread::spawn(move || b.energy());
     assert!(handle.join().unwrap().is_finite());
 }
+
+/// The re-solves that the benchmark times (1 mm moves of a gripper, which take the tangent
+/// predictor and chord steps) end converged, and their report's energy is the rod's energy.
+#[test]
+fn one_millimetre_re_solves_converge_and_report_the_rods_energy() {
+    let mut rod = hanging(85);
+    let tol = rod.force_tolerance();
+    for k in 0..20 {
+        let x = if k % 2 == 0 { 1.0 } else { 0.0 };
+        let rep = rod
+            .solve_to(&[(End::Start, pose(x, 70.0, 30.0, 0.0))])
+            .unwrap();
+        let (force, _) = rod.residual();
+        assert!(force <= tol, "move {k}: residual {force:e} > {tol:e}");
+        assert!(rep.force_residual <= rep.force_tolerance);
+        let e = rod.energy();
+        assert!(
+            (rep.energy - e).abs() <= 1e-10 * e.abs(),
+            "move {k}: reported energy {} vs {e}",
+            rep.energy
+        );
+        // A quasi-static 1 mm move needs only a few iterations.
+        assert!(
+            rep.iterations <= 4,
+            "move {k}: {} iterations",
+            rep.iterations
+        );
+    }
+}

@@ -64,6 +64,20 @@
 //!
 //! With the barrier infinite at `g = 0`, a solver that starts admissible stays admissible.
 //!
+//! The rod's solver steps within [`PositionTerm::max_jump`] instead, which is the weaker
+//! guarantee that matters (no crossing) at a fraction of the cost: no node moves by more
+//! than [`JUMP_FRACTION`] of the narrowest obstacle's width plus the cable diameter, and the
+//! end point of every step must be admissible. A cable cannot get to the other side of a
+//! convex obstacle that way; what it may do is cut the thin sliver along the surface that
+//! the chord of a contact sliding around a peg cuts, which [`PositionTerm::max_step`]
+//! forbids and which made the conservative advancement crawl (steps of 1-3 % for a cable
+//! pulled taut around a peg). The random-walk test checks that no move crosses a peg.
+//!
+//! A linear prediction of a cable wrapped on a peg moves it along the tangent and opens its
+//! gaps by `δ² / 2R`, which the stiff barrier answers with a large residual;
+//! [`PositionTerm::correct_prediction`] keeps every gap in contact within a factor
+//! [`PREDICTION_GAP_FACTOR`] of its last value.
+//!
 //! # Parameters and failure modes
 //! - [`BarrierParams::for_cable`] picks `ĝ = 0.05 r` and `κ` so that a node's weight rests
 //!   at the gap `0.005 r`; for the shipped cable (r = 2.5, w = 23.36, edge 2) that is
@@ -106,6 +120,17 @@ use segment::{SegmentDistance, segment_distance};
 
 /// Fraction of the current gap a line-search step may consume ([`PositionTerm::max_step`]).
 pub const STEP_FRACTION: f64 = 0.9;
+
+/// A predicted gap of an element in contact is kept within this factor of its last one
+/// ([`PositionTerm::correct_prediction`]).
+pub const PREDICTION_GAP_FACTOR: f64 = 2.0;
+
+/// Passes of [`PositionTerm::correct_prediction`] over the elements in contact.
+const PREDICTION_PASSES: usize = 4;
+
+/// Largest node move of a predictor jump, as a fraction of the narrowest obstacle's width
+/// plus the cable diameter ([`PositionTerm::max_jump`]).
+pub const JUMP_FRACTION: f64 = 0.25;
 
 /// Maximum conservative-advancement iterations per segment in [`PositionTerm::max_step`].
 const MAX_ADVANCE_ITER: usize = 64;
@@ -594,6 +619,121 @@ impl PositionTerm for ContactSet {
 
     fn energy(&self, x: &[Point3<f64>]) -> f64 {
         self.evaluate(x, None, &|_| true)
+    }
+
+    /// No node moves by more than [`JUMP_FRACTION`] of the narrowest
+    /// [`Obstacle::min_width`] plus the cable diameter. A cable that is admissible (every gap
+    /// positive) before and after cannot have got to the other side of a convex obstacle by
+    /// moves shorter than a fraction of its width; the straight path may cut the thin sliver
+    /// along the surface that a sliding contact's chord cuts, which is no crossing.
+    /// Half-spaces impose nothing: the straight path between two admissible points stays
+    /// above the plane. Invalid input gives `f64::MIN_POSITIVE`, like [`Self::max_step`].
+    fn max_jump(&self, x: &[Point3<f64>], dx: &[Vector3<f64>]) -> f64 {
+        if x.len() != dx.len() || !dx.iter().all(|v| v.iter().all(|c| c.is_finite())) {
+            return f64::MIN_POSITIVE;
+        }
+        let width = self
+            .obstacles
+            .iter()
+            .map(Obstacle::min_width)
+            .fold(f64::INFINITY, f64::min);
+        if width == f64::INFINITY {
+            return 1.0;
+        }
+        let limit = JUMP_FRACTION * (width + 2.0 * self.radius);
+        let largest = dx.iter().map(|v| v.norm()).fold(0.0, f64::max);
+        if largest <= limit {
+            1.0
+        } else {
+            (limit / largest).max(f64::MIN_POSITIVE)
+        }
+    }
+
+    /// Every element (a node for a half-space, a segment otherwise) inside the activation
+    /// band in `x_old` keeps its gap within a factor [`PREDICTION_GAP_FACTOR`] of the old one
+    /// in `x_new`: it is translated along its contact normal to the nearest gap in
+    /// `[g_old / f, f g_old]`, in up to 4 passes (a node shared by two
+    /// corrected segments gets the mean of their translations, which the next pass refines).
+    /// A linear prediction both opens the gaps of a cable sliding around a peg (by `δ² / 2R`,
+    /// where the stiff barrier then pulls hard) and can push a node resting on the board
+    /// through it. If the corrected configuration is not admissible, `x_new` is left as it
+    /// was; so it is for mismatched or non-finite input. Elements outside the band are never
+    /// moved.
+    fn correct_prediction(&self, x_old: &[Point3<f64>], x_new: &mut [Point3<f64>]) {
+        let n = x_old.len();
+        if n < 2 || x_new.len() != n || check_finite(x_old).is_err() || check_finite(x_new).is_err()
+        {
+            return;
+        }
+        let (r, gh) = (self.radius, self.params.activation_distance);
+        // The elements in the band at x_old with their gaps there.
+        // (obstacle, element, node-based, gap at x_old)
+        let mut band: Vec<(usize, usize, bool, f64)> = Vec::new();
+        for (oi, o) in self.obstacles.iter().enumerate() {
+            let node = self.node_based(o, n);
+            for k in 0..if node { n } else { n - 1 } {
+                let pts: &[&Point3<f64>] = if node {
+                    &[&x_old[k]]
+                } else {
+                    &[&x_old[k], &x_old[k + 1]]
+                };
+                if o.far_from(pts, r + gh) {
+                    continue;
+                }
+                let before = if node {
+                    o.closest_feature(&x_old[k]).eval(&x_old[k], false).phi
+                } else {
+                    segment_distance(o, &x_old[k], &x_old[k + 1], false).at.phi
+                } - r;
+                if before > 0.0 && before < gh {
+                    band.push((oi, k, node, before));
+                }
+            }
+        }
+        if band.is_empty() {
+            return;
+        }
+        let raw = x_new.to_vec();
+        let f = PREDICTION_GAP_FACTOR;
+        let mut shift = vec![(Vector3::zeros(), 0.0); n];
+        for _ in 0..PREDICTION_PASSES {
+            shift.iter_mut().for_each(|s| *s = (Vector3::zeros(), 0.0));
+            let mut moved = false;
+            for &(oi, k, node, before) in &band {
+                let o = &self.obstacles[oi];
+                let (g, normal) = if node {
+                    let d = o.closest_feature(&x_new[k]).eval(&x_new[k], false);
+                    (d.phi - r, d.normal)
+                } else {
+                    let d = segment_distance(o, &x_new[k], &x_new[k + 1], false).at;
+                    (d.phi - r, d.normal)
+                };
+                let goal = g.clamp(before / f, before * f);
+                if goal == g {
+                    continue;
+                }
+                let v = normal * (goal - g);
+                if !v.iter().all(|c| c.is_finite()) {
+                    continue;
+                }
+                moved = true;
+                for m in if node { k..k + 1 } else { k..k + 2 } {
+                    shift[m].0 += v;
+                    shift[m].1 += 1.0;
+                }
+            }
+            if !moved {
+                break;
+            }
+            for (p, (v, w)) in x_new.iter_mut().zip(&shift) {
+                if *w > 0.0 {
+                    *p += v / *w;
+                }
+            }
+        }
+        if !self.admissible(x_new) {
+            x_new.copy_from_slice(&raw);
+        }
     }
 
     fn accumulate(

@@ -335,6 +335,35 @@ impl Obstacle {
         matches!(self.geometry, Geometry::HalfSpace { .. })
     }
 
+    /// A lower bound on the obstacle's width (the smallest distance between two parallel
+    /// planes that enclose it): exact for a cylinder (`min(2 radius, height)`), cuboid, capsule
+    /// and ball; twice the smallest distance from the vertex centroid to a face plane for a
+    /// convex mesh; infinite for a half-space.
+    pub fn min_width(&self) -> f64 {
+        match &self.shape {
+            ObstacleShape::HalfSpace { .. } => f64::INFINITY,
+            ObstacleShape::Cylinder { radius, height } => (2.0 * radius).min(*height),
+            ObstacleShape::Cuboid { half_extents } => 2.0 * half_extents.min(),
+            ObstacleShape::Capsule { radius, .. } | ObstacleShape::Ball { radius } => 2.0 * radius,
+            ObstacleShape::ConvexMesh { .. } => match &self.geometry {
+                Geometry::ConvexMesh { data, .. } => {
+                    let n = data.vertices.len().max(1) as f64;
+                    let c = data
+                        .vertices
+                        .iter()
+                        .fold(Vector3::zeros(), |a, v| a + v.coords)
+                        / n;
+                    2.0 * data
+                        .faces
+                        .iter()
+                        .map(|f| (f.offset - f.normal.dot(&c)).abs())
+                        .fold(f64::INFINITY, f64::min)
+                }
+                _ => 0.0,
+            },
+        }
+    }
+
     /// Signed distance from a world point to the obstacle (negative inside).
     pub fn signed_distance(&self, p: &Point3<f64>) -> f64 {
         self.closest_feature(p).eval(p, false).phi

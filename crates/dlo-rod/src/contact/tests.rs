@@ -1032,3 +1032,149 @@ fn max_step_lets_the_cable_slide_along_a_peg() {
         "{alpha}"
     );
 }
+
+/// A cable lying in contact around a peg (axis z at `c`, radius 5, cable radius 2.5) on an
+/// arc at the gap `g0`, and the same arc turned about the axis by `angle` but moved along the
+/// chord (what a linear predictor does).
+fn arc_on_peg(g0: f64, angle: f64) -> (ContactSet, Vec<Point3<f64>>, Vec<Point3<f64>>) {
+    let r = 2.5;
+    let c = Point3::new(80.0, 80.0, 0.0);
+    let set = ContactSet::new(
+        r,
+        BarrierParams::for_cable(r, 23.36, 2.0).unwrap(),
+        vec![Obstacle::peg("peg", c, 5.0, 40.0, false).unwrap()],
+    )
+    .unwrap();
+    // Segments of an inscribed polygon touch the circle of radius R at their midpoints.
+    let (n, dphi) = (7usize, 0.25f64);
+    let big = (5.0 + r + g0) / (0.5 * dphi).cos();
+    let at = |phi: f64| Point3::new(c.x + big * phi.cos(), c.y + big * phi.sin(), 10.0);
+    let old: Vec<_> = (0..n).map(|k| at(k as f64 * dphi)).collect();
+    // The tangent of the rotation at each node, times the angle: a straight move.
+    let new: Vec<_> = old
+        .iter()
+        .map(|p| {
+            let v = p - c;
+            p + Vector3::new(-v.y, v.x, 0.0) * angle
+        })
+        .collect();
+    (set, old, new)
+}
+
+#[test]
+fn a_sliding_prediction_keeps_the_gaps_around_a_peg() {
+    let g0 = 1e-3;
+    let (set, old, new) = arc_on_peg(g0, 0.1);
+    let gaps = |x: &[Point3<f64>]| -> Vec<f64> {
+        x.windows(2)
+            .map(|w| {
+                segment_distance(&set.obstacles()[0], &w[0], &w[1], false)
+                    .at
+                    .phi
+                    - 2.5
+            })
+            .collect()
+    };
+    for g in gaps(&old) {
+        assert!((g - g0).abs() < 1e-9, "{g}");
+    }
+    // The straight move opens every gap by about R (1 - cos 0.1) ≈ 0.04 (40 g0).
+    let opened = gaps(&new);
+    assert!(opened.iter().all(|g| *g > 20.0 * g0), "{opened:?}");
+    let mut corrected = new.clone();
+    set.correct_prediction(&old, &mut corrected);
+    let kept = gaps(&corrected);
+    for g in &kept {
+        assert!(
+            *g >= g0 / PREDICTION_GAP_FACTOR - 1e-9 && *g <= g0 * PREDICTION_GAP_FACTOR + 1e-9,
+            "{kept:?}"
+        );
+    }
+    assert!(set.admissible(&corrected));
+    // Elements out of the band are not moved: a cable far from the peg is left alone.
+    let far: Vec<_> = old
+        .iter()
+        .map(|p| p + Vector3::new(0.0, 0.0, 100.0))
+        .collect();
+    let mut moved: Vec<_> = far
+        .iter()
+        .map(|p| p + Vector3::new(0.3, 0.0, 0.0))
+        .collect();
+    let before = moved.clone();
+    set.correct_prediction(&far, &mut moved);
+    assert_eq!(moved, before);
+    // Mismatched input is left unchanged.
+    let mut short = new[..3].to_vec();
+    set.correct_prediction(&old, &mut short);
+    assert_eq!(short, new[..3].to_vec());
+}
+
+#[test]
+fn max_jump_bounds_node_moves_by_the_narrowest_obstacle() {
+    let (set, old, _) = arc_on_peg(1e-3, 0.0);
+    // Peg: width 10, cable diameter 5: moves up to JUMP_FRACTION * 15 are allowed.
+    let limit = JUMP_FRACTION * 15.0;
+    let small = vec![Vector3::new(0.0, 0.0, 0.9 * limit); old.len()];
+    assert_eq!(set.max_jump(&old, &small), 1.0);
+    let mut big = small.clone();
+    big[3] = Vector3::new(0.0, 0.0, 4.0 * limit);
+    assert!((set.max_jump(&old, &big) - 0.25).abs() < 1e-12);
+    // Invalid input gives the smallest positive step.
+    assert_eq!(set.max_jump(&old, &big[..2]), f64::MIN_POSITIVE);
+    // A half-space alone bounds nothing (the straight path stays above the plane).
+    let table = ContactSet::new(
+        2.5,
+        BarrierParams::for_cable(2.5, 23.36, 2.0).unwrap(),
+        vec![Obstacle::table("t", 0.0).unwrap()],
+    )
+    .unwrap();
+    assert_eq!(table.max_jump(&old, &big), 1.0);
+}
+
+#[test]
+fn min_width_of_each_obstacle_shape() {
+    let at = Isometry3::identity();
+    let mk = |shape| Obstacle::new("o", at, shape, false).unwrap();
+    assert_eq!(
+        Obstacle::table("t", 0.0).unwrap().min_width(),
+        f64::INFINITY
+    );
+    assert_eq!(
+        mk(ObstacleShape::Cylinder {
+            radius: 5.0,
+            height: 40.0
+        })
+        .min_width(),
+        10.0
+    );
+    assert_eq!(
+        mk(ObstacleShape::Cylinder {
+            radius: 5.0,
+            height: 3.0
+        })
+        .min_width(),
+        3.0
+    );
+    assert_eq!(
+        mk(ObstacleShape::Cuboid {
+            half_extents: Vector3::new(1.0, 0.5, 2.0)
+        })
+        .min_width(),
+        1.0
+    );
+    assert_eq!(mk(ObstacleShape::Ball { radius: 2.0 }).min_width(), 4.0);
+    assert_eq!(
+        mk(ObstacleShape::Capsule {
+            radius: 1.5,
+            length: 9.0
+        })
+        .min_width(),
+        3.0
+    );
+    // A unit cube as a mesh: twice the centroid's distance to a face.
+    let cube: Vec<_> = (0..8)
+        .map(|i| Point3::new((i & 1) as f64, ((i >> 1) & 1) as f64, ((i >> 2) & 1) as f64))
+        .collect();
+    let w = mk(ObstacleShape::ConvexMesh { points: cube }).min_width();
+    assert!((w - 1.0).abs() < 1e-12, "{w}");
+}
