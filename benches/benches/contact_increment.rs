@@ -24,9 +24,10 @@ use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 #[derive(Debug)]
 struct Timed {
     inner: ContactSet,
-    /// (calls, nanoseconds) for energy, accumulate, max_step, admissible.
-    stats: [(AtomicU64, AtomicU64); 4],
-    /// Calls of max_step that limited the step (returned < 1).
+    /// (calls, nanoseconds) for energy, accumulate, max_step / max_jump, admissible,
+    /// correct_prediction.
+    stats: [(AtomicU64, AtomicU64); 5],
+    /// Calls of max_step / max_jump that limited the step (returned < 1).
     limited: AtomicU64,
 }
 
@@ -63,6 +64,22 @@ impl PositionTerm for Timed {
     }
     fn admissible(&self, x: &[Point3<f64>]) -> bool {
         self.time(3, || self.inner.admissible(x))
+    }
+    fn admissible_energy(&self, x: &[Point3<f64>]) -> Option<f64> {
+        self.time(0, || self.inner.admissible_energy(x))
+    }
+    fn max_jump(&self, x: &[Point3<f64>], dx: &[Vector3<f64>]) -> f64 {
+        let a = self.time(2, || self.inner.max_jump(x, dx));
+        if a < 1.0 {
+            self.limited.fetch_add(1, Ordering::Relaxed);
+        }
+        a
+    }
+    fn correct_prediction(&self, x_old: &[Point3<f64>], x_new: &mut [Point3<f64>]) {
+        self.time(4, || self.inner.correct_prediction(x_old, x_new))
+    }
+    fn check_clamp(&self, end: dlo_rod::End, nodes: [Point3<f64>; 2]) -> Result<(), String> {
+        self.inner.check_clamp(end, nodes)
     }
 }
 
@@ -149,7 +166,13 @@ fn breakdown(name: &str, pegs: &[(f64, f64)]) {
             .iterations;
     }
     let total = t.elapsed().as_secs_f64() * 1e6 / solves as f64;
-    let names = ["energy", "accumulate", "max_step", "admissible"];
+    let names = [
+        "energy",
+        "accumulate",
+        "max_step / max_jump",
+        "admissible",
+        "correct_prediction",
+    ];
     let mut parts = String::new();
     let mut in_term = 0.0;
     for (k, s) in timer.stats.iter().enumerate() {
@@ -160,7 +183,7 @@ fn breakdown(name: &str, pegs: &[(f64, f64)]) {
     }
     eprintln!(
         "contact_increment/{name} breakdown per re-solve: {total:.1} us, {:.2} Newton iterations, \
-         {:.2} of them with the step cut by the contact's max_step, \
+         {:.2} of them with the step cut by the contact's max_jump, \
          contact term {in_term:.1} us ({parts} ), rod itself {:.1} us",
         iterations as f64 / solves as f64,
         timer.limited.load(Ordering::Relaxed) as f64 / solves as f64,

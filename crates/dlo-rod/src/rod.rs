@@ -830,9 +830,15 @@ impl Rod {
         // corrects it (`PositionTerm::correct_prediction`), and it competes with the blend /
         // clamp-only candidates on energy.
         let with_terms = !self.terms.is_empty();
+        // With terms, `fit_tangent_to_terms` leaves the (corrected, fitted) tangent
+        // prediction in the trial.
+        let mut fitted = false;
         let tangent_ok = self.ws.tangent_valid
             && self.tangent_step(&clamp_pts, next)
-            && (!with_terms || self.fit_tangent_to_terms(&motion, &clamp_pts));
+            && (!with_terms || {
+                fitted = self.fit_tangent_to_terms(&motion, &clamp_pts);
+                fitted
+            });
         self.ws.tangent_valid = false;
         let mut best: Option<(Predictor, f64)> = None;
         let mut last = None;
@@ -840,14 +846,18 @@ impl Rod {
             if kind == Predictor::Tangent && !tangent_ok {
                 continue;
             }
-            self.fill_prediction(kind, &motion, &clamp_pts);
+            if !(kind == Predictor::Tangent && fitted) {
+                self.fill_prediction(kind, &motion, &clamp_pts);
+            }
             last = Some(kind);
             if let Some(e) = self.trial_energy()
                 && best.is_none_or(|(_, eb)| e < eb)
             {
                 best = Some((kind, e));
                 if kind == Predictor::Tangent && !with_terms {
-                    // Without extra terms the tangent prediction is the accurate one.
+                    // Without extra terms the tangent prediction is the accurate one. With
+                    // them the lowest-energy start is taken: which equilibrium Newton finds
+                    // around a peg depends on it.
                     break;
                 }
             }
@@ -1034,8 +1044,8 @@ impl Rod {
 
     /// Scales the free DOFs of the tangent predictor back until its jump (with the terms'
     /// [`PositionTerm::correct_prediction`]) is within every term's [`PositionTerm::max_jump`]
-    /// (the clamped DOFs keep their prescribed values). Returns `false` if nothing of it is
-    /// left.
+    /// (the clamped DOFs keep their prescribed values), and leaves it in the trial. Returns
+    /// `false` if nothing of it is left.
     fn fit_tangent_to_terms(
         &mut self,
         motion: &[Option<Isometry3<f64>>; 2],
@@ -1138,10 +1148,9 @@ impl Rod {
     /// as base; `None` if inadmissible.
     fn trial_energy(&mut self) -> Option<f64> {
         let ws = &mut self.ws;
+        let mut et = 0.0;
         for term in &self.terms {
-            if !term.admissible(&ws.trial.x) {
-                return None;
-            }
+            et += term.admissible_energy(&ws.trial.x)?;
         }
         let e = energy_trial(
             &self.model,
@@ -1153,7 +1162,6 @@ impl Rod {
             &mut ws.trial_frames,
             &mut ws.trial_twist,
         )?;
-        let et: f64 = self.terms.iter().map(|t| t.energy(&ws.trial.x)).sum();
         let total = e + et;
         total.is_finite().then_some(total)
     }

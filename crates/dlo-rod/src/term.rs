@@ -63,6 +63,13 @@ pub trait PositionTerm: Send + Sync + std::fmt::Debug {
         self.max_step(x, dx)
     }
 
+    /// The energy at `x` if `x` is [`admissible`](Self::admissible), else `None`: what the
+    /// line search asks of every trial point. Default: both calls; a term whose energy is
+    /// infinite exactly where it is inadmissible (a barrier) answers with one evaluation.
+    fn admissible_energy(&self, x: &[nalgebra::Point3<f64>]) -> Option<f64> {
+        self.admissible(x).then(|| self.energy(x))
+    }
+
     /// Checks a gripper target: `nodes` are the two cable nodes the clamp would hold at
     /// `end` (the end node and the next one). A term that cannot accept them (an obstacle
     /// around them) returns the reason; [`Rod::clamp`](crate::Rod::clamp) and

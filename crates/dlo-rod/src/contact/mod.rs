@@ -621,6 +621,14 @@ impl PositionTerm for ContactSet {
         self.evaluate(x, None, &|_| true)
     }
 
+    /// One evaluation: the barrier energy is finite exactly where every gap is positive and
+    /// every position finite, which is [`Self::admissible`] (elements outside the activation
+    /// margin have positive gaps; the others are evaluated exactly).
+    fn admissible_energy(&self, x: &[Point3<f64>]) -> Option<f64> {
+        let e = self.energy(x);
+        e.is_finite().then_some(e)
+    }
+
     /// No node moves by more than [`JUMP_FRACTION`] of the narrowest
     /// [`Obstacle::min_width`] plus the cable diameter. A cable that is admissible (every gap
     /// positive) before and after cannot have got to the other side of a convex obstacle by
