@@ -49,24 +49,6 @@ impl BandMatrix {
         self.data[k] += v;
     }
 
-    /// Adds the lower triangle of the dense symmetric `m x m` block `h` at diagonal offset `off`.
-    #[inline]
-    pub(crate) fn add_lower_dense<const M: usize>(
-        &mut self,
-        off: usize,
-        h: &nalgebra::SMatrix<f64, M, M>,
-    ) {
-        debug_assert!(M <= self.kd + 1 && off + M <= self.n);
-        let w = self.kd + 1;
-        let kd = self.kd;
-        for r in 0..M {
-            let row = (off + r) * w + kd - r;
-            for c in 0..=r {
-                self.data[row + c] += h[(r, c)];
-            }
-        }
-    }
-
     /// Makes row and column `i` those of the identity (a fixed DOF).
     pub(crate) fn pin(&mut self, i: usize) {
         let lo = i.saturating_sub(self.kd);

@@ -21,6 +21,7 @@ pub(crate) type V8 = SVector<f64, 8>;
 pub(crate) type M8 = SMatrix<f64, 8, 8>;
 #[cfg(test)]
 pub(crate) type V11 = SVector<f64, 11>;
+#[cfg(test)]
 pub(crate) type M11 = SMatrix<f64, 11, 11>;
 
 /// Sign of the holonomy (solid angle) in the reference twist; fixed by the FD tests.
@@ -676,42 +677,39 @@ pub(crate) fn scatter_stencil(
         let haa = lower(0);
         let hba = h8.fixed_view::<3, 3>(3, 0);
         let hbb = lower(3);
-        let mut h = M11::zeros();
-        // Position blocks.
+        // Position blocks (stencil DOFs x0 = 0..3, θ0 = 3, x1 = 4..7, θ1 = 7, x2 = 8..11),
+        // added straight into the band's lower triangle.
         let x1x0 = hba - haa;
-        let x2x0 = -hba;
         let x1x1 = haa - hba - hba.transpose() + hbb;
         let x2x1 = hba - hbb;
-        h.fixed_view_mut::<3, 3>(0, 0).copy_from(&haa);
-        h.fixed_view_mut::<3, 3>(4, 0).copy_from(&x1x0);
-        h.fixed_view_mut::<3, 3>(8, 0).copy_from(&x2x0);
-        h.fixed_view_mut::<3, 3>(4, 4).copy_from(&x1x1);
-        h.fixed_view_mut::<3, 3>(8, 4).copy_from(&x2x1);
-        h.fixed_view_mut::<3, 3>(8, 8).copy_from(&hbb);
-        // Twist rows: (θ, a) and (θ, b) couplings.
-        for (row, col) in [(3usize, 6usize), (7, 7)] {
-            for k in 0..3 {
-                let ha = h8[(col, k)];
-                let hb = h8[(col, 3 + k)];
-                // Lower triangle: the twist DOF's row for earlier DOFs, its column for later.
-                let x0 = -ha;
-                let x1 = ha - hb;
-                let x2 = hb;
-                if row == 3 {
-                    h[(3, k)] = x0;
-                    h[(4 + k, 3)] = x1;
-                    h[(8 + k, 3)] = x2;
-                } else {
-                    h[(7, k)] = x0;
-                    h[(7, 4 + k)] = x1;
-                    h[(8 + k, 7)] = x2;
+        let mut put = |r: usize, c: usize, v: f64| hm.add_lower(off + r, off + c, v);
+        for r in 0..3 {
+            for c in 0..3 {
+                if c <= r {
+                    put(r, c, haa[(r, c)]);
+                    put(4 + r, 4 + c, x1x1[(r, c)]);
+                    put(8 + r, 8 + c, hbb[(r, c)]);
                 }
+                put(4 + r, c, x1x0[(r, c)]);
+                put(8 + r, c, -hba[(r, c)]);
+                put(8 + r, 4 + c, x2x1[(r, c)]);
             }
         }
-        h[(3, 3)] = h8[(6, 6)];
-        h[(7, 3)] = h8[(7, 6)];
-        h[(7, 7)] = h8[(7, 7)];
-        hm.add_lower_dense(off, &h);
+        // Twist rows: the (θ, a) and (θ, b) couplings; lower triangle: the twist DOF's row
+        // for earlier DOFs, its column for later ones.
+        for k in 0..3 {
+            let (ha, hb) = (h8[(6, k)], h8[(6, 3 + k)]);
+            put(3, k, -ha);
+            put(4 + k, 3, ha - hb);
+            put(8 + k, 3, hb);
+            let (ha, hb) = (h8[(7, k)], h8[(7, 3 + k)]);
+            put(7, k, -ha);
+            put(7, 4 + k, ha - hb);
+            put(8 + k, 7, hb);
+        }
+        put(3, 3, h8[(6, 6)]);
+        put(7, 3, h8[(7, 6)]);
+        put(7, 7, h8[(7, 7)]);
     }
 }
 
