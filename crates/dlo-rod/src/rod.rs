@@ -668,8 +668,10 @@ impl Rod {
     /// [`SolveError::NotConverged`]; the rod is then exactly as before the call.
     pub fn equilibrate(&mut self) -> Result<SolveReport, SolveError> {
         self.ws.backup.copy_from(&self.state);
+        let quad_c = self.ws.quad_c;
         let r = self.equilibrate_inner();
         if r.is_err() {
+            self.ws.quad_c = quad_c;
             self.state.copy_from(&self.ws.backup);
             self.ws.tangent_valid = false;
             self.ws.factor_ok = false;
