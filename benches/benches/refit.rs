@@ -2,6 +2,16 @@
 //! cable-like data (rank 4 plus small noise), for the window sizes and cable
 //! resolutions of the thesis's tasks (n_max 1000 to 6000, N_t 48 and 85, m = 4).
 //! Single-threaded (the estimators use faer with `Par::Seq`).
+//!
+//! The inverse model has several routes (see `dlo_jacobian::InverseLsRoute`);
+//! the default cases take the certified one. The `inverse-ls-*` cases at
+//! n = 5000 put the others on record: the eigenvalue route on the same data
+//! (`eigenvalues`, `certify: false`), data too close to the rcond cut for the
+//! certificate (`near-cut`, noise 7e-8, smallest singular value a few rcond
+//! σ_max: a failed certificate, then eigenvalues and Cholesky), and noise-free
+//! data of rank 4 (`rank4`: a failed certificate, then the
+//! eigendecomposition). The route each case took is printed to stderr when
+//! the bench starts.
 
 use std::hint::black_box;
 
@@ -44,6 +54,11 @@ fn cable_jacobian(rng: &mut ChaCha8Rng, nt: usize) -> DMatrix<f64> {
 
 /// `n` samples: dr of ~0.05 mm / 0.0005 rad per tick, dc = A dr + 1e-3 mm noise.
 fn samples(seed: u64, nt: usize, n: usize) -> Vec<(Vec<f64>, Vec<f64>)> {
+    samples_with_noise(seed, nt, n, 1e-3)
+}
+
+/// As [`samples`] with uniform noise of amplitude `noise` on dc.
+fn samples_with_noise(seed: u64, nt: usize, n: usize, noise: f64) -> Vec<(Vec<f64>, Vec<f64>)> {
     let mut rng = ChaCha8Rng::seed_from_u64(seed);
     let a = cable_jacobian(&mut rng, nt);
     (0..n)
@@ -55,7 +70,7 @@ fn samples(seed: u64, nt: usize, n: usize) -> Vec<(Vec<f64>, Vec<f64>)> {
                 5e-4 * unit(&mut rng),
             ];
             let mut dc = &a * nalgebra::DVector::from_column_slice(&dr);
-            dc.iter_mut().for_each(|v| *v += 1e-3 * unit(&mut rng));
+            dc.iter_mut().for_each(|v| *v += noise * unit(&mut rng));
             (dr.to_vec(), dc.as_slice().to_vec())
         })
         .collect()
@@ -79,12 +94,56 @@ fn bench_refit(c: &mut Criterion) {
         for nt in [48usize, 85] {
             for n in [1000usize, 2000, 5000, 6000] {
                 let (w, mut est) = filled(kind, nt, n);
+                if kind == EstimatorKind::InverseLs {
+                    // The same data through the concrete type, for the route.
+                    let mut inv =
+                        InverseLeastSquares::new(M, 3 * nt, InverseLsConfig::default()).unwrap();
+                    let report = inv.refit(&w).unwrap();
+                    eprintln!(
+                        "inverse-ls/n{n}_nt{nt}: route {:?}, rank {}, condition {:.3e}",
+                        inv.last_route().unwrap(),
+                        report.rank,
+                        report.condition_number
+                    );
+                }
                 group.bench_with_input(
                     BenchmarkId::new(kind.name(), format!("n{n}_nt{nt}")),
                     &(),
                     |b, _| b.iter(|| black_box(est.refit(black_box(&w)).unwrap())),
                 );
             }
+        }
+    }
+    // The inverse model's other routes, honestly on record (see the module docs).
+    for nt in [48usize, 85] {
+        let n = 5000;
+        let d = 3 * nt;
+        for (name, noise, certify) in [
+            ("inverse-ls-eigenvalues", 1e-3, false),
+            ("inverse-ls-near-cut", 7e-8, true),
+            ("inverse-ls-rank4", 0.0, true),
+        ] {
+            let mut w = SampleWindow::new(M, d, n).unwrap();
+            let config = InverseLsConfig {
+                certify,
+                ..Default::default()
+            };
+            let mut est = InverseLeastSquares::new(M, d, config).unwrap();
+            for (dr, dc) in samples_with_noise(7, nt, n, noise) {
+                record(&mut w, &mut est, &dr, &dc).unwrap();
+            }
+            let report = est.refit(&w).unwrap();
+            eprintln!(
+                "{name}/n{n}_nt{nt}: route {:?}, rank {}, condition {:.3e}",
+                est.last_route().unwrap(),
+                report.rank,
+                report.condition_number
+            );
+            group.bench_with_input(
+                BenchmarkId::new(name, format!("n{n}_nt{nt}")),
+                &(),
+                |b, _| b.iter(|| black_box(est.refit(black_box(&w)).unwrap())),
+            );
         }
     }
     // The scheduled rebuild of the inverse model's statistics from the raw

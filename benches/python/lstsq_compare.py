@@ -9,10 +9,12 @@ bit-identical to the Rust data, only of the same structure and size), times
   * numpy.linalg.lstsq(X, Y)            -> G^T directly (min-norm, LAPACK gelsd)
   * forward-then-pinv                   -> A^T = lstsq(Y, X), G = pinv(A)
 
-and, in the same run, the Rust benchmarks `refit/inverse-ls` and
-`refit/forward-ls` at the matching sizes (it runs `cargo bench` for exactly
-those cases, then reads criterion's target/criterion/.../new/estimates.json),
-and prints the ratios.
+and, in the same run, the Rust benchmarks `refit/inverse-ls` (the default,
+certified route), `refit/inverse-ls-eigenvalues` (the same data through the
+eigenvalue route, where the case exists) and `refit/forward-ls` at the matching
+sizes (it runs `cargo bench` for exactly those cases, then reads criterion's
+$CARGO_TARGET_DIR/criterion/.../new/estimates.json, target/ by default), and
+prints the ratios.
 
 numpy is timed twice: with its default BLAS threads (the reference machine's
 2 cores) and limited to 1 thread (threadpoolctl), since the Rust estimators are
@@ -95,9 +97,17 @@ def time_numpy(x, y, reps: int):
     return median_time(direct, reps), median_time(forward_pinv, reps)
 
 
+def target_dir() -> Path:
+    env = os.environ.get("CARGO_TARGET_DIR")
+    if not env:
+        return ROOT / "target"
+    path = Path(env)
+    return path if path.is_absolute() else ROOT / path
+
+
 def run_cargo(cases) -> None:
     ids = "|".join(f"n{n}_nt{nt}" for n, nt in cases)
-    filt = f"refit/(inverse-ls|forward-ls)/({ids})$"
+    filt = f"refit/(inverse-ls|inverse-ls-eigenvalues|forward-ls)/({ids})$"
     cmd = [
         "cargo", "bench", "-p", "dlo-benches", "--bench", "refit", "--",
         "--warm-up-time", "1", "--measurement-time", "3", filt,
@@ -107,7 +117,7 @@ def run_cargo(cases) -> None:
 
 
 def criterion_median(name: str, n: int, nt: int) -> float | None:
-    path = ROOT / "target" / "criterion" / "refit" / name / f"n{n}_nt{nt}" / "new" / "estimates.json"
+    path = target_dir() / "criterion" / "refit" / name / f"n{n}_nt{nt}" / "new" / "estimates.json"
     if not path.exists():
         return None
     est = json.loads(path.read_text())
@@ -165,22 +175,27 @@ def main() -> int:
         else:
             direct1 = fwd1 = None
         inv_rs = criterion_median("inverse-ls", n, nt)
+        eig_rs = criterion_median("inverse-ls-eigenvalues", n, nt)
         fwd_rs = criterion_median("forward-ls", n, nt)
-        rows.append((n, nt, direct, direct1, fwd, fwd1, inv_rs, fwd_rs))
+        rows.append((n, nt, direct, direct1, fwd, fwd1, inv_rs, eig_rs, fwd_rs))
+
+    def ratio(num, num1, den):
+        return f"{num / den:.0f}x ({num1 / den:.0f}x)" if den and num1 else "n/a"
 
     print()
     print("| n | N_t | numpy lstsq (default threads / 1 thread) | numpy forward+pinv (default / 1) "
-          "| Rust inverse-ls refit | Rust forward-ls refit | lstsq / inverse-ls | forward+pinv / forward-ls |")
-    print("|---|---|---|---|---|---|---|---|")
-    for n, nt, direct, direct1, fwd, fwd1, inv_rs, fwd_rs in rows:
-        r1 = f"{direct / inv_rs:.0f}x ({direct1 / inv_rs:.0f}x)" if inv_rs and direct1 else "n/a"
-        r2 = f"{fwd / fwd_rs:.0f}x ({fwd1 / fwd_rs:.0f}x)" if fwd_rs and fwd1 else "n/a"
+          "| Rust inverse-ls refit (certified) | Rust inverse-ls, eigenvalue route | Rust forward-ls refit "
+          "| lstsq / inverse-ls | lstsq / eigenvalue route | forward+pinv / forward-ls |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for n, nt, direct, direct1, fwd, fwd1, inv_rs, eig_rs, fwd_rs in rows:
         print(
             f"| {n} | {nt} | {fmt(direct)} / {fmt(direct1)} | {fmt(fwd)} / {fmt(fwd1)} "
-            f"| {fmt(inv_rs)} | {fmt(fwd_rs)} | {r1} | {r2} |"
+            f"| {fmt(inv_rs)} | {fmt(eig_rs)} | {fmt(fwd_rs)} | {ratio(direct, direct1, inv_rs)} "
+            f"| {ratio(direct, direct1, eig_rs)} | {ratio(fwd, fwd1, fwd_rs)} |"
         )
     print()
     print("Ratios: numpy default threads (numpy single thread) over the Rust single-threaded refit.")
+    print("The eigenvalue-route case exists at n = 5000 only (refit/inverse-ls-eigenvalues).")
     print("The Rust refit excludes the per-sample statistic updates (see the push bench).")
     return 0
 

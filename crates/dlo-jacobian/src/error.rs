@@ -79,7 +79,12 @@ pub(crate) fn check_vector(
             got: values.len(),
         });
     }
-    if let Some((index, &value)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+    // A branch-free pass first (it vectorises; this runs on every push), the
+    // search for the offending index only when there is one.
+    let any_bad = values.iter().fold(false, |bad, v| bad | !v.is_finite());
+    if any_bad
+        && let Some((index, &value)) = values.iter().enumerate().find(|(_, v)| !v.is_finite())
+    {
         return Err(JacobianError::NonFinite {
             field,
             index,

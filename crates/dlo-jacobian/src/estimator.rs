@@ -14,6 +14,9 @@ pub struct FitReport {
     /// Numerical rank of the data the model was solved from (after the rcond cut).
     pub rank: usize,
     /// Condition number of that data: largest over smallest *kept* singular value.
+    /// Some routes estimate it instead of computing it (the inverse model's
+    /// certified route: a Lanczos estimate, see
+    /// [`InverseLsRoute`](crate::InverseLsRoute)).
     pub condition_number: f64,
     /// Root mean square residual of the fitted relation over the window, in the
     /// fitted quantity's units (dr for inverse models, dc for forward models).

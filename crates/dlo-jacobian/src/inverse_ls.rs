@@ -10,30 +10,58 @@
 //!
 //! # How it is computed
 //! The estimator keeps the sufficient statistics `XᵀX` (`d x d`, symmetric, lower
-//! triangle packed), `XᵀY` (`d x m`) and `YᵀY` (`m x m`), updated on every
-//! [`observe`](crate::Estimator::observe): the pushed sample in, the evicted one
-//! out. The rank-one terms of `XᵀX` are queued (an `O(d)` copy) and applied 16 at
-//! a time in one register-blocked pass over the packed triangle (AVX2/FMA where
-//! the CPU has it, chosen at run time), so the `d²/2` storage is streamed once per
-//! 16 terms; a refit flushes the queue first. The `O(d²)` work per sample is the
-//! same, only its memory traffic is amortised: one push in 8 (with eviction)
-//! pays for the pass.
+//! triangle in blocks of 8 columns), `XᵀY` (`d x m`) and `YᵀY` (`m x m`),
+//! updated on every [`observe`](crate::Estimator::observe): the pushed sample
+//! in, the evicted one out. The rank-one terms of `XᵀX` are queued (an `O(d)`
+//! copy) and applied 16 at a time in one register-blocked pass (AVX-512, else
+//! AVX2/FMA, else scalar, chosen at run time), so the `d²/2` storage is
+//! streamed once per 16 terms; a refit flushes the queue first. Each entry gets
+//! one fused multiply-add per term in sample order, so the statistics are the
+//! same bits whatever the SIMD width and wherever the batches were cut. The
+//! `O(d²)` work per sample is the same, only its memory traffic is amortised:
+//! one push in 8 (with eviction) pays for the pass.
 //!
-//! A refit is then independent of the window size. It takes the eigenvalues of
-//! `XᵀX` (faer, single-threaded) for the rank and condition number, then:
-//! - if every direction is kept (the usual case: measurement noise makes `X`
-//!   full rank), the minimum-norm solution is the unique one and is solved by
-//!   Cholesky, `G_sᵀ = (XᵀX + ρ I)⁻¹ XᵀY_s`;
-//! - otherwise from the eigendecomposition `XᵀX = U Λ Uᵀ`,
+//! A refit is then independent of the window size. The minimum-norm solution
+//! keeps the eigenvalues of `XᵀX` above the cut `τ = max(rcond² λ_max, floor)`
+//! (singular values of `X` above `rcond σ_max`; the floor is explained under
+//! Drift). Two routes give it:
+//!
+//! - **Certified full rank** (the usual case: measurement noise makes `X` full
+//!   rank; [`InverseLsRoute::Certified`]). Without the spectrum: with the
+//!   upper bound `U = min(trace, ‖XᵀX‖_F) ≥ λ_max`, the cut is at most
+//!   `τ_U = max(rcond² U, floor)`. A Cholesky factorisation of
+//!   `XᵀX - (τ_U + δ) I`, `δ = 2 (d + 1) eps trace(XᵀX)`, that runs to
+//!   completion proves every eigenvalue above `τ_U` (Rump, *Verification of
+//!   positive definiteness*, BIT 2006: `δ` is four times the backward error
+//!   bound of the floating-point factorisation). Then nothing is cut, the
+//!   minimum-norm solution is the unique one and is solved by Cholesky,
+//!   `G_sᵀ = (XᵀX + ρ I)⁻¹ XᵀY_s`: the same operations, so (without ridge) the
+//!   same bits, as the eigenvalue route below would give. The report's condition number is
+//!   then an estimate: Lanczos (full reorthogonalisation, fixed start vector)
+//!   on `XᵀX` for `λ_max` and on `(XᵀX - (τ_U + δ) I)⁻¹` through the
+//!   certificate's factor for `λ_min`. Ritz values approach the extreme
+//!   eigenvalues from inside, so the estimate is a lower bound of the true
+//!   condition number; in the tests it is within `1e-4` of it (asserted
+//!   `1e-3`). The cost is two Cholesky factorisations and about 30 Lanczos
+//!   steps (symmetric products and pairs of triangular solves): at `d = 255`,
+//!   a fifth of the eigenvalue route's.
+//! - **Eigenvalues**, when the certificate fails or is inconclusive (a
+//!   direction is cut, or the smallest eigenvalue lies within `δ` of the cut, or
+//!   [`InverseLsConfig::certify`] is off). The eigenvalues of `XᵀX` (faer,
+//!   single-threaded) give the rank and the exact condition number; if every
+//!   direction is kept, the Cholesky solve above
+//!   ([`InverseLsRoute::Eigenvalues`]), otherwise the eigendecomposition
+//!   `XᵀX = U Λ Uᵀ` ([`InverseLsRoute::Eigendecomposition`]),
 //!
 //!   `G_sᵀ = U_r diag(1 / (λ_i + ρ)) U_rᵀ XᵀY_s`,
 //!
-//!   over the `r` eigenvalues with `λ_i > rcond² λ_max` (singular values of `X`
-//!   above `rcond σ_max`).
+//!   over the `r` eigenvalues with `λ_i > τ`.
 //!
-//! Here `ρ = ridge λ_max` is the optional ridge damping and `Y_s = Y diag(1/s)`
-//! the scaled gripper increments ([`DofScales`]). The exposed `G = diag(s) G_s`
-//! is in unscaled units.
+//! Here `ρ = ridge λ_max` is the optional ridge damping (`λ_max` from Lanczos
+//! on the certified route, to about `1e-12`) and `Y_s = Y diag(1/s)` the scaled
+//! gripper increments ([`DofScales`]). The exposed `G = diag(s) G_s` is in
+//! unscaled units. [`InverseLeastSquares::last_route`] says which route the
+//! last refit took.
 //!
 //! # rcond and the Gram route
 //! Forming `XᵀX` squares the condition number: an eigenvalue of `XᵀX` is only
@@ -60,8 +88,9 @@
 //!
 //! # Report
 //! In the [`FitReport`](crate::FitReport), `rank` and `condition_number` are
-//! those of `X` (kept singular values), and `residual_rms` is the RMS over the
-//! window of `||dr - G dc||` (unscaled, mixed mm and rad), computed from the
+//! those of `X` (kept singular values; the condition number estimated on the
+//! certified route, see above), and `residual_rms` is the RMS over the window
+//! of `||dr - G dc||` (unscaled, mixed mm and rad), computed from the
 //! statistics (absolute accuracy about `eps · Σ||dr||²`).
 
 use faer::Mat;
@@ -70,9 +99,18 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::{JacobianError, check_samples};
 use crate::estimator::{DofScales, Estimator, FitReport};
-use crate::linalg::{Moments, SymEig, check_window, dot, gram_condition, gram_rank_floor};
+use crate::linalg::{
+    Lanczos, Moments, SymEig, check_window, dot, gram_condition, gram_rank_floor,
+    llt_solve_in_place, sym_lower_matvec,
+};
 use crate::params::{check_at_least, check_dims, check_f64, check_rcond, resolve_scales};
 use crate::window::{Sample, SampleWindow};
+
+/// Relative step change at which the Lanczos estimate of `λ_max(XᵀX)` stops
+/// (it also sets the ridge `ρ = ridge λ_max` on the certified route).
+const LANCZOS_TOL_MAX: f64 = 1e-12;
+/// The same for `λ_min(XᵀX)` (the certified route's condition number).
+const LANCZOS_TOL_MIN: f64 = 1e-4;
 
 /// Configuration of [`InverseLeastSquares`].
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -95,6 +133,12 @@ pub struct InverseLsConfig {
     pub recompute_every: u64,
     /// Per-DOF scales of `dr`; `None` means unit scales (the thesis).
     pub scales: Option<DofScales>,
+    /// Try the certified full-rank route first (see the module docs): a
+    /// Cholesky factorisation proves that no direction is cut, without the
+    /// spectrum, and the condition number is then a Lanczos estimate. Default
+    /// `true`; `false` always computes the eigenvalues of `XᵀX` (slower, with
+    /// the exact condition number). The model is the same either way.
+    pub certify: bool,
 }
 
 impl Default for InverseLsConfig {
@@ -105,6 +149,7 @@ impl Default for InverseLsConfig {
             min_samples: 1,
             recompute_every: 10_000,
             scales: None,
+            certify: true,
         }
     }
 }
@@ -133,6 +178,22 @@ impl InverseLsConfig {
         resolve_scales(&self.scales, m)?;
         Ok(())
     }
+}
+
+/// How [`InverseLeastSquares`] computed its last successful refit (see the
+/// module docs).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub enum InverseLsRoute {
+    /// Certified full rank: a Cholesky factorisation of `XᵀX` shifted by an
+    /// upper bound of the cut proved that every eigenvalue is kept; Cholesky
+    /// solve; the condition number is a Lanczos estimate.
+    Certified,
+    /// The eigenvalues of `XᵀX` showed that every direction is kept: Cholesky
+    /// solve, exact condition number.
+    Eigenvalues,
+    /// Directions were cut (or the Cholesky solve failed): the
+    /// eigendecomposition over the kept directions.
+    Eigendecomposition,
 }
 
 /// The minimum-norm least-squares inverse model `Gᵀ = X⁺ Y` (eq. 2.10), refitted
@@ -165,8 +226,14 @@ pub struct InverseLeastSquares {
     moments: Moments,
     /// `d x d` scratch for the unpacked Gram matrix and rebuilds.
     gram: Mat<f64>,
+    /// `d x d` scratch for the certificate's Cholesky factor.
+    factor: Mat<f64>,
+    /// `1 / L_jj` of that factor.
+    inv_diag: Vec<f64>,
     eig: SymEig,
+    lanczos: Lanczos,
     g: Option<DMatrix<f64>>,
+    route: Option<InverseLsRoute>,
 }
 
 impl InverseLeastSquares {
@@ -185,14 +252,24 @@ impl InverseLeastSquares {
             scales,
             moments: Moments::new(m, d, true),
             gram: Mat::zeros(d, d),
+            factor: Mat::zeros(d, d),
+            inv_diag: vec![0.0; d],
             eig: SymEig::new(d),
+            lanczos: Lanczos::new(d),
             g: None,
+            route: None,
         })
     }
 
     /// The configuration.
     pub fn config(&self) -> &InverseLsConfig {
         &self.config
+    }
+
+    /// How the last successful refit was computed; `None` before the first one
+    /// (and after [`reset`](Estimator::reset)).
+    pub fn last_route(&self) -> Option<InverseLsRoute> {
+        self.route
     }
 
     /// Rebuilds the sufficient statistics from the raw samples in `window`.
@@ -232,16 +309,17 @@ impl InverseLeastSquares {
 }
 
 impl InverseLeastSquares {
-    /// The full-rank route: `G_sᵀ = (XᵀX + ρ I)⁻¹ XᵀY_s` by Cholesky. `Ok(None)`
+    /// The full-rank route: `G_sᵀ = (XᵀX + ρ I)⁻¹ XᵀY_s` by Cholesky (of the
+    /// lower triangle in `self.gram`, clobbered), `ρ = ridge · lmax`. `Ok(None)`
     /// if the factorisation finds the matrix not positive definite.
     fn refit_full_rank(
         &mut self,
+        lmax: f64,
         condition: f64,
         recomputed: bool,
     ) -> Result<Option<FitReport>, JacobianError> {
         let (m, d) = (self.m, self.d);
         let s = &self.scales;
-        let lmax = self.eig.value(d - 1);
         let rho = self.config.ridge * lmax;
         for j in 0..d {
             self.gram[(j, j)] += rho;
@@ -285,7 +363,7 @@ impl InverseLeastSquares {
             condition,
             residual_rms,
             recomputed,
-            "inverse-ls refit (Cholesky)"
+            "inverse-ls refit (full rank, Cholesky)"
         );
         Ok(Some(FitReport {
             samples: n,
@@ -294,6 +372,98 @@ impl InverseLeastSquares {
             residual_rms,
             recomputed_statistics: recomputed,
         }))
+    }
+}
+
+impl InverseLeastSquares {
+    /// The certified full-rank route (see the module docs). `Ok(None)` when the
+    /// certificate fails or is inconclusive: the caller falls back to the
+    /// eigenvalues. Reads the lower triangle of `self.gram`, which the final
+    /// Cholesky solve clobbers (the caller re-unpacks it before falling back).
+    fn refit_certified(&mut self, recomputed: bool) -> Result<Option<FitReport>, JacobianError> {
+        let d = self.d;
+        // A rigorous upper bound of λ_max: min(trace, Frobenius norm), inflated
+        // by the rounding of the sums. The Frobenius sum is scaled by the
+        // largest diagonal entry (which bounds every entry of a positive
+        // semi-definite matrix, the only kind the certificate can pass), so it
+        // cannot underflow or overflow.
+        let mut trace = 0.0;
+        let mut dmax = 0.0f64;
+        for j in 0..d {
+            let v = self.gram[(j, j)];
+            trace += v;
+            dmax = dmax.max(v);
+        }
+        if !(trace > 0.0 && trace.is_finite()) {
+            return Ok(None);
+        }
+        let inv = 1.0 / dmax;
+        let mut frob2 = 0.0;
+        for j in 0..d {
+            let col = &self.gram.col_as_slice(j)[j..];
+            let mut off = 0.0;
+            for v in &col[1..] {
+                let t = v * inv;
+                off = t.mul_add(t, off);
+            }
+            let t = col[0] * inv;
+            frob2 += t.mul_add(t, 2.0 * off);
+        }
+        let slack = 1.0 + 4.0 * (d as f64 + 2.0) * f64::EPSILON;
+        let upper = trace.min(dmax * frob2.sqrt()) * slack;
+        if !upper.is_finite() {
+            return Ok(None);
+        }
+        // The eigen route's cut is rcond² λ_max raised to the rounding floor;
+        // with the bound in place of λ_max it can only be larger.
+        let cut = (self.config.rcond * self.config.rcond * upper).max(self.moments.floor_xx());
+        // A floating-point Cholesky of A - c I that runs to completion shows A
+        // positive definite once c >= γ_{d+1} / (1 - γ_{d+1}) tr(A) (Rump 2006,
+        // γ_k = k u / (1 - k u), u = eps / 2, plus an underflow term that is
+        // negligible here); 2 (d + 1) eps tr(A) is four times that and also
+        // covers the rounding of the shift itself. So success shows
+        // λ_min(XᵀX) > cut: no direction is cut. (Success also shows XᵀX
+        // positive definite, which the trace bound above assumed.)
+        let margin = 2.0 * (d as f64 + 1.0) * f64::EPSILON * trace;
+        if margin < 1e3 * f64::MIN_POSITIVE {
+            // Subnormal territory, where the error bound has an absolute term:
+            // leave it to the eigenvalues.
+            return Ok(None);
+        }
+        let shift = cut + margin;
+        for j in 0..d {
+            let (src, dst) = (self.gram.col_as_slice(j), self.factor.col_as_slice_mut(j));
+            dst[j..].copy_from_slice(&src[j..]);
+            dst[j] -= shift;
+        }
+        if self.eig.cholesky_factor(&mut self.factor).is_none() {
+            return Ok(None);
+        }
+        // The report's condition number: λ_max of XᵀX and λ_max of
+        // (XᵀX - shift I)⁻¹ = 1 / (λ_min - shift), both by Lanczos.
+        let gram = &self.gram;
+        let Some(lmax) = self
+            .lanczos
+            .largest(LANCZOS_TOL_MAX, |x, y| sym_lower_matvec(gram, x, y))
+        else {
+            return Ok(None);
+        };
+        for (j, r) in self.inv_diag.iter_mut().enumerate() {
+            *r = 1.0 / self.factor[(j, j)];
+        }
+        let (factor, inv_diag) = (&self.factor, &self.inv_diag);
+        let Some(mu) = self.lanczos.largest(LANCZOS_TOL_MIN, |x, y| {
+            y.copy_from_slice(x);
+            llt_solve_in_place(factor, inv_diag, y);
+        }) else {
+            return Ok(None);
+        };
+        let lmin = shift + 1.0 / mu;
+        let condition = (lmax / lmin).sqrt().max(1.0);
+        if !condition.is_finite() {
+            return Ok(None);
+        }
+        self.refit_full_rank(lmax, condition, recomputed)
     }
 }
 
@@ -343,11 +513,21 @@ impl Estimator for InverseLeastSquares {
         }
         let xtx = self.moments.xtx.as_ref().expect("built with XᵀX");
         xtx.unpack_lower(&mut self.gram);
-        // Eigenvalues first: they give the rank, the condition number and the
-        // route. With every direction kept (the usual case with measurement
-        // noise) the minimum-norm solution is the unique one and a Cholesky
-        // solve of the (ridged) normal equations gives it at a fraction of the
-        // cost of the eigenvectors; otherwise the truncated eigen-solve below.
+        if self.config.certify {
+            if let Some(report) = self.refit_certified(recomputed)? {
+                self.route = Some(InverseLsRoute::Certified);
+                return Ok(report);
+            }
+            // Not certified (a direction may be cut, or is too close to the
+            // cut to tell without the spectrum): the eigen route below.
+            let xtx = self.moments.xtx.as_ref().expect("built with XᵀX");
+            xtx.unpack_lower(&mut self.gram);
+        }
+        // Eigenvalues: they give the rank, the condition number and the route.
+        // With every direction kept the minimum-norm solution is the unique one
+        // and a Cholesky solve of the (ridged) normal equations gives it at a
+        // fraction of the cost of the eigenvectors; otherwise the truncated
+        // eigen-solve below.
         self.eig.compute_values(
             self.gram.as_ref(),
             "inverse least squares: eigenvalues of XᵀX",
@@ -362,7 +542,9 @@ impl Estimator for InverseLeastSquares {
             });
         }
         if rank == d {
-            if let Some(report) = self.refit_full_rank(condition, recomputed)? {
+            let lmax = self.eig.value(d - 1);
+            if let Some(report) = self.refit_full_rank(lmax, condition, recomputed)? {
+                self.route = Some(InverseLsRoute::Eigenvalues);
                 return Ok(report);
             }
             // Not positive definite after all (rounding at the rcond edge).
@@ -424,6 +606,7 @@ impl Estimator for InverseLeastSquares {
         }
         let g = DMatrix::from_row_slice(m, d, &rows);
         self.g = Some(g);
+        self.route = Some(InverseLsRoute::Eigendecomposition);
         tracing::debug!(
             n,
             rank,
@@ -448,5 +631,6 @@ impl Estimator for InverseLeastSquares {
     fn reset(&mut self) {
         self.moments.reset();
         self.g = None;
+        self.route = None;
     }
 }

@@ -31,9 +31,12 @@
 //! **Determinism.** All dense linear algebra runs on faer with `Par::Seq`
 //! (single-threaded) and the crate's own kernels are sequential, so results are
 //! bit-identical run to run and independent of the thread count; the crate never
-//! changes faer's global settings. The SIMD kernels pick AVX2/FMA or scalar code
-//! at run time, so CPUs with and without those features may differ in the last
-//! bits.
+//! changes faer's global settings. The SIMD kernels are chosen at run time: the
+//! rank-one update of the inverse model's `XᵀX` uses AVX-512, AVX2/FMA or
+//! scalar code with the same operation order, so the same bits, on every CPU;
+//! the other kernels use AVX2/FMA or scalar code, and faer picks its own
+//! (AVX-512 included), so CPUs with different SIMD units may differ in the
+//! last bits.
 //!
 //! **Failures.** A failed refit returns a typed [`JacobianError`] and keeps the
 //! last good model; no model ever holds a non-finite entry.
@@ -57,7 +60,7 @@ pub use config::{EstimatorConfig, EstimatorKind};
 pub use error::JacobianError;
 pub use estimator::{DofScales, Estimator, FitReport, record};
 pub use forward_ls::{ForwardLeastSquares, ForwardLsConfig};
-pub use inverse_ls::{InverseLeastSquares, InverseLsConfig};
+pub use inverse_ls::{InverseLeastSquares, InverseLsConfig, InverseLsRoute};
 pub use rls::{RecursiveLeastSquares, RlsConfig};
 pub use robust::{RobustFitInfo, RobustLeastSquares, RobustLoss, RobustLsConfig};
 pub use window::{PushOutcome, Sample, SampleWindow};

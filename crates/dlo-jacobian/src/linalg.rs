@@ -27,37 +27,85 @@ pub(crate) const GRAM_RCOND_FLOOR: f64 = 1.5e-8;
 /// Rank-one terms queued before they are applied in one blocked pass.
 const BATCH: usize = 16;
 
-/// A symmetric `n x n` matrix stored as its lower triangle, column by column
-/// (equivalently the upper triangle row by row): column `j` holds rows `j..n`
-/// contiguously. `n (n + 1) / 2` values.
+/// Columns per block of [`PackedSym`]'s layout, and the unit its rows are
+/// padded to: a multiple of every SIMD width the kernels use (4 lanes of AVX2,
+/// 8 of AVX-512), so no column has a ragged SIMD tail.
+const BLOCK: usize = 8;
+
+/// A symmetric `n x n` matrix, stored for fast batched rank-one updates.
+///
+/// The columns are grouped in blocks of [`BLOCK`]: block `b` holds columns
+/// `8b .. min(8b + 8, n)`, each from row `8b` down to row `np - 1`, where
+/// `np = ⌈n / 8⌉ · 8` (column-major, leading dimension `np - 8b`). That is the
+/// lower triangle, plus the upper entries of the `8 x 8` diagonal blocks (kept
+/// bit-equal to their mirror images below the diagonal) and zero padding rows
+/// `n .. np`: about `n²/2 + 4.5 n` values. Every column of a block starts at the
+/// same aligned row, so a batch of updates is a small dense product per block.
 ///
 /// Rank-one updates `± x xᵀ` are queued (copied, `O(n)`) and applied
-/// [`BATCH`] at a time in one register-blocked pass, so the `n²/2` storage is
+/// [`BATCH`] at a time in one register-blocked pass, so the storage is
 /// streamed once per batch instead of once per term; [`Self::flush`] applies
 /// what is queued, and every read of the values requires a flushed matrix.
+///
+/// **Rounding.** Every stored entry `(i, j)` is updated by one fused
+/// multiply-add per term, in queue order: `s_ij ← fma(σ_k x_k[j], x_k[i], s_ij)`
+/// (`σ_k = ±1`). The result therefore does not depend on the SIMD width
+/// (scalar, AVX2 and AVX-512 give the same bits), on the tiling, or on where the
+/// batches were cut (a refit's early flush changes nothing); and since the exact
+/// product `σ x_j x_i` is symmetric in `(i, j)`, the mirrored upper entries stay
+/// equal to the lower ones.
 #[derive(Debug, Clone)]
 pub(crate) struct PackedSym {
     n: usize,
+    /// `n` rounded up to a multiple of [`BLOCK`].
+    np: usize,
     data: Vec<f64>,
-    /// `BATCH` rows of `n`: the queued vectors.
+    /// `BATCH` rows of `np`: the queued vectors `x_k`, zero beyond `n`.
     pending: Vec<f64>,
-    /// Sign (+1 or -1) of each queued term.
-    signs: [f64; BATCH],
+    /// The kernel's coefficients `σ_k x_k[j]`, by block: block `b` holds
+    /// `BATCH` rows (one per term) of its `BLOCK` columns, zero beyond `n`,
+    /// so a register tile finds each term's coefficients in one cache line.
+    coef: Vec<f64>,
     queued: usize,
 }
 
 impl PackedSym {
     pub(crate) fn zeros(n: usize) -> Self {
+        let np = n.div_ceil(BLOCK) * BLOCK;
         Self {
             n,
-            data: vec![0.0; n * (n + 1) / 2],
-            pending: vec![0.0; BATCH * n],
-            signs: [0.0; BATCH],
+            np,
+            data: vec![0.0; Self::block_offset(n, np, n.div_ceil(BLOCK))],
+            pending: vec![0.0; BATCH * np],
+            coef: vec![0.0; BATCH * np],
             queued: 0,
         }
     }
 
-    /// The packed values; the queue must have been flushed.
+    /// Offset of block `b` in the storage (for `b` up to the block count).
+    fn block_offset(n: usize, np: usize, b: usize) -> usize {
+        // Blocks before `b` are full (BLOCK columns) except possibly the last
+        // one of the matrix, which is only ever the end offset.
+        let full = b.min(n / BLOCK);
+        let mut off = BLOCK * full * np - BLOCK * BLOCK * full * full.saturating_sub(1) / 2;
+        if b > full {
+            // The last, partial block.
+            off += (n - BLOCK * full) * (np - BLOCK * full);
+        }
+        off
+    }
+
+    /// Storage index of entry `(i, j)`, `i >= 8 ⌊j / 8⌋`.
+    #[inline]
+    fn index(&self, i: usize, j: usize) -> usize {
+        let b = j / BLOCK;
+        let r0 = b * BLOCK;
+        Self::block_offset(self.n, self.np, b) + (j - r0) * (self.np - r0) + (i - r0)
+    }
+
+    /// The stored values (lower triangle, mirrored diagonal-block entries and
+    /// zero padding; see the type's docs): the largest magnitude and finiteness
+    /// are those of the matrix. The queue must have been flushed.
     pub(crate) fn as_slice(&self) -> &[f64] {
         debug_assert_eq!(self.queued, 0, "read of an unflushed PackedSym");
         &self.data
@@ -69,36 +117,59 @@ impl PackedSym {
     }
 
     fn queue(&mut self, x: &[f64], sign: f64) {
-        let n = self.n;
-        self.pending[self.queued * n..(self.queued + 1) * n].copy_from_slice(x);
-        self.signs[self.queued] = sign;
-        self.queued += 1;
+        self.stage(x, sign);
         if self.queued == BATCH {
             self.flush();
         }
     }
 
-    /// Applies every queued term.
-    pub(crate) fn flush(&mut self) {
-        if self.queued > 0 {
-            kernels::packed_batch(
-                &mut self.data,
-                self.n,
-                &self.pending[..self.queued * self.n],
-                &self.signs[..self.queued],
-            );
-            self.queued = 0;
+    /// Queues a term without flushing (the queue must not be full).
+    fn stage(&mut self, x: &[f64], sign: f64) {
+        debug_assert!(self.queued < BATCH);
+        let (n, np) = (self.n, self.np);
+        let row = self.queued * np;
+        self.pending[row..row + n].copy_from_slice(x);
+        let k = self.queued;
+        for (b, chunk) in x.chunks(BLOCK).enumerate() {
+            let at = (b * BATCH + k) * BLOCK;
+            for (dst, v) in self.coef[at..at + chunk.len()].iter_mut().zip(chunk) {
+                // Exact: the sign is ±1.
+                *dst = sign * v;
+            }
         }
+        self.queued += 1;
     }
 
-    /// `S += x xᵀ` (lower triangle), queued.
+    /// Applies every queued term.
+    pub(crate) fn flush(&mut self) {
+        self.flush_with(kernels::packed_batch);
+    }
+
+    /// [`Self::flush`] with a given kernel (tests force each SIMD unit).
+    fn flush_with(&mut self, kernel: kernels::PackedBatchFn) {
+        if self.queued == 0 {
+            return;
+        }
+        let (n, np, count) = (self.n, self.np, self.queued);
+        kernel(
+            &mut self.data,
+            n,
+            np,
+            &self.pending[..count * np],
+            &self.coef,
+            count,
+        );
+        self.queued = 0;
+    }
+
+    /// `S += x xᵀ`, queued.
     #[inline]
     pub(crate) fn add_outer(&mut self, x: &[f64]) {
         debug_assert_eq!(x.len(), self.n);
         self.queue(x, 1.0);
     }
 
-    /// `S += x xᵀ - z zᵀ` (lower triangle), queued.
+    /// `S += x xᵀ - z zᵀ`, queued.
     #[inline]
     pub(crate) fn add_sub_outer(&mut self, x: &[f64], z: &[f64]) {
         debug_assert_eq!(x.len(), self.n);
@@ -112,23 +183,25 @@ impl PackedSym {
     pub(crate) fn unpack_lower(&self, dst: &mut Mat<f64>) {
         debug_assert_eq!(self.queued, 0, "read of an unflushed PackedSym");
         let n = self.n;
-        let mut off = 0;
         for j in 0..n {
-            let len = n - j;
-            dst.col_as_slice_mut(j)[j..].copy_from_slice(&self.data[off..off + len]);
-            off += len;
+            let at = self.index(j, j);
+            dst.col_as_slice_mut(j)[j..].copy_from_slice(&self.data[at..at + n - j]);
         }
     }
 
-    /// Packs the lower triangle of `src`, dropping anything queued.
+    /// Stores the lower triangle of `src` (and its mirror images in the
+    /// diagonal blocks), dropping anything queued.
     pub(crate) fn pack_lower(&mut self, src: &Mat<f64>) {
         self.queued = 0;
         let n = self.n;
-        let mut off = 0;
         for j in 0..n {
-            let len = n - j;
-            self.data[off..off + len].copy_from_slice(&src.col_as_slice(j)[j..]);
-            off += len;
+            let r0 = (j / BLOCK) * BLOCK;
+            let at = self.index(r0, j);
+            let col = &mut self.data[at..at + self.np - r0];
+            for (i, dst) in col.iter_mut().enumerate().take(j - r0) {
+                *dst = src[(j, r0 + i)];
+            }
+            col[j - r0..n - r0].copy_from_slice(&src.col_as_slice(j)[j..]);
         }
     }
 
@@ -137,17 +210,63 @@ impl PackedSym {
     pub(crate) fn get(&self, i: usize, j: usize) -> f64 {
         debug_assert_eq!(self.queued, 0);
         let (i, j) = if i >= j { (i, j) } else { (j, i) };
-        // Column j starts at j n - j (j - 1) / 2.
-        let off = j * self.n - (j * j.saturating_sub(1)) / 2;
-        self.data[off + (i - j)]
+        self.data[self.index(i, j)]
+    }
+
+    /// The stored upper entry `(i, j)`, `8 ⌊j / 8⌋ <= i < j`, of a diagonal
+    /// block (the mirror image of `(j, i)`).
+    #[cfg(test)]
+    fn get_mirror(&self, i: usize, j: usize) -> f64 {
+        debug_assert!(i < j && i >= (j / BLOCK) * BLOCK);
+        self.data[self.index(i, j)]
     }
 }
 
-/// The SIMD kernels: dispatched at run time (AVX2 + FMA where the CPU has it,
-/// scalar otherwise) through `pulp`, the safe dispatcher faer itself uses, so the
-/// default `x86-64` build still gets 4-wide fused multiply-adds.
+/// The SIMD kernels, dispatched at run time through `pulp` (the safe dispatcher
+/// faer itself uses), so the default `x86-64` build still gets wide fused
+/// multiply-adds.
+///
+/// Two dispatch policies:
+/// - the packed rank-one batch ([`packed_batch`]) takes the widest unit
+///   (AVX-512 where the CPU has it, else AVX2/FMA, else scalar); its per-entry
+///   operation order does not depend on the width, so all three give the same
+///   bits;
+/// - the vector kernels (`axpy`, `axpy2`, `dot`, the symmetric product) use
+///   AVX2/FMA or scalar code: their reduction order depends on the width, and
+///   keeping them at 4 lanes keeps every other estimator's results what they
+///   were before the AVX-512 path existed.
 mod kernels {
-    use faer::traits::pulp::{Arch, Simd, WithSimd};
+    use super::{BATCH, BLOCK};
+    use faer::Mat;
+    use pulp::{Simd, WithSimd};
+
+    /// Runs `op` with AVX2/FMA where available, else scalar (never AVX-512).
+    #[inline(always)]
+    fn dispatch_narrow<Op: WithSimd>(op: Op) -> Op::Output {
+        #[cfg(target_arch = "x86_64")]
+        {
+            match pulp::x86::V3::try_new() {
+                Some(simd) => Simd::vectorize(simd, op),
+                None => Simd::vectorize(pulp::Scalar::new(), op),
+            }
+        }
+        #[cfg(not(target_arch = "x86_64"))]
+        {
+            pulp::Arch::new().dispatch(op)
+        }
+    }
+
+    /// Runs `op` with the widest SIMD unit available.
+    #[inline(always)]
+    fn dispatch_wide<Op: WithSimd>(op: Op) -> Op::Output {
+        pulp::Arch::new().dispatch(op)
+    }
+
+    /// `f64` lanes of `S`.
+    #[inline(always)]
+    fn lanes<S: Simd>() -> usize {
+        core::mem::size_of::<S::f64s>() / core::mem::size_of::<f64>()
+    }
 
     /// `y += a x` on equal-length slices.
     #[inline(always)]
@@ -176,6 +295,29 @@ mod kernels {
         for ((yy, xx), zz) in yt.iter_mut().zip(xt).zip(zt) {
             *yy = b.mul_add(*zz, a.mul_add(*xx, *yy));
         }
+    }
+
+    /// `aᵀ b` on equal-length slices.
+    #[inline(always)]
+    fn dot_simd<S: Simd>(simd: S, a: &[f64], b: &[f64]) -> f64 {
+        let (ah, at) = S::as_simd_f64s(a);
+        let (bh, bt) = S::as_simd_f64s(b);
+        let mut acc0 = simd.splat_f64s(0.0);
+        let mut acc1 = simd.splat_f64s(0.0);
+        let mut pairs_a = ah.chunks_exact(2);
+        let mut pairs_b = bh.chunks_exact(2);
+        for (pa, pb) in (&mut pairs_a).zip(&mut pairs_b) {
+            acc0 = simd.mul_add_f64s(pa[0], pb[0], acc0);
+            acc1 = simd.mul_add_f64s(pa[1], pb[1], acc1);
+        }
+        for (xa, xb) in pairs_a.remainder().iter().zip(pairs_b.remainder()) {
+            acc0 = simd.mul_add_f64s(*xa, *xb, acc0);
+        }
+        let mut s = simd.reduce_sum_f64s(simd.add_f64s(acc0, acc1));
+        for (x, y) in at.iter().zip(bt) {
+            s = x.mul_add(*y, s);
+        }
+        s
     }
 
     struct Axpy<'a> {
@@ -208,110 +350,312 @@ mod kernels {
         }
     }
 
-    /// `y += Σ_k a_k x_k` for eight terms, one load and store of `y` per lane group.
-    #[inline(always)]
-    fn axpy8_simd<S: Simd>(simd: S, y: &mut [f64], a: &[f64; 8], x: [&[f64]; 8]) {
-        let (yh, yt) = S::as_mut_simd_f64s(y);
-        let h = x.map(|xi| S::as_simd_f64s(xi).0);
-        let v = a.map(|c| simd.splat_f64s(c));
-        let len = yh.len();
-        // Equal lengths let the compiler drop the bounds checks below.
-        let h = h.map(|hi| &hi[..len]);
-        for t in 0..len {
-            let mut acc0 = simd.mul_add_f64s(v[0], h[0][t], yh[t]);
-            let mut acc1 = simd.mul_f64s(v[1], h[1][t]);
-            acc0 = simd.mul_add_f64s(v[2], h[2][t], acc0);
-            acc1 = simd.mul_add_f64s(v[3], h[3][t], acc1);
-            acc0 = simd.mul_add_f64s(v[4], h[4][t], acc0);
-            acc1 = simd.mul_add_f64s(v[5], h[5][t], acc1);
-            acc0 = simd.mul_add_f64s(v[6], h[6][t], acc0);
-            acc1 = simd.mul_add_f64s(v[7], h[7][t], acc1);
-            yh[t] = simd.add_f64s(acc0, acc1);
-        }
-        let done = y_len_done::<S>(len);
-        for (i, yy) in yt.iter_mut().enumerate() {
-            let mut acc = *yy;
-            for k in 0..8 {
-                acc = a[k].mul_add(x[k][done + i], acc);
-            }
-            *yy = acc;
-        }
-    }
-
-    /// Scalars covered by `len` SIMD vectors.
-    #[inline(always)]
-    fn y_len_done<S: Simd>(len: usize) -> usize {
-        len * (core::mem::size_of::<S::f64s>() / core::mem::size_of::<f64>())
-    }
-
-    /// Packed lower triangle (column by column) `S += Σ_b s_b x_b x_bᵀ`, in one
-    /// pass over the storage, eight terms per load/store of a column.
-    struct PackedBatch<'a> {
-        data: &'a mut [f64],
-        n: usize,
-        xs: &'a [f64],
-        signs: &'a [f64],
-    }
-
-    impl WithSimd for PackedBatch<'_> {
-        type Output = ();
-        #[inline(always)]
-        fn with_simd<S: Simd>(self, simd: S) {
-            let (n, xs, signs) = (self.n, self.xs, self.signs);
-            let count = signs.len();
-            let mut rest = self.data;
-            for j in 0..n {
-                let (col, tail) = rest.split_at_mut(n - j);
-                rest = tail;
-                let mut b = 0;
-                while b < count {
-                    // Pad a short last group with zero coefficients.
-                    let mut a = [0.0; 8];
-                    let mut x: [&[f64]; 8] = [&xs[b * n + j..(b + 1) * n]; 8];
-                    for k in 0..8 {
-                        if b + k < count {
-                            let bb = b + k;
-                            a[k] = signs[bb] * xs[bb * n + j];
-                            x[k] = &xs[bb * n + j..(bb + 1) * n];
-                        }
-                    }
-                    axpy8_simd(simd, col, &a, x);
-                    b += 8;
-                }
-            }
-        }
-    }
-
     struct Dot<'a>(&'a [f64], &'a [f64]);
 
     impl WithSimd for Dot<'_> {
         type Output = f64;
         #[inline(always)]
         fn with_simd<S: Simd>(self, simd: S) -> f64 {
-            let (ah, at) = S::as_simd_f64s(self.0);
-            let (bh, bt) = S::as_simd_f64s(self.1);
-            let mut acc0 = simd.splat_f64s(0.0);
-            let mut acc1 = simd.splat_f64s(0.0);
-            let mut pairs_a = ah.chunks_exact(2);
-            let mut pairs_b = bh.chunks_exact(2);
-            for (pa, pb) in (&mut pairs_a).zip(&mut pairs_b) {
-                acc0 = simd.mul_add_f64s(pa[0], pb[0], acc0);
-                acc1 = simd.mul_add_f64s(pa[1], pb[1], acc1);
+            dot_simd(simd, self.0, self.1)
+        }
+    }
+
+    /// `y = A x` for a symmetric `A` given by the lower triangle of `a`: one
+    /// pass over the triangle, two multiply-adds per entry.
+    struct SymLowerMatvec<'a> {
+        a: &'a Mat<f64>,
+        x: &'a [f64],
+        y: &'a mut [f64],
+    }
+
+    impl WithSimd for SymLowerMatvec<'_> {
+        type Output = ();
+        #[inline(always)]
+        fn with_simd<S: Simd>(self, simd: S) {
+            let (a, x, y) = (self.a, self.x, self.y);
+            let n = x.len();
+            let full = n / 4 * 4;
+            y.iter_mut().for_each(|v| *v = 0.0);
+            // Blocks of four columns: the 4 x 4 diagonal block by hand, then one
+            // pass below it for the four dot products and one for the update.
+            for jb in (0..full).step_by(4) {
+                let at = |i: usize, j: usize| a.col_as_slice(j)[i];
+                for c in 0..4 {
+                    let mut s = y[jb + c];
+                    for k in 0..4 {
+                        let v = if k >= c {
+                            at(jb + k, jb + c)
+                        } else {
+                            at(jb + c, jb + k)
+                        };
+                        s = v.mul_add(x[jb + k], s);
+                    }
+                    y[jb + c] = s;
+                }
+                let cols = [0, 1, 2, 3].map(|c| &a.col_as_slice(jb + c)[jb + 4..n]);
+                let s = dot4_simd(simd, cols, &x[jb + 4..]);
+                for c in 0..4 {
+                    y[jb + c] += s[c];
+                }
+                let xb = [0, 1, 2, 3].map(|c| -x[jb + c]);
+                sub_axpy4_simd(simd, &mut y[jb + 4..], xb, cols);
             }
-            for (xa, xb) in pairs_a.remainder().iter().zip(pairs_b.remainder()) {
-                acc0 = simd.mul_add_f64s(*xa, *xb, acc0);
+            for j in full..n {
+                let col = &a.col_as_slice(j)[j..n];
+                let xj = x[j];
+                let below = dot_simd(simd, &col[1..], &x[j + 1..]);
+                axpy_simd(simd, &mut y[j + 1..], xj, &col[1..]);
+                y[j] += col[0].mul_add(xj, below);
             }
-            let mut s = simd.reduce_sum_f64s(simd.add_f64s(acc0, acc1));
-            for (x, y) in at.iter().zip(bt) {
-                s = x.mul_add(*y, s);
+        }
+    }
+
+    /// `y -= Σ_c a_c x_c` over four equal-length columns, one pass over `y`.
+    #[inline(always)]
+    fn sub_axpy4_simd<S: Simd>(simd: S, y: &mut [f64], a: [f64; 4], x: [&[f64]; 4]) {
+        let (yh, yt) = S::as_mut_simd_f64s(y);
+        let len = yh.len();
+        let h = x.map(|xi| &S::as_simd_f64s(xi).0[..len]);
+        let v = a.map(|c| simd.splat_f64s(-c));
+        for t in 0..len {
+            let mut acc = simd.mul_add_f64s(v[0], h[0][t], yh[t]);
+            acc = simd.mul_add_f64s(v[1], h[1][t], acc);
+            acc = simd.mul_add_f64s(v[2], h[2][t], acc);
+            yh[t] = simd.mul_add_f64s(v[3], h[3][t], acc);
+        }
+        let done = len * lanes::<S>();
+        for (i, yy) in yt.iter_mut().enumerate() {
+            let mut acc = *yy;
+            for c in 0..4 {
+                acc = (-a[c]).mul_add(x[c][done + i], acc);
             }
-            s
+            *yy = acc;
+        }
+    }
+
+    /// `[x_cᵀ y]` for four equal-length columns, one pass over `y`.
+    #[inline(always)]
+    fn dot4_simd<S: Simd>(simd: S, x: [&[f64]; 4], y: &[f64]) -> [f64; 4] {
+        let (yh, yt) = S::as_simd_f64s(y);
+        let len = yh.len();
+        let h = x.map(|xi| &S::as_simd_f64s(xi).0[..len]);
+        let mut acc = [simd.splat_f64s(0.0); 4];
+        for t in 0..len {
+            for c in 0..4 {
+                acc[c] = simd.mul_add_f64s(h[c][t], yh[t], acc[c]);
+            }
+        }
+        let done = len * lanes::<S>();
+        let mut out = acc.map(|a| simd.reduce_sum_f64s(a));
+        for (i, yy) in yt.iter().enumerate() {
+            for c in 0..4 {
+                out[c] = x[c][done + i].mul_add(*yy, out[c]);
+            }
+        }
+        out
+    }
+
+    /// `x ← (L Lᵀ)⁻¹ x` for the lower-triangular `L` in `l` (`inv_diag` holds
+    /// `1 / L_jj`): forward and backward substitution in blocks of four
+    /// columns (a 4 x 4 triangular solve, then one pass of a four-column update
+    /// or of four dot products), so the dependency chain is a quarter as long.
+    struct LltSolve<'a> {
+        l: &'a Mat<f64>,
+        inv_diag: &'a [f64],
+        x: &'a mut [f64],
+    }
+
+    impl WithSimd for LltSolve<'_> {
+        type Output = ();
+        #[inline(always)]
+        fn with_simd<S: Simd>(self, simd: S) {
+            let (l, r, x) = (self.l, self.inv_diag, self.x);
+            let n = x.len();
+            let full = n / 4 * 4;
+            let at = |i: usize, j: usize| l.col_as_slice(j)[i];
+            // Forward: L y = x.
+            for jb in (0..full).step_by(4) {
+                let x0 = x[jb] * r[jb];
+                let x1 = (x[jb + 1] - at(jb + 1, jb) * x0) * r[jb + 1];
+                let x2 = (x[jb + 2] - at(jb + 2, jb) * x0 - at(jb + 2, jb + 1) * x1) * r[jb + 2];
+                let x3 = (x[jb + 3]
+                    - at(jb + 3, jb) * x0
+                    - at(jb + 3, jb + 1) * x1
+                    - at(jb + 3, jb + 2) * x2)
+                    * r[jb + 3];
+                x[jb..jb + 4].copy_from_slice(&[x0, x1, x2, x3]);
+                let cols = [0, 1, 2, 3].map(|c| &l.col_as_slice(jb + c)[jb + 4..n]);
+                sub_axpy4_simd(simd, &mut x[jb + 4..], [x0, x1, x2, x3], cols);
+            }
+            for j in full..n {
+                let xj = x[j] * r[j];
+                x[j] = xj;
+                axpy_simd(simd, &mut x[j + 1..], -xj, &l.col_as_slice(j)[j + 1..n]);
+            }
+            // Backward: Lᵀ z = y.
+            for j in (full..n).rev() {
+                let s = dot_simd(simd, &l.col_as_slice(j)[j + 1..n], &x[j + 1..]);
+                x[j] = (x[j] - s) * r[j];
+            }
+            for jb in (0..full).step_by(4).rev() {
+                let cols = [0, 1, 2, 3].map(|c| &l.col_as_slice(jb + c)[jb + 4..n]);
+                let s = dot4_simd(simd, cols, &x[jb + 4..]);
+                let x3 = (x[jb + 3] - s[3]) * r[jb + 3];
+                let x2 = (x[jb + 2] - s[2] - at(jb + 3, jb + 2) * x3) * r[jb + 2];
+                let x1 = (x[jb + 1] - s[1] - at(jb + 2, jb + 1) * x2 - at(jb + 3, jb + 1) * x3)
+                    * r[jb + 1];
+                let x0 = (x[jb]
+                    - s[0]
+                    - at(jb + 1, jb) * x1
+                    - at(jb + 2, jb) * x2
+                    - at(jb + 3, jb) * x3)
+                    * r[jb];
+                x[jb..jb + 4].copy_from_slice(&[x0, x1, x2, x3]);
+            }
+        }
+    }
+
+    /// One register tile of the packed batch: rows `r .. r + MR · lanes` of the
+    /// block's columns `c0 .. c0 + NR`, all queued terms, one fused
+    /// multiply-add per term and entry, in queue order.
+    #[inline(always)]
+    fn tile<S: Simd, const MR: usize, const NR: usize>(
+        simd: S,
+        block: &mut [f64],
+        ld: usize,
+        r: usize,
+        t: &Terms<'_>,
+        c0: usize,
+    ) {
+        let w = MR * lanes::<S>();
+        let ix = t.row0 + r;
+        let mut acc = [[simd.splat_f64s(0.0); MR]; NR];
+        for (c, acc) in acc.iter_mut().enumerate() {
+            let at = (c0 + c) * ld + r;
+            let (h, _) = S::as_simd_f64s(&block[at..at + w]);
+            acc.copy_from_slice(&h[..MR]);
+        }
+        let terms = t.xs.chunks_exact(t.np).zip(t.coef.chunks_exact(BLOCK));
+        for (xrow, ck) in terms.take(t.count) {
+            let (xh, _) = S::as_simd_f64s(&xrow[ix..ix + w]);
+            let xv: [S::f64s; MR] = core::array::from_fn(|i| xh[i]);
+            let ck = &ck[c0..c0 + NR];
+            for (c, acc) in acc.iter_mut().enumerate() {
+                let a = simd.splat_f64s(ck[c]);
+                for (acc, xv) in acc.iter_mut().zip(&xv) {
+                    *acc = simd.mul_add_f64s(a, *xv, *acc);
+                }
+            }
+        }
+        for (c, acc) in acc.iter().enumerate() {
+            let at = (c0 + c) * ld + r;
+            let (h, _) = S::as_mut_simd_f64s(&mut block[at..at + w]);
+            h[..MR].copy_from_slice(acc);
+        }
+    }
+
+    /// The queued terms as the kernel sees them, for one block.
+    struct Terms<'a> {
+        /// Queued vectors `x_k`, `count` rows of `np`.
+        xs: &'a [f64],
+        /// This block's coefficients: `BATCH` rows of `BLOCK`.
+        coef: &'a [f64],
+        count: usize,
+        np: usize,
+        /// The block's first row (and column).
+        row0: usize,
+    }
+
+    /// Columns `c0 .. c0 + NR` of a block, every row, in tiles.
+    #[inline(always)]
+    fn block_columns<S: Simd, const NR: usize>(
+        simd: S,
+        block: &mut [f64],
+        ld: usize,
+        t: &Terms<'_>,
+        c0: usize,
+    ) {
+        let lanes = lanes::<S>();
+        let nv = ld / lanes;
+        let mut v = 0;
+        while v + 3 <= nv {
+            tile::<S, 3, NR>(simd, block, ld, v * lanes, t, c0);
+            v += 3;
+        }
+        while v < nv {
+            tile::<S, 1, NR>(simd, block, ld, v * lanes, t, c0);
+            v += 1;
+        }
+        // Rows left over when the SIMD width does not divide BLOCK (not on
+        // x86): the same operations, one scalar at a time.
+        for r in nv * lanes..ld {
+            for c in c0..c0 + NR {
+                let mut y = block[c * ld + r];
+                let terms = t.xs.chunks_exact(t.np).zip(t.coef.chunks_exact(BLOCK));
+                for (xrow, ck) in terms.take(t.count) {
+                    y = ck[c].mul_add(xrow[t.row0 + r], y);
+                }
+                block[c * ld + r] = y;
+            }
+        }
+    }
+
+    /// `S += Σ_k σ_k x_k x_kᵀ` on [`super::PackedSym`]'s storage, block by
+    /// block, in register tiles (`3 x 8` vectors with AVX-512, `3 x 4` with
+    /// AVX2).
+    struct PackedBatch<'a> {
+        data: &'a mut [f64],
+        n: usize,
+        np: usize,
+        /// The queued `x_k`, `count` rows of `np`.
+        xs: &'a [f64],
+        /// Their coefficients by block (see [`super::PackedSym`]).
+        coef: &'a [f64],
+        count: usize,
+    }
+
+    impl WithSimd for PackedBatch<'_> {
+        type Output = ();
+        #[inline(always)]
+        fn with_simd<S: Simd>(self, simd: S) {
+            let (n, np) = (self.n, self.np);
+            let wide = lanes::<S>() >= BLOCK;
+            let mut rest = self.data;
+            let blocks = (0..n)
+                .step_by(BLOCK)
+                .zip(self.coef.chunks_exact(BATCH * BLOCK));
+            for (row0, coef) in blocks {
+                let cols = BLOCK.min(n - row0);
+                let ld = np - row0;
+                let (block, tail) = core::mem::take(&mut rest).split_at_mut(cols * ld);
+                rest = tail;
+                let t = Terms {
+                    xs: self.xs,
+                    coef,
+                    count: self.count,
+                    np,
+                    row0,
+                };
+                let mut c = 0;
+                if wide && cols == BLOCK {
+                    block_columns::<S, 8>(simd, block, ld, &t, 0);
+                    c = BLOCK;
+                }
+                while c + 4 <= cols {
+                    block_columns::<S, 4>(simd, block, ld, &t, c);
+                    c += 4;
+                }
+                while c < cols {
+                    block_columns::<S, 1>(simd, block, ld, &t, c);
+                    c += 1;
+                }
+            }
         }
     }
 
     pub(crate) fn axpy(y: &mut [f64], a: f64, x: &[f64]) {
         let n = y.len().min(x.len());
-        Arch::new().dispatch(Axpy {
+        dispatch_narrow(Axpy {
             y: &mut y[..n],
             a,
             x: &x[..n],
@@ -320,7 +664,7 @@ mod kernels {
 
     pub(crate) fn axpy2(y: &mut [f64], a: f64, x: &[f64], b: f64, z: &[f64]) {
         let n = y.len().min(x.len()).min(z.len());
-        Arch::new().dispatch(Axpy2 {
+        dispatch_narrow(Axpy2 {
             y: &mut y[..n],
             a,
             x: &x[..n],
@@ -329,13 +673,90 @@ mod kernels {
         });
     }
 
-    pub(crate) fn packed_batch(data: &mut [f64], n: usize, xs: &[f64], signs: &[f64]) {
-        Arch::new().dispatch(PackedBatch { data, n, xs, signs });
+    /// The signature of the packed batch kernels: storage, `n`, `np`, the
+    /// queued vectors, their coefficients by block, the number of terms.
+    pub(crate) type PackedBatchFn = fn(&mut [f64], usize, usize, &[f64], &[f64], usize);
+
+    pub(crate) fn packed_batch(
+        data: &mut [f64],
+        n: usize,
+        np: usize,
+        xs: &[f64],
+        coef: &[f64],
+        count: usize,
+    ) {
+        dispatch_wide(PackedBatch {
+            data,
+            n,
+            np,
+            xs,
+            coef,
+            count,
+        });
+    }
+
+    /// Forces the scalar unit (tests: the SIMD paths must give the same bits).
+    #[cfg(test)]
+    pub(crate) fn packed_batch_scalar(
+        data: &mut [f64],
+        n: usize,
+        np: usize,
+        xs: &[f64],
+        coef: &[f64],
+        count: usize,
+    ) {
+        Simd::vectorize(
+            pulp::Scalar::new(),
+            PackedBatch {
+                data,
+                n,
+                np,
+                xs,
+                coef,
+                count,
+            },
+        );
+    }
+
+    /// Forces AVX2/FMA when the CPU has it (tests), else scalar.
+    #[cfg(test)]
+    pub(crate) fn packed_batch_narrow(
+        data: &mut [f64],
+        n: usize,
+        np: usize,
+        xs: &[f64],
+        coef: &[f64],
+        count: usize,
+    ) {
+        dispatch_narrow(PackedBatch {
+            data,
+            n,
+            np,
+            xs,
+            coef,
+            count,
+        });
     }
 
     pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {
         let n = a.len().min(b.len());
-        Arch::new().dispatch(Dot(&a[..n], &b[..n]))
+        dispatch_narrow(Dot(&a[..n], &b[..n]))
+    }
+
+    /// `x ← (L Lᵀ)⁻¹ x`, `L` the lower triangle of `l` (`n x n`, `n = x.len()`).
+    pub(crate) fn llt_solve(l: &Mat<f64>, inv_diag: &[f64], x: &mut [f64]) {
+        dispatch_narrow(LltSolve { l, inv_diag, x });
+    }
+
+    /// `y = A x` (`y` overwritten), `A` symmetric given by the lower triangle
+    /// of `a` (`n x n`, `n = x.len()`).
+    pub(crate) fn sym_lower_matvec(a: &Mat<f64>, x: &[f64], y: &mut [f64]) {
+        let n = x.len();
+        dispatch_narrow(SymLowerMatvec {
+            a,
+            x,
+            y: &mut y[..n],
+        });
     }
 }
 
@@ -349,6 +770,21 @@ pub(crate) fn axpy(y: &mut [f64], a: f64, x: &[f64]) {
 #[inline]
 fn axpy2(y: &mut [f64], a: f64, x: &[f64], b: f64, z: &[f64]) {
     kernels::axpy2(y, a, x, b, z);
+}
+
+/// `x ← (L Lᵀ)⁻¹ x` for the Cholesky factor `L` in the lower triangle of `l`
+/// (from [`SymEig::cholesky_factor`]; `n x n`, `n = x.len()`), given
+/// `inv_diag[j] = 1 / L_jj`.
+#[inline]
+pub(crate) fn llt_solve_in_place(l: &Mat<f64>, inv_diag: &[f64], x: &mut [f64]) {
+    kernels::llt_solve(l, inv_diag, x);
+}
+
+/// `y = A x` (`y` overwritten) for the symmetric `A` whose lower triangle is in
+/// `a` (`n x n`, `n = x.len()`).
+#[inline]
+pub(crate) fn sym_lower_matvec(a: &Mat<f64>, x: &[f64], y: &mut [f64]) {
+    kernels::sym_lower_matvec(a, x, y);
 }
 
 /// Matrices up to this size use the Jacobi solver, larger ones faer's.
@@ -486,6 +922,21 @@ impl SymEig {
         Some(())
     }
 
+    /// Factorises the lower triangle of `s` in place (`s = L Lᵀ`, `L` in the
+    /// lower triangle). `None` if `s` is not numerically positive definite
+    /// (then `s` is clobbered).
+    pub(crate) fn cholesky_factor(&mut self, s: &mut Mat<f64>) -> Option<()> {
+        llt_factor::cholesky_in_place(
+            s.as_mut(),
+            Default::default(),
+            Par::Seq,
+            MemStack::new(&mut self.values_buffer),
+            Default::default(),
+        )
+        .ok()?;
+        Some(())
+    }
+
     /// Cyclic Jacobi for the small `m x m` Gram matrices of the forward models:
     /// far cheaper than a general solver's set-up at this size, deterministic and
     /// accurate to `eps ||A||`. Reads the lower triangle of `a`.
@@ -595,6 +1046,192 @@ impl SymEig {
     pub(crate) fn n(&self) -> usize {
         self.n
     }
+}
+
+/// Most steps a [`Lanczos`] run takes.
+const LANCZOS_MAX_STEPS: usize = 64;
+
+/// Largest-eigenvalue estimates of symmetric positive definite operators by the
+/// Lanczos method with full reorthogonalisation, from a fixed pseudo-random
+/// start vector (so the result is deterministic). A reusable workspace.
+///
+/// The estimate is the largest Ritz value, which in exact arithmetic never
+/// exceeds the largest eigenvalue and converges to it from below; a run stops
+/// when it changes by at most `tol` (relative) from one step to the next, when
+/// the Krylov space is invariant, or after [`LANCZOS_MAX_STEPS`] steps.
+#[derive(Debug)]
+pub(crate) struct Lanczos {
+    n: usize,
+    /// The Lanczos vectors, one per column.
+    q: Mat<f64>,
+    w: Vec<f64>,
+    alpha: Vec<f64>,
+    beta: Vec<f64>,
+    /// Steps the last run took (diagnostics and tests).
+    pub(crate) steps: usize,
+}
+
+impl Lanczos {
+    pub(crate) fn new(n: usize) -> Self {
+        let k = LANCZOS_MAX_STEPS.min(n);
+        Self {
+            n,
+            q: Mat::zeros(n, k + 1),
+            w: vec![0.0; n],
+            alpha: vec![0.0; k],
+            beta: vec![0.0; k],
+            steps: 0,
+        }
+    }
+
+    /// The largest eigenvalue of the operator `apply` (`apply(x, y)` writes
+    /// `y = A x`), estimated to a relative step change of `tol`. `None` if the
+    /// operator gave a non-finite value or the estimate is not positive.
+    pub(crate) fn largest(
+        &mut self,
+        tol: f64,
+        mut apply: impl FnMut(&[f64], &mut [f64]),
+    ) -> Option<f64> {
+        let n = self.n;
+        let kmax = LANCZOS_MAX_STEPS.min(n);
+        // Start: splitmix64 values in [-1, 1), normalised.
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        {
+            let q0 = self.q.col_as_slice_mut(0);
+            for v in q0.iter_mut() {
+                state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+                let mut z = state;
+                z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+                z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+                z ^= z >> 31;
+                *v = (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0;
+            }
+            let norm = norm2(q0);
+            q0.iter_mut().for_each(|v| *v /= norm);
+        }
+        let mut theta = 0.0;
+        let mut previous = 0.0;
+        self.steps = 0;
+        for k in 0..kmax {
+            apply(self.q.col_as_slice(k), &mut self.w);
+            if self.w.iter().any(|v| !v.is_finite()) {
+                return None;
+            }
+            let w = &mut self.w;
+            let a = dot(self.q.col_as_slice(k), w);
+            self.alpha[k] = a;
+            axpy(w, -a, self.q.col_as_slice(k));
+            if k > 0 {
+                axpy(w, -self.beta[k - 1], self.q.col_as_slice(k - 1));
+            }
+            // Full reorthogonalisation against every Lanczos vector so far.
+            for i in 0..=k {
+                let qi = self.q.col_as_slice(i);
+                let c = dot(qi, w);
+                axpy(w, -c, qi);
+            }
+            let b = norm2(w);
+            self.beta[k] = b;
+            theta = tridiagonal_largest(&self.alpha[..=k], &self.beta[..k]);
+            self.steps = k + 1;
+            if !theta.is_finite() {
+                return None;
+            }
+            if k > 0 && (theta - previous).abs() <= tol * theta.abs() {
+                break;
+            }
+            if b <= n as f64 * f64::EPSILON * theta.abs() || k + 1 == kmax {
+                break;
+            }
+            let next = self.q.col_as_slice_mut(k + 1);
+            for (dst, v) in next.iter_mut().zip(&self.w) {
+                *dst = v / b;
+            }
+            previous = theta;
+        }
+        (theta > 0.0).then_some(theta)
+    }
+}
+
+/// The Euclidean norm of `x`, scaled so that it neither overflows nor
+/// underflows for any finite input (NaN if an entry is not finite).
+pub(crate) fn norm2(x: &[f64]) -> f64 {
+    let big = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    if big == 0.0 || !big.is_finite() || x.iter().any(|v| v.is_nan()) {
+        return if big == 0.0 { 0.0 } else { f64::NAN };
+    }
+    let inv = 1.0 / big;
+    let sum = x.iter().fold(0.0, |s, v| {
+        let t = v * inv;
+        t.mul_add(t, s)
+    });
+    big * sum.sqrt()
+}
+
+/// Largest eigenvalue of the symmetric tridiagonal matrix with diagonal `a`
+/// and off-diagonal `b` (`b.len() = a.len() - 1`), by bisection on Sturm
+/// counts inside the Gershgorin interval, to about machine precision.
+fn tridiagonal_largest(a: &[f64], b: &[f64]) -> f64 {
+    let m = a.len();
+    if m == 1 {
+        return a[0];
+    }
+    // Work on T / scale, so that the squares below neither overflow nor
+    // underflow whatever the operator's magnitude.
+    let scale = a.iter().chain(b).fold(0.0f64, |s, v| s.max(v.abs()));
+    if scale == 0.0 || !scale.is_finite() {
+        return if scale == 0.0 { 0.0 } else { f64::NAN };
+    }
+    let a: Vec<f64> = a.iter().map(|v| v / scale).collect();
+    let b: Vec<f64> = b.iter().map(|v| v / scale).collect();
+    scale * tridiagonal_largest_scaled(&a, &b)
+}
+
+/// [`tridiagonal_largest`] for entries of magnitude at most 1.
+fn tridiagonal_largest_scaled(a: &[f64], b: &[f64]) -> f64 {
+    let m = a.len();
+    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+    let mut bmax2 = 0.0f64;
+    for i in 0..m {
+        let r = if i > 0 { b[i - 1].abs() } else { 0.0 } + if i + 1 < m { b[i].abs() } else { 0.0 };
+        lo = lo.min(a[i] - r);
+        hi = hi.max(a[i] + r);
+        if i + 1 < m {
+            bmax2 = bmax2.max(b[i] * b[i]);
+        }
+    }
+    let pivmin = f64::MIN_POSITIVE * bmax2.max(1.0);
+    // Number of eigenvalues below x (negative pivots of T - x I = L D Lᵀ).
+    let below = |x: f64| -> usize {
+        let mut count = 0;
+        let mut d = 1.0;
+        for i in 0..m {
+            d = if i == 0 {
+                a[0] - x
+            } else {
+                a[i] - x - b[i - 1] * b[i - 1] / d
+            };
+            if d.abs() < pivmin {
+                d = -pivmin;
+            }
+            if d < 0.0 {
+                count += 1;
+            }
+        }
+        count
+    };
+    for _ in 0..200 {
+        let mid = 0.5 * (lo + hi);
+        if mid <= lo || mid >= hi || hi - lo <= 2.0 * f64::EPSILON * hi.abs().max(lo.abs()) {
+            break;
+        }
+        if below(mid) == m {
+            hi = mid;
+        } else {
+            lo = mid;
+        }
+    }
+    0.5 * (lo + hi)
 }
 
 /// Rank and condition of a Gram matrix from its eigenvalues: keeps the eigenvalues
@@ -1073,8 +1710,9 @@ mod tests {
 
     #[test]
     fn batched_updates_match_dense_sums() {
-        // 37 signed terms: several automatic flushes and a padded last group.
-        for n in [1usize, 3, 8, 29] {
+        // 37 signed terms: several automatic flushes and a partial last batch;
+        // sizes on both sides of the block edges.
+        for n in [1usize, 3, 7, 8, 9, 16, 17, 29, 64] {
             let mut p = PackedSym::zeros(n);
             let mut dense = vec![0.0; n * n];
             for t in 0..37 {
@@ -1103,6 +1741,248 @@ mod tests {
                 }
             }
         }
+    }
+
+    /// Seeded pseudo-random values in [-1, 1) for the kernel tests.
+    fn values(seed: u64, len: usize) -> Vec<f64> {
+        let mut state = seed.wrapping_mul(0x9e37_79b9_7f4a_7c15) | 1;
+        (0..len)
+            .map(|_| {
+                state ^= state << 13;
+                state ^= state >> 7;
+                state ^= state << 17;
+                (state >> 11) as f64 / (1u64 << 52) as f64 - 1.0
+            })
+            .collect()
+    }
+
+    /// Queues `terms` in groups of `group` (at most BATCH) and flushes each
+    /// group with `kernel`.
+    fn apply(
+        p: &mut PackedSym,
+        terms: &[(Vec<f64>, f64)],
+        group: usize,
+        kernel: kernels::PackedBatchFn,
+    ) {
+        assert!((1..=BATCH).contains(&group));
+        for chunk in terms.chunks(group) {
+            for (x, sign) in chunk {
+                p.stage(x, *sign);
+            }
+            p.flush_with(kernel);
+        }
+    }
+
+    fn signed_terms(n: usize, count: usize, seed: u64) -> Vec<(Vec<f64>, f64)> {
+        (0..count)
+            .map(|t| {
+                // Magnitudes over several decades make rounding visible.
+                let scale = 10f64.powi((t % 7) as i32 - 3);
+                let x = values(seed + t as u64, n)
+                    .iter()
+                    .map(|v| v * scale)
+                    .collect();
+                (x, if t % 3 == 1 { -1.0 } else { 1.0 })
+            })
+            .collect()
+    }
+
+    #[test]
+    fn packed_batch_is_one_fma_per_term_in_queue_order() {
+        // The documented rounding: every entry is fma(σ x_j, x_i, s) per term,
+        // in order. Checked bit for bit against a scalar loop, for every SIMD
+        // unit the CPU has (wide, AVX2, scalar) and several batch cuts.
+        for n in [1usize, 2, 5, 8, 13, 24, 40, 255] {
+            let terms = signed_terms(n, 37, 100 + n as u64);
+            let start = values(7 + n as u64, n * n);
+            let mut dense = Mat::<f64>::zeros(n, n);
+            for j in 0..n {
+                for i in j..n {
+                    dense[(i, j)] = start[i * n + j];
+                }
+            }
+            let mut want = dense.clone();
+            for (x, sign) in &terms {
+                for j in 0..n {
+                    for i in j..n {
+                        want[(i, j)] = (sign * x[j]).mul_add(x[i], want[(i, j)]);
+                    }
+                }
+            }
+            let kernels: [(&str, kernels::PackedBatchFn); 3] = [
+                ("wide", kernels::packed_batch),
+                ("narrow", kernels::packed_batch_narrow),
+                ("scalar", kernels::packed_batch_scalar),
+            ];
+            for (name, kernel) in kernels {
+                for group in [1, 5, BATCH] {
+                    let mut p = PackedSym::zeros(n);
+                    p.pack_lower(&dense);
+                    apply(&mut p, &terms, group, kernel);
+                    for j in 0..n {
+                        for i in j..n {
+                            assert_eq!(
+                                p.get(i, j).to_bits(),
+                                want[(i, j)].to_bits(),
+                                "n = {n}, {name}, group {group}, ({i}, {j})"
+                            );
+                        }
+                        // The mirrored upper entries of the diagonal block.
+                        for i in (j / BLOCK) * BLOCK..j {
+                            assert_eq!(p.get_mirror(i, j).to_bits(), p.get(j, i).to_bits());
+                        }
+                    }
+                    // Padding rows stay zero.
+                    let mut q = PackedSym::zeros(n);
+                    let mut full = Mat::<f64>::zeros(n, n);
+                    p.unpack_lower(&mut full);
+                    q.pack_lower(&full);
+                    assert_eq!(p.as_slice(), q.as_slice(), "n = {n}, {name}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn symmetric_matvec_matches_a_dense_product() {
+        for n in [1usize, 3, 4, 5, 8, 13, 64, 255] {
+            let v = values(n as u64, n * n);
+            let a = Mat::<f64>::from_fn(n, n, |i, j| v[i.max(j) * n + i.min(j)]);
+            let x = values(3 + n as u64, n);
+            let mut y = vec![f64::NAN; n];
+            // Only the lower triangle may be read.
+            let mut lower = a.clone();
+            for j in 0..n {
+                for i in 0..j {
+                    lower[(i, j)] = f64::NAN;
+                }
+            }
+            sym_lower_matvec(&lower, &x, &mut y);
+            for i in 0..n {
+                let want: f64 = (0..n).map(|j| a[(i, j)] * x[j]).sum();
+                assert!(
+                    (y[i] - want).abs() < 1e-13 * (1.0 + want.abs()),
+                    "n = {n}, row {i}"
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn llt_solve_inverts_the_factorised_matrix() {
+        for n in [1usize, 2, 3, 4, 5, 7, 8, 30, 255] {
+            let b = Mat::<f64>::from_fn(n + 3, n, |i, j| values((i * 1000 + j) as u64, 1)[0]);
+            let mut g = Mat::<f64>::zeros(n, n);
+            matmul(
+                g.as_mut(),
+                Accum::Replace,
+                b.transpose(),
+                b.as_ref(),
+                1.0,
+                Par::Seq,
+            );
+            let mut eig = SymEig::new(n);
+            let mut l = g.clone();
+            for j in 0..n {
+                for i in 0..j {
+                    l[(i, j)] = f64::NAN; // only the lower triangle may be read
+                }
+            }
+            eig.cholesky_factor(&mut l).unwrap();
+            let inv_diag: Vec<f64> = (0..n).map(|j| 1.0 / l[(j, j)]).collect();
+            let x = values(99 + n as u64, n);
+            let mut got = x.clone();
+            llt_solve_in_place(&l, &inv_diag, &mut got);
+            // (L Lᵀ) got = x, checked through the original matrix.
+            let mut back = vec![0.0; n];
+            sym_lower_matvec(&g, &got, &mut back);
+            for i in 0..n {
+                assert!(
+                    (back[i] - x[i]).abs() < 1e-9,
+                    "n = {n}, row {i}: {} vs {}",
+                    back[i],
+                    x[i]
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn tridiagonal_largest_matches_the_eigensolver() {
+        for m in [1usize, 2, 3, 6, 17, 40] {
+            let a = values(m as u64, m);
+            let b = values(50 + m as u64, m.saturating_sub(1));
+            let t = Mat::<f64>::from_fn(m, m, |i, j| {
+                if i == j {
+                    a[i]
+                } else if i == j + 1 {
+                    b[j]
+                } else if j == i + 1 {
+                    b[i]
+                } else {
+                    0.0
+                }
+            });
+            let mut e = SymEig::new(m);
+            e.compute(t.as_ref(), "test").unwrap();
+            let got = tridiagonal_largest(&a, &b);
+            assert!(
+                (got - e.value(m - 1)).abs() < 1e-14,
+                "m = {m}: {got} vs {}",
+                e.value(m - 1)
+            );
+        }
+    }
+
+    #[test]
+    fn lanczos_finds_the_largest_eigenvalue() {
+        // A known spectrum with a cluster at the top, in a random basis.
+        for n in [1usize, 2, 10, 100] {
+            let basis = Mat::<f64>::from_fn(n, n, |i, j| values((i * 7919 + j) as u64, 1)[0]);
+            let q = basis.qr().compute_Q();
+            let spectrum: Vec<f64> = (0..n).map(|i| 1.0 + 0.01 * i as f64).collect();
+            let mut a = Mat::<f64>::zeros(n, n);
+            for k in 0..n {
+                for j in 0..n {
+                    for i in 0..n {
+                        a[(i, j)] += q[(i, k)] * spectrum[k] * q[(j, k)];
+                    }
+                }
+            }
+            let mut lz = Lanczos::new(n);
+            let got = lz
+                .largest(1e-12, |x, y| sym_lower_matvec(&a, x, y))
+                .unwrap();
+            let want = spectrum[n - 1];
+            assert!(
+                (got - want).abs() < 1e-9 * want,
+                "n = {n}: {got} vs {want} after {} steps",
+                lz.steps
+            );
+            assert!(
+                got <= want * (1.0 + 1e-12),
+                "a Ritz value never exceeds λ_max"
+            );
+        }
+        // A multiple of the identity: the Krylov space is invariant after one
+        // step, and the estimate is exact.
+        let a = Mat::<f64>::from_fn(20, 20, |i, j| if i == j { 3.0 } else { 0.0 });
+        let mut lz = Lanczos::new(20);
+        let got = lz
+            .largest(1e-12, |x, y| sym_lower_matvec(&a, x, y))
+            .unwrap();
+        assert!(
+            (got - 3.0).abs() < 1e-14 && lz.steps == 1,
+            "{got} in {} steps",
+            lz.steps
+        );
+        // A non-finite operator output is refused.
+        assert!(lz.largest(1e-12, |_, y| y.fill(f64::NAN)).is_none());
+        // So is a non-positive operator.
+        assert!(
+            lz.largest(1e-12, |x, y| y.iter_mut().zip(x).for_each(|(y, x)| *y = -x))
+                .is_none()
+        );
     }
 
     #[test]

@@ -32,6 +32,7 @@ fn inverse_ls_is_the_minimum_norm_solution_on_rank_deficient_data() {
     let report = est.refit(&w).unwrap();
     assert!(report.recomputed_statistics);
     assert_eq!(report.rank, 4);
+    assert_eq!(est.last_route(), Some(InverseLsRoute::Eigendecomposition));
     let (x, y) = window_matrices(&w);
     let want = min_norm_inverse(&x, &y, 1e-7);
     let got = est.inverse().unwrap();
@@ -276,13 +277,22 @@ fn full_rank_route_matches_the_svd_solution() {
     }
     let report = plain.refit(&w).unwrap();
     assert_eq!(report.rank, d);
+    assert_eq!(plain.last_route(), Some(InverseLsRoute::Certified));
     let (x, y) = window_matrices(&w);
     let want = min_norm_inverse(&x, &y, 1e-7);
     let err = rel_err(plain.inverse().unwrap(), &want);
     assert!(err < 1e-10, "{err:e}");
     let svd = x.clone().svd(false, false);
     let cond = svd.singular_values.max() / svd.singular_values.min();
-    assert!((report.condition_number - cond).abs() < 1e-8 * cond);
+    // The certified route estimates the condition number (Lanczos); the
+    // eigenvalue route computes it.
+    assert!((report.condition_number - cond).abs() < 1e-3 * cond);
+    let mut exact = InverseLeastSquares::new(m, d, with_certify(false)).unwrap();
+    let exact_report = exact.refit(&w).unwrap();
+    assert_eq!(exact.last_route(), Some(InverseLsRoute::Eigenvalues));
+    assert!((exact_report.condition_number - cond).abs() < 1e-8 * cond);
+    // (Its statistics are rebuilt from the window, not the running ones.)
+    assert!(rel_err(exact.inverse().unwrap(), plain.inverse().unwrap()) < 1e-12);
     let resid = &y - &x * plain.inverse().unwrap().transpose();
     let rms = (resid.norm_squared() / w.len() as f64).sqrt();
     assert!((report.residual_rms - rms).abs() < 1e-9 * rms);
@@ -295,4 +305,250 @@ fn full_rank_route_matches_the_svd_solution() {
     let resid = &y - &x * ridged.inverse().unwrap().transpose();
     let rms = (resid.norm_squared() / w.len() as f64).sqrt();
     assert!((report.residual_rms - rms).abs() < 1e-9 * rms);
+}
+
+/// A window whose `X` (`n x d`) has exactly the singular values `sigma`
+/// (`X = U diag(σ) Vᵀ` with random orthonormal `U`, `V`), and random `Y`.
+fn window_with_singular_values(seed: u64, n: usize, sigma: &[f64]) -> SampleWindow {
+    let (m, d) = (4, sigma.len());
+    let mut r = rng(seed);
+    let u = DMatrix::from_fn(n, d, |_, _| normal(&mut r)).qr().q();
+    let v = DMatrix::from_fn(d, d, |_, _| normal(&mut r)).qr().q();
+    let x = u * DMatrix::from_diagonal(&DVector::from_column_slice(sigma)) * v.transpose();
+    let mut w = SampleWindow::new(m, d, n).unwrap();
+    for i in 0..n {
+        let dr: Vec<f64> = (0..m).map(|_| normal(&mut r)).collect();
+        let dc: Vec<f64> = x.row(i).iter().copied().collect();
+        w.push(&dr, &dc).unwrap();
+    }
+    w
+}
+
+fn with_certify(certify: bool) -> InverseLsConfig {
+    InverseLsConfig {
+        certify,
+        ..Default::default()
+    }
+}
+
+#[test]
+fn certified_route_equals_the_eigen_route_on_well_conditioned_data() {
+    // Cable-like noisy data: full numerical rank, the usual case.
+    for (d, n, noise, ridge) in [
+        (60, 2000, 1e-3, 0.0),
+        (150, 1000, 1e-2, 0.0),
+        (60, 500, 1e-3, 1e-6),
+    ] {
+        let mut r = rng(40 + d as u64);
+        let a = cable_jacobian(&mut r, d);
+        let mut w = SampleWindow::new(4, d, n).unwrap();
+        let config = |certify| InverseLsConfig {
+            certify,
+            ridge,
+            ..Default::default()
+        };
+        let mut fast = InverseLeastSquares::new(4, d, config(true)).unwrap();
+        let mut slow = InverseLeastSquares::new(4, d, config(false)).unwrap();
+        for _ in 0..n {
+            let (dr, dc) = cable_sample(&mut r, &a, noise);
+            let s = Sample { dr: &dr, dc: &dc };
+            fast.observe(s, None).unwrap();
+            slow.observe(s, None).unwrap();
+            w.push(&dr, &dc).unwrap();
+        }
+        let rf = fast.refit(&w).unwrap();
+        let rs = slow.refit(&w).unwrap();
+        assert_eq!(fast.last_route(), Some(InverseLsRoute::Certified));
+        assert_eq!(slow.last_route(), Some(InverseLsRoute::Eigenvalues));
+        assert_eq!((rf.rank, rs.rank), (d, d));
+        let (gf, gs) = (fast.inverse().unwrap(), slow.inverse().unwrap());
+        if ridge == 0.0 {
+            // The same Cholesky solve of the same matrix: the same bits.
+            assert_eq!(gf, gs, "d = {d}");
+            assert_eq!(rf.residual_rms, rs.residual_rms);
+        } else {
+            // ρ = ridge λ_max, with λ_max from Lanczos instead of the eigensolver.
+            let err = rel_err(gf, gs);
+            assert!(err < 1e-12, "d = {d}: {err:e}");
+        }
+        let cond_err = rf.condition_number / rs.condition_number - 1.0;
+        println!(
+            "d = {d}: condition {} (estimate) vs {}: {cond_err:e}",
+            rf.condition_number, rs.condition_number
+        );
+        assert!(cond_err.abs() < 1e-3, "d = {d}: {cond_err:e}");
+        // And both are the minimum-norm solution (checked against nalgebra's SVD).
+        if ridge == 0.0 {
+            let (x, y) = window_matrices(&w);
+            let want = min_norm_inverse(&x, &y, 1e-7);
+            let err = rel_err(gf, &want);
+            assert!(err < 1e-8, "d = {d}: {err:e}");
+        }
+    }
+}
+
+#[test]
+fn smallest_singular_value_at_the_rcond_edge_takes_the_right_route() {
+    // d = 20: 19 singular values from 1 down to 1e-2, and the smallest at a
+    // chosen multiple of rcond σ_max = 1e-7.
+    let (n, d) = (80, 20);
+    let rcond = 1e-7;
+    for (factor, route, rank) in [
+        (0.5, InverseLsRoute::Eigendecomposition, d - 1),
+        (0.9, InverseLsRoute::Eigendecomposition, d - 1),
+        // Kept, but too close to the cut for the certificate (it needs a
+        // margin of about 2 (d + 1) eps tr(XᵀX) above the cut).
+        (1.2, InverseLsRoute::Eigenvalues, d),
+        // Kept and certified.
+        (30.0, InverseLsRoute::Certified, d),
+    ] {
+        let mut sigma: Vec<f64> = (0..d - 1)
+            .map(|i| 10f64.powf(-2.0 * i as f64 / (d - 2) as f64))
+            .collect();
+        sigma.push(factor * rcond);
+        let w = window_with_singular_values(50, n, &sigma);
+        let mut fast = InverseLeastSquares::new(4, d, with_certify(true)).unwrap();
+        let mut slow = InverseLeastSquares::new(4, d, with_certify(false)).unwrap();
+        let rf = fast.refit(&w).unwrap();
+        let rs = slow.refit(&w).unwrap();
+        assert_eq!(fast.last_route(), Some(route), "σ_min = {factor} rcond");
+        assert_eq!((rf.rank, rs.rank), (rank, rank), "σ_min = {factor} rcond");
+        let (gf, gs) = (fast.inverse().unwrap(), slow.inverse().unwrap());
+        if route == InverseLsRoute::Certified {
+            assert_eq!(gf, gs);
+        } else {
+            // Not certified: the certified estimator ran the eigen route itself.
+            assert_eq!(gf, gs, "σ_min = {factor} rcond");
+            assert_eq!(rf, rs);
+        }
+        let (x, y) = window_matrices(&w);
+        let want = min_norm_inverse(&x, &y, rcond);
+        let err = rel_err(gf, &want);
+        // The Gram route loses accuracy like κ² eps in the direction of the
+        // smallest kept singular value.
+        let kappa = sigma[0] / sigma[rank - 1];
+        let tol = (1e3 * kappa * kappa * f64::EPSILON).max(1e-10);
+        println!(
+            "σ_min = {factor} rcond: route {route:?}, error vs SVD {err:e} (tolerance {tol:e})"
+        );
+        if tol < 0.1 {
+            assert!(err < tol, "σ_min = {factor} rcond: {err:e}");
+        }
+    }
+}
+
+#[test]
+fn condition_estimate_is_within_a_tenth_of_a_percent() {
+    // The certified route's Lanczos estimate against the exact one, on data of
+    // several kinds: cable-like at three noise levels, Gaussian, and a spread
+    // spectrum.
+    let mut cases: Vec<(String, SampleWindow)> = Vec::new();
+    for (d, n, noise) in [(150, 3000, 1e-1), (150, 3000, 1e-3), (90, 1000, 1e-5)] {
+        let mut r = rng(60 + d as u64);
+        let a = cable_jacobian(&mut r, d);
+        let mut w = SampleWindow::new(4, d, n).unwrap();
+        for _ in 0..n {
+            let (dr, dc) = cable_sample(&mut r, &a, noise);
+            w.push(&dr, &dc).unwrap();
+        }
+        cases.push((format!("cable d={d} noise={noise:e}"), w));
+    }
+    let mut r = rng(61);
+    let mut w = SampleWindow::new(4, 100, 400).unwrap();
+    for _ in 0..400 {
+        let dr: Vec<f64> = (0..4).map(|_| normal(&mut r)).collect();
+        let dc: Vec<f64> = (0..100).map(|_| normal(&mut r)).collect();
+        w.push(&dr, &dc).unwrap();
+    }
+    cases.push(("gaussian d=100".into(), w));
+    let sigma: Vec<f64> = (0..64)
+        .map(|i| 10f64.powf(-4.0 * i as f64 / 63.0))
+        .collect();
+    cases.push((
+        "spread d=64".into(),
+        window_with_singular_values(62, 200, &sigma),
+    ));
+    for (name, w) in &cases {
+        let d = w.d();
+        let mut fast = InverseLeastSquares::new(4, d, with_certify(true)).unwrap();
+        let mut slow = InverseLeastSquares::new(4, d, with_certify(false)).unwrap();
+        let rf = fast.refit(w).unwrap();
+        let rs = slow.refit(w).unwrap();
+        assert_eq!(fast.last_route(), Some(InverseLsRoute::Certified), "{name}");
+        let err = rf.condition_number / rs.condition_number - 1.0;
+        println!(
+            "{name}: condition {:.6e} vs {:.6e}: {err:e}",
+            rf.condition_number, rs.condition_number
+        );
+        assert!(err.abs() < 1e-3, "{name}: {err:e}");
+        // A Ritz value never overshoots: the estimate is at most the exact
+        // value (up to rounding).
+        assert!(err < 1e-9, "{name}: {err:e}");
+    }
+}
+
+#[test]
+fn refit_timing_does_not_change_the_statistics() {
+    // The rank-one updates are batched; a refit flushes a partial batch. The
+    // statistics (and so the model) must not depend on where those cuts fall.
+    let (m, d) = (4, 45);
+    let mut r = rng(70);
+    let a = jacobian(&mut r, d, m);
+    let mut w = SampleWindow::new(m, d, 300).unwrap();
+    let mut often = InverseLeastSquares::new(m, d, InverseLsConfig::default()).unwrap();
+    let mut once = InverseLeastSquares::new(m, d, InverseLsConfig::default()).unwrap();
+    for i in 0..1000 {
+        let (dr, dc) = sample(&mut r, &a, 1.0, 0.01);
+        let evicted = if w.is_full() { w.oldest() } else { None };
+        let s = Sample { dr: &dr, dc: &dc };
+        often.observe(s, evicted).unwrap();
+        once.observe(s, evicted).unwrap();
+        w.push(&dr, &dc).unwrap();
+        if i % 7 == 3 && w.len() > 50 {
+            often.refit(&w).unwrap();
+        }
+    }
+    let ro = often.refit(&w).unwrap();
+    let r1 = once.refit(&w).unwrap();
+    assert!(!ro.recomputed_statistics && !r1.recomputed_statistics);
+    assert_eq!(often.inverse().unwrap(), once.inverse().unwrap());
+    assert_eq!(ro, r1);
+}
+
+#[test]
+fn the_model_scales_with_the_data_down_to_tiny_and_up_to_huge_values() {
+    // dc scaled by s scales G by 1 / s; the certified route must not care
+    // (its bounds, norms and Lanczos recurrences are computed scaled).
+    let (m, d, n) = (4, 30, 200);
+    let mut r = rng(80);
+    let a = jacobian(&mut r, d, m);
+    let data: Vec<_> = (0..n).map(|_| sample(&mut r, &a, 1.0, 0.01)).collect();
+    let fit = |scale: f64| {
+        let mut w = SampleWindow::new(m, d, n).unwrap();
+        let mut est = InverseLeastSquares::new(m, d, InverseLsConfig::default()).unwrap();
+        for (dr, dc) in &data {
+            let dc: Vec<f64> = dc.iter().map(|v| v * scale).collect();
+            record(&mut w, &mut est, dr, &dc).unwrap();
+        }
+        let report = est.refit(&w).unwrap();
+        (
+            est.inverse().unwrap() * scale,
+            report,
+            est.last_route().unwrap(),
+        )
+    };
+    let (g1, r1, route1) = fit(1.0);
+    assert_eq!(route1, InverseLsRoute::Certified);
+    for scale in [1e-140, 1e-100, 1e100] {
+        let (g, report, route) = fit(scale);
+        assert_eq!(report.rank, r1.rank, "scale {scale:e}");
+        assert_eq!(route, InverseLsRoute::Certified, "scale {scale:e}");
+        // Scaling rounds the data, which moves G by about κ² eps.
+        let err = rel_err(&g, &g1);
+        let tol = 100.0 * r1.condition_number.powi(2) * f64::EPSILON;
+        assert!(err < tol, "scale {scale:e}: {err:e} > {tol:e} ({route:?})");
+        assert!(g.iter().all(|v| v.is_finite()));
+        let cond_err = (report.condition_number / r1.condition_number - 1.0).abs();
+        assert!(cond_err < 1e-3, "scale {scale:e}: {cond_err:e}");
+    }
 }

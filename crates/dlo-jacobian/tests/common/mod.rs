@@ -87,3 +87,37 @@ pub fn min_norm_inverse(x: &DMatrix<f64>, y: &DMatrix<f64>, rcond: f64) -> DMatr
     let pinv = svd.pseudo_inverse(rcond * smax).unwrap(); // d x n
     (pinv * y).transpose()
 }
+
+/// A cable-like forward Jacobian (`d x 4`, `d` a multiple of 3), the structure
+/// of the refit benchmark: point `p` of `N_t = d / 3`, at arc fraction `t`,
+/// follows the gripper's translation with weight `(1 - t)²` and its yaw with a
+/// lever arm growing along the cable, plus a small random part.
+pub fn cable_jacobian(rng: &mut ChaCha8Rng, d: usize) -> DMatrix<f64> {
+    let nt = d / 3;
+    let mut a = DMatrix::zeros(d, 4);
+    for p in 0..nt {
+        let t = p as f64 / (nt.max(2) - 1) as f64;
+        let w = (1.0 - t).powi(2);
+        for i in 0..3 {
+            a[(3 * p + i, i)] = w;
+            for k in 0..4 {
+                a[(3 * p + i, k)] += 0.1 * (2.0 * rng.random::<f64>() - 1.0);
+            }
+        }
+        a[(3 * p, 3)] += -200.0 * t * w;
+        a[(3 * p + 1, 3)] += 100.0 * t * w;
+    }
+    a
+}
+
+/// A cable-like sample: `dr` of ~0.05 mm / 5e-4 rad, `dc = A dr` plus uniform
+/// noise of amplitude `noise`.
+pub fn cable_sample(rng: &mut ChaCha8Rng, a: &DMatrix<f64>, noise: f64) -> (Vec<f64>, Vec<f64>) {
+    let mut u = || 2.0 * rng.random::<f64>() - 1.0;
+    let dr = [0.05 * u(), 0.05 * u(), 0.05 * u(), 5e-4 * u()];
+    let mut dc = a * DVector::from_column_slice(&dr);
+    for v in dc.iter_mut() {
+        *v += noise * u();
+    }
+    (dr.to_vec(), dc.as_slice().to_vec())
+}
