@@ -223,27 +223,14 @@ impl Estimator for ForwardLeastSquares {
 
     fn refit(&mut self, window: &SampleWindow) -> Result<FitReport, JacobianError> {
         check_window(window, self.m, self.d)?;
-        let mut recomputed = false;
-        if self
-            .moments
-            .needs_rebuild(window, self.config.recompute_every)
-        {
-            self.moments.rebuild(window, None);
-            recomputed = true;
-        }
-        if !self.moments.all_finite() {
-            return Err(JacobianError::Numerical {
-                stage: "forward least squares: statistics",
-                detail: "non-finite sufficient statistics (sample values overflow)".into(),
-            });
-        }
+        let recomputed = self.moments.prepare(
+            window,
+            self.config.recompute_every,
+            None,
+            "forward least squares: statistics",
+            self.min_samples,
+        )?;
         let n = self.moments.n;
-        if n < self.min_samples {
-            return Err(JacobianError::TooFewSamples {
-                have: n,
-                need: self.min_samples,
-            });
-        }
         let (rank, condition, rss) = forward_from_moments(
             &self.moments.yty,
             &self.moments.xty,

@@ -309,6 +309,21 @@ impl InverseLeastSquares {
 }
 
 impl InverseLeastSquares {
+    /// `(first kept, rank, condition)` of the spectrum in `self.eig` after the
+    /// rcond cut (and the statistics' floor); an error if nothing is kept.
+    fn kept_directions(&self) -> Result<(usize, usize, f64), JacobianError> {
+        let (first, rank, condition) =
+            gram_rank_floor(&self.eig, self.config.rcond, self.moments.floor_xx());
+        if rank == 0 {
+            return Err(JacobianError::RankDeficient {
+                rank: 0,
+                required: 1,
+                condition: gram_condition(&self.eig),
+            });
+        }
+        Ok((first, rank, condition))
+    }
+
     /// The full-rank route: `G_sᵀ = (XᵀX + ρ I)⁻¹ XᵀY_s` by Cholesky (of the
     /// lower triangle in `self.gram`, clobbered), `ρ = ridge · lmax`. `Ok(None)`
     /// if the factorisation finds the matrix not positive definite.
@@ -490,27 +505,14 @@ impl Estimator for InverseLeastSquares {
         check_window(window, self.m, self.d)?;
         let (m, d) = (self.m, self.d);
         self.moments.flush();
-        let mut recomputed = false;
-        if self
-            .moments
-            .needs_rebuild(window, self.config.recompute_every)
-        {
-            self.moments.rebuild(window, Some(&mut self.gram));
-            recomputed = true;
-        }
-        if !self.moments.all_finite() {
-            return Err(JacobianError::Numerical {
-                stage: "inverse least squares: statistics",
-                detail: "non-finite sufficient statistics (sample values overflow)".into(),
-            });
-        }
+        let recomputed = self.moments.prepare(
+            window,
+            self.config.recompute_every,
+            Some(&mut self.gram),
+            "inverse least squares: statistics",
+            self.config.min_samples,
+        )?;
         let n = self.moments.n;
-        if n < self.config.min_samples {
-            return Err(JacobianError::TooFewSamples {
-                have: n,
-                need: self.config.min_samples,
-            });
-        }
         let xtx = self.moments.xtx.as_ref().expect("built with XᵀX");
         xtx.unpack_lower(&mut self.gram);
         if self.config.certify {
@@ -532,15 +534,7 @@ impl Estimator for InverseLeastSquares {
             self.gram.as_ref(),
             "inverse least squares: eigenvalues of XᵀX",
         )?;
-        let (_, rank, condition) =
-            gram_rank_floor(&self.eig, self.config.rcond, self.moments.floor_xx());
-        if rank == 0 {
-            return Err(JacobianError::RankDeficient {
-                rank: 0,
-                required: 1,
-                condition: gram_condition(&self.eig),
-            });
-        }
+        let (_, rank, condition) = self.kept_directions()?;
         if rank == d {
             let lmax = self.eig.value(d - 1);
             if let Some(report) = self.refit_full_rank(lmax, condition, recomputed)? {
@@ -553,15 +547,7 @@ impl Estimator for InverseLeastSquares {
         }
         self.eig
             .compute(self.gram.as_ref(), "inverse least squares: eigen of XᵀX")?;
-        let (first, rank, condition) =
-            gram_rank_floor(&self.eig, self.config.rcond, self.moments.floor_xx());
-        if rank == 0 {
-            return Err(JacobianError::RankDeficient {
-                rank: 0,
-                required: 1,
-                condition: gram_condition(&self.eig),
-            });
-        }
+        let (first, rank, condition) = self.kept_directions()?;
         let lmax = self.eig.value(d - 1);
         let rho = self.config.ridge * lmax;
         let s = &self.scales;

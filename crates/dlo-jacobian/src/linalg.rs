@@ -849,25 +849,15 @@ impl SymEig {
         if self.n <= JACOBI_MAX {
             return self.jacobi(a, stage);
         }
-        evd::self_adjoint_evd(
+        let result = evd::self_adjoint_evd(
             a,
             self.values.as_mut(),
             Some(self.vectors.as_mut()),
             Par::Seq,
             MemStack::new(&mut self.buffer),
             Default::default(),
-        )
-        .map_err(|e| JacobianError::Numerical {
-            stage,
-            detail: format!("symmetric eigensolver failed: {e:?}"),
-        })?;
-        if (0..self.n).any(|i| !self.value(i).is_finite()) {
-            return Err(JacobianError::Numerical {
-                stage,
-                detail: "non-finite eigenvalue".into(),
-            });
-        }
-        Ok(())
+        );
+        self.check_evd(result, stage)
     }
 
     /// The eigenvalues only (the vectors are left stale), for the large Gram
@@ -880,15 +870,24 @@ impl SymEig {
         if self.n <= JACOBI_MAX {
             return self.compute(a, stage);
         }
-        evd::self_adjoint_evd(
+        let result = evd::self_adjoint_evd(
             a,
             self.values.as_mut(),
             None,
             Par::Seq,
             MemStack::new(&mut self.values_buffer),
             Default::default(),
-        )
-        .map_err(|e| JacobianError::Numerical {
+        );
+        self.check_evd(result, stage)
+    }
+
+    /// The outcome of faer's eigensolver, and every eigenvalue finite.
+    fn check_evd<E: std::fmt::Debug>(
+        &self,
+        result: Result<(), E>,
+        stage: &'static str,
+    ) -> Result<(), JacobianError> {
+        result.map_err(|e| JacobianError::Numerical {
             stage,
             detail: format!("symmetric eigensolver failed: {e:?}"),
         })?;
@@ -1438,6 +1437,37 @@ impl Moments {
         self.since_rebuild = 0;
         self.peak_xx = xx;
         self.peak_yy = self.yy();
+    }
+
+    /// Makes the statistics ready for a refit of `stage`: rebuilt from `window` when
+    /// [`Self::needs_rebuild`] says so (`scratch` as in [`Self::rebuild`]), then
+    /// checked finite and from at least `min_samples` samples. `XᵀX` must have
+    /// been flushed. Returns whether they were rebuilt.
+    pub(crate) fn prepare(
+        &mut self,
+        window: &SampleWindow,
+        recompute_every: u64,
+        scratch: Option<&mut Mat<f64>>,
+        stage: &'static str,
+        min_samples: usize,
+    ) -> Result<bool, JacobianError> {
+        let rebuilt = self.needs_rebuild(window, recompute_every);
+        if rebuilt {
+            self.rebuild(window, scratch);
+        }
+        if !self.all_finite() {
+            return Err(JacobianError::Numerical {
+                stage,
+                detail: "non-finite sufficient statistics (sample values overflow)".into(),
+            });
+        }
+        if self.n < min_samples {
+            return Err(JacobianError::TooFewSamples {
+                have: self.n,
+                need: min_samples,
+            });
+        }
+        Ok(rebuilt)
     }
 
     /// Whether the statistics describe `window`'s samples (same count and same

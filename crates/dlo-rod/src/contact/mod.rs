@@ -142,6 +142,9 @@ pub struct ContactSet {
     radius: f64,
     params: BarrierParams,
     touch_tolerance: f64,
+    /// Largest node move of one step ([`PositionTerm::max_jump`]); infinite with
+    /// half-spaces only. Fixed at construction (the obstacles never change).
+    jump_limit: f64,
 }
 
 /// A pair inside the activation band, recorded before anything is written.
@@ -210,11 +213,16 @@ impl ContactSet {
                 });
             }
         }
+        let width = obstacles
+            .iter()
+            .map(Obstacle::min_width)
+            .fold(f64::INFINITY, f64::min);
         Ok(Self {
             obstacles,
             radius,
             touch_tolerance: params.activation_distance,
             params,
+            jump_limit: JUMP_FRACTION * (width + 2.0 * radius),
         })
     }
 
@@ -640,15 +648,10 @@ impl PositionTerm for ContactSet {
         if x.len() != dx.len() || !dx.iter().all(|v| v.iter().all(|c| c.is_finite())) {
             return f64::MIN_POSITIVE;
         }
-        let width = self
-            .obstacles
-            .iter()
-            .map(Obstacle::min_width)
-            .fold(f64::INFINITY, f64::min);
-        if width == f64::INFINITY {
+        let limit = self.jump_limit;
+        if limit == f64::INFINITY {
             return 1.0;
         }
-        let limit = JUMP_FRACTION * (width + 2.0 * self.radius);
         let largest = dx.iter().map(|v| v.norm()).fold(0.0, f64::max);
         if largest <= limit {
             1.0
@@ -704,6 +707,7 @@ impl PositionTerm for ContactSet {
         let raw = x_new.to_vec();
         let f = PREDICTION_GAP_FACTOR;
         let mut shift = vec![(Vector3::zeros(), 0.0); n];
+        let mut changed = false;
         for _ in 0..PREDICTION_PASSES {
             shift.iter_mut().for_each(|s| *s = (Vector3::zeros(), 0.0));
             let mut moved = false;
@@ -733,13 +737,15 @@ impl PositionTerm for ContactSet {
             if !moved {
                 break;
             }
+            changed = true;
             for (p, (v, w)) in x_new.iter_mut().zip(&shift) {
                 if *w > 0.0 {
                     *p += v / *w;
                 }
             }
         }
-        if !self.admissible(x_new) {
+        // Unchanged, `x_new` is as admissible as it was; the trial checks it anyway.
+        if changed && !self.admissible(x_new) {
             x_new.copy_from_slice(&raw);
         }
     }
