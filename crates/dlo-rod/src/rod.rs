@@ -125,6 +125,10 @@ struct Workspace {
     trial_frames: Vec<Frame>,
     trial_twist: Vec<f64>,
     trial: State,
+    /// The lowest-energy predictor so far while they are compared (positions, angles and
+    /// the twists of its trial in `twist`) and its trial frames.
+    best_trial: State,
+    best_frames: Vec<Frame>,
     backup: State,
     grad: Vec<f64>,
     grad2: Vec<f64>,
@@ -173,6 +177,8 @@ impl Workspace {
             trial_frames: vec![Frame::default(); n - 1],
             trial_twist: vec![0.0; n],
             trial: state.clone(),
+            best_trial: state.clone(),
+            best_frames: vec![Frame::default(); n - 1],
             backup: state.clone(),
             grad: vec![0.0; nd],
             grad2: vec![0.0; nd],
@@ -856,6 +862,14 @@ impl Rod {
                 && best.is_none_or(|(_, eb)| e < eb)
             {
                 best = Some((kind, e));
+                if with_terms {
+                    // Kept, so that the best need not be filled and evaluated again.
+                    let ws = &mut self.ws;
+                    ws.best_trial.x.copy_from_slice(&ws.trial.x);
+                    ws.best_trial.theta.copy_from_slice(&ws.trial.theta);
+                    ws.best_trial.twist.copy_from_slice(&ws.trial_twist);
+                    ws.best_frames.clone_from_slice(&ws.trial_frames);
+                }
                 if kind == Predictor::Tangent && !with_terms {
                     // Without extra terms the tangent prediction is the accurate one. With
                     // them the lowest-energy start is taken: which equilibrium Newton finds
@@ -867,9 +881,18 @@ impl Rod {
         let Some((kind, mut e_kind)) = best else {
             return Err(());
         };
+        trace!(?kind, "predictor");
         if last != Some(kind) {
-            self.fill_prediction(kind, &motion, &clamp_pts);
-            e_kind = self.trial_energy().ok_or(())?;
+            if with_terms {
+                let ws = &mut self.ws;
+                ws.trial.x.copy_from_slice(&ws.best_trial.x);
+                ws.trial.theta.copy_from_slice(&ws.best_trial.theta);
+                ws.trial_twist.copy_from_slice(&ws.best_trial.twist);
+                ws.trial_frames.clone_from_slice(&ws.best_frames);
+            } else {
+                self.fill_prediction(kind, &motion, &clamp_pts);
+                e_kind = self.trial_energy().ok_or(())?;
+            }
         }
         let e_kind = e_kind + self.gravity_rebase();
         self.accept_trial();
