@@ -288,7 +288,11 @@ fn non_negative(field: &'static str, value: f64) -> Result<f64, ParamError> {
 /// Settings of the quasi-static Newton solver.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct SolverSettings {
-    /// Newton iterations allowed per increment. Default 200.
+    /// Newton iterations allowed per increment. Default 1000: a cable that snaps through
+    /// (pulled off a peg, or buckling away from it) releases much energy over a long path
+    /// that Newton walks with capped steps ([`Self::max_step_rotation`] and the terms'
+    /// jump limits); in the Task C random walk of the contact tests that took up to 900
+    /// iterations. A solve that converges normally needs 2 to 10.
     pub max_iterations: usize,
     /// Relative force tolerance: converged when the infinity norm of the free positional gradient
     /// is `<= force_tolerance_rel * F + force_tolerance_abs`, with `F` =
@@ -310,12 +314,22 @@ pub struct SolverSettings {
     pub max_line_search_steps: usize,
     /// Armijo sufficient-decrease constant. Default `1e-4`.
     pub armijo: f64,
+    /// How many times a solve that does not converge is tried again from where it started,
+    /// each time with 4 times as many increments as the attempt before. Default 2 (up to 16
+    /// times the increments). `0` gives up at the first failure. A solve that converges at
+    /// the first attempt is not affected.
+    #[serde(default = "default_refinements")]
+    pub max_refinements: usize,
+}
+
+fn default_refinements() -> usize {
+    2
 }
 
 impl Default for SolverSettings {
     fn default() -> Self {
         Self {
-            max_iterations: 200,
+            max_iterations: 1000,
             force_tolerance_rel: 1e-9,
             force_tolerance_abs: 1e-12,
             max_increment_translation_rel: 0.05,
@@ -323,6 +337,7 @@ impl Default for SolverSettings {
             max_step_rotation: 1.0,
             max_line_search_steps: 40,
             armijo: 1e-4,
+            max_refinements: default_refinements(),
         }
     }
 }

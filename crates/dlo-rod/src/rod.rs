@@ -672,20 +672,40 @@ impl Rod {
     ///
     /// # Errors
     /// [`SolveError::NotConverged`]; the rod is then exactly as before the call.
+    ///
+    /// An attempt that does not converge is repeated from the start with 4 times as many
+    /// increments, up to [`SolverSettings::max_refinements`] times; the report's
+    /// `increments` tells how many the successful attempt used, and the error is that of the
+    /// last attempt.
     pub fn equilibrate(&mut self) -> Result<SolveReport, SolveError> {
         self.ws.backup.copy_from(&self.state);
         let quad_c = self.ws.quad_c;
-        let r = self.equilibrate_inner();
-        if r.is_err() {
+        let (mut min_increments, mut refinements, mut failed_with) = (1, 0, 0);
+        loop {
+            let r = self.equilibrate_inner(min_increments);
+            let Err(e) = r else {
+                return r;
+            };
             self.ws.quad_c = quad_c;
             self.state.copy_from(&self.ws.backup);
             self.ws.tangent_valid = false;
             self.ws.factor_ok = false;
+            match e {
+                // (No gripper moves, or no finer increments: trying again would repeat it.)
+                SolveError::NotConverged { increments, .. }
+                    if refinements < self.settings.max_refinements && increments > failed_with =>
+                {
+                    failed_with = increments;
+                    refinements += 1;
+                    min_increments = increments.saturating_mul(4);
+                    debug!(%e, increments = min_increments, "solve failed: again with finer increments");
+                }
+                e => return Err(e),
+            }
         }
-        r
     }
 
-    fn equilibrate_inner(&mut self) -> Result<SolveReport, SolveError> {
+    fn equilibrate_inner(&mut self, min_increments: usize) -> Result<SolveReport, SolveError> {
         let starts = [
             self.clamps[0].map(|_| self.end_pose(End::Start)),
             self.clamps[1].map(|_| self.end_pose(End::End)),
@@ -699,6 +719,10 @@ impl Rod {
                 let phi = a.rotation.angle_to(&b.rotation);
                 let need = ((d / max_t).ceil().max((phi / max_r).ceil())) as usize;
                 n_inc = n_inc.max(need);
+                if need > 0 {
+                    // Finer increments only where a gripper moves.
+                    n_inc = n_inc.max(min_increments);
+                }
             }
         }
         self.set_fixed();

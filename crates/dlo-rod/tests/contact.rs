@@ -464,9 +464,11 @@ fn random_walk_of_the_gripper_among_the_task_c_pegs_never_penetrates_or_crosses_
     // absolute force tolerance when the cable was pulled taut around a peg (node contact
     // forces ~2e4, gaps ~1e-5: below the rounding floor of the gradient, now accepted there),
     // to crawl with a shifted Hessian (now the modified Cholesky), and to crawl with steps of
-    // 1-3 % under the conservative advancement near a peg (now `max_jump`); 1 of 2000 moves
+    // 1-3 % under the conservative advancement near a peg (now `max_jump`), and to give up
+    // after 200 iterations on a cable snapping off a peg, or in a rare increment that finer
+    // increments pass (now 1000 iterations and `SolverSettings::max_refinements`); no move
     // fails today.)
-    const MAX_NOT_CONVERGED: usize = 10;
+    const MAX_NOT_CONVERGED: usize = 2;
     assert!(touch_peg >= 200, "only {touch_peg} solves touch a peg");
     assert!(
         solved >= moves * 95 / 100,

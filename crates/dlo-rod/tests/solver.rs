@@ -158,6 +158,49 @@ fn failed_solve_leaves_the_rod_bit_identical() {
 }
 
 #[test]
+fn a_failed_attempt_is_solved_again_with_finer_increments() {
+    // A 40 mm move in one increment, with too few Newton iterations for it (it takes 5) but
+    // enough for a quarter or a sixteenth of it.
+    let start = hanging(31);
+    let target = pose(40.0, 70.0, 30.0, 0.0);
+    let coarse = SolverSettings {
+        max_iterations: 4,
+        max_increment_translation_rel: 1.0,
+        max_increment_rotation: 10.0,
+        max_refinements: 0,
+        ..SolverSettings::default()
+    };
+    let mut once = start.clone();
+    once.set_settings(coarse);
+    let err = once.solve_to(&[(End::Start, target)]).unwrap_err();
+    assert!(
+        matches!(err, SolveError::NotConverged { increments: 1, .. }),
+        "{err:?}"
+    );
+    assert_eq!(
+        once.nodes(),
+        start.nodes(),
+        "state changed by a failed solve"
+    );
+    let mut refined = start.clone();
+    refined.set_settings(SolverSettings {
+        max_refinements: 2,
+        ..coarse
+    });
+    let rep = refined.solve_to(&[(End::Start, target)]).unwrap();
+    assert!(
+        rep.increments == 4 || rep.increments == 16,
+        "solved in {} increments",
+        rep.increments
+    );
+    // The same equilibrium as the default settings reach.
+    let mut reference = start.clone();
+    reference.solve_to(&[(End::Start, target)]).unwrap();
+    let d = max_node_distance(&refined, &reference);
+    assert!(d < 1e-6, "equilibria differ by {d} mm");
+}
+
+#[test]
 fn bad_parameters_are_rejected_with_field_value_and_rule() {
     let good = unit_rod(1.0, 10);
     assert!(good.validate().is_ok());
