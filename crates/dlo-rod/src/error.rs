@@ -101,6 +101,10 @@ pub enum FailureReason {
     Regularisation,
     /// The energy or its derivatives became non-finite.
     NonFinite,
+    /// Every prediction of the increment's start is inadmissible to a term: with contacts,
+    /// each puts the cable into an obstacle (the grippers' straight path between the poses
+    /// may cross one, or the cable is pressed against it too hard for the step).
+    NoAdmissibleStart,
 }
 
 impl std::fmt::Display for FailureReason {
@@ -110,6 +114,9 @@ impl std::fmt::Display for FailureReason {
             FailureReason::LineSearch => "line search found no descent step",
             FailureReason::Regularisation => "Hessian regularisation failed",
             FailureReason::NonFinite => "non-finite energy or derivative",
+            FailureReason::NoAdmissibleStart => {
+                "no admissible start: every prediction of the increment puts the cable into an obstacle"
+            }
         };
         f.write_str(s)
     }

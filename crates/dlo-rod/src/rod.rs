@@ -739,9 +739,9 @@ impl Rod {
                     next[c] = Some(if k == n_inc { *b } else { interpolate(a, b, s) });
                 }
             }
-            let e_pred = self.apply_increment(&prev, &next).map_err(|_| {
-                self.not_converged(k, n_inc, 0, FailureReason::NonFinite, (f64::NAN, f64::NAN))
-            })?;
+            let e_pred = self
+                .apply_increment(&prev, &next)
+                .map_err(|reason| self.not_converged(k, n_inc, 0, reason, (f64::NAN, f64::NAN)))?;
             let (it, res) = self.newton(k, n_inc, e_pred)?;
             total_iter += it;
             max_iter = max_iter.max(it);
@@ -840,7 +840,7 @@ impl Rod {
         &mut self,
         prev: &[Option<Isometry3<f64>>; 2],
         next: &[Option<Isometry3<f64>>; 2],
-    ) -> Result<Option<f64>, ()> {
+    ) -> Result<Option<f64>, FailureReason> {
         let n = self.state.x.len();
         let ne = n - 1;
         let motion: [Option<Isometry3<f64>>; 2] = [0, 1].map(|c| match (&prev[c], &next[c]) {
@@ -903,7 +903,12 @@ impl Rod {
             }
         }
         let Some((kind, mut e_kind)) = best else {
-            return Err(());
+            // With terms an infinite energy is an inadmissible start (a barrier).
+            return Err(if with_terms {
+                FailureReason::NoAdmissibleStart
+            } else {
+                FailureReason::NonFinite
+            });
         };
         trace!(?kind, "predictor");
         if last != Some(kind) {
@@ -915,7 +920,7 @@ impl Rod {
                 ws.trial_frames.clone_from_slice(&ws.best_frames);
             } else {
                 self.fill_prediction(kind, &motion, &clamp_pts);
-                e_kind = self.trial_energy().ok_or(())?;
+                e_kind = self.trial_energy().ok_or(FailureReason::NonFinite)?;
             }
         }
         let e_kind = e_kind + self.gravity_rebase();
@@ -948,7 +953,7 @@ impl Rod {
         if self.state.theta.iter().all(|v| v.is_finite()) {
             Ok(exact.then_some(e_kind))
         } else {
-            Err(())
+            Err(FailureReason::NonFinite)
         }
     }
 

@@ -496,7 +496,7 @@ fn solve_from_a_cable_through_a_peg_is_an_error_not_nan() {
             moment_residual,
             ..
         } => {
-            assert_eq!(*reason, FailureReason::NonFinite);
+            assert_eq!(*reason, FailureReason::NoAdmissibleStart);
             assert!(!force_residual.is_nan() && !moment_residual.is_nan());
         }
         other => panic!("unexpected error {other:?}"),
@@ -504,6 +504,7 @@ fn solve_from_a_cable_through_a_peg_is_an_error_not_nan() {
     let e = rod.equilibrate().unwrap_err();
     check(&e);
     assert!(!e.to_string().contains("NaN"), "{e}");
+    assert!(e.to_string().contains("into an obstacle"), "{e}");
     assert_eq!(rod.nodes(), before.nodes());
     assert!(
         rod.nodes()
