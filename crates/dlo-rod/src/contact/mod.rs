@@ -112,6 +112,8 @@ pub use error::ContactError;
 pub use obstacle::{Obstacle, ObstacleShape, ObstacleSpec};
 pub use report::{Contact, ContactElement, ContactReport, ObstacleReport};
 
+use std::sync::{Arc, Mutex};
+
 use nalgebra::{Matrix3, Matrix6, Point3, SymmetricEigen, Vector3, Vector6};
 
 use crate::term::{HessianSink, PositionTerm};
@@ -145,21 +147,64 @@ pub struct ContactSet {
     /// Largest node move of one step ([`PositionTerm::max_jump`]); infinite with
     /// half-spaces only. Fixed at construction (the obstacles never change).
     jump_limit: f64,
+    /// The pairs of the last evaluation over all obstacles.
+    last: PairCache,
 }
 
 /// A pair inside the activation band, recorded before anything is written.
+#[derive(Debug)]
 enum Active {
     Node {
+        obstacle: usize,
         node: usize,
         gap: f64,
         normal: Vector3<f64>,
         hessian: Matrix3<f64>,
     },
     Segment {
+        obstacle: usize,
         index: usize,
         gap: f64,
         dist: SegmentDistance,
     },
+}
+
+/// The pairs in the activation band (with their Hessian data) of the last admissible
+/// configuration evaluated over all obstacles, and that configuration. The solver evaluates
+/// a trial's energy and then, once it is accepted, its gradient and Hessian at the same
+/// positions, and the predictor correction starts from the configuration Newton converged
+/// at; each finds the pairs here instead of computing them again. Compared bit for bit, so
+/// what comes out is exactly what a fresh computation gives. A clone starts empty.
+#[derive(Debug, Default)]
+struct PairCache(Mutex<Option<CachedPairs>>);
+
+/// Positions and the pairs in the band there.
+type CachedPairs = (Vec<Point3<f64>>, Arc<Vec<Active>>);
+
+impl Clone for PairCache {
+    fn clone(&self) -> Self {
+        Self::default()
+    }
+}
+
+impl PairCache {
+    fn get(&self, x: &[Point3<f64>]) -> Option<Arc<Vec<Active>>> {
+        let guard = self.0.lock().ok()?;
+        let (cx, pairs) = guard.as_ref()?;
+        (cx.as_slice() == x).then(|| Arc::clone(pairs))
+    }
+
+    fn put(&self, x: &[Point3<f64>], pairs: &Arc<Vec<Active>>) {
+        if let Ok(mut guard) = self.0.lock() {
+            match guard.as_mut() {
+                Some((cx, cp)) if cx.len() == x.len() => {
+                    cx.copy_from_slice(x);
+                    *cp = Arc::clone(pairs);
+                }
+                _ => *guard = Some((x.to_vec(), Arc::clone(pairs))),
+            }
+        }
+    }
 }
 
 /// Gap and geometry of one cable element against one obstacle.
@@ -223,6 +268,7 @@ impl ContactSet {
             touch_tolerance: params.activation_distance,
             params,
             jump_limit: JUMP_FRACTION * (width + 2.0 * radius),
+            last: PairCache::default(),
         })
     }
 
@@ -293,6 +339,18 @@ impl ContactSet {
     }
 
     /// Pairs inside the activation band; `Err(())` if some gap is `<= 0` (infinite energy).
+    /// The pairs in the band over all obstacles, with Hessian data, from the cache when `x`
+    /// is the configuration last evaluated (see [`PairCache`]); `Err` if a gap is not
+    /// positive. Expects finite positions.
+    fn all_pairs(&self, x: &[Point3<f64>]) -> Result<Arc<Vec<Active>>, ()> {
+        if let Some(pairs) = self.last.get(x) {
+            return Ok(pairs);
+        }
+        let pairs = Arc::new(self.active_pairs(x, true, &|_| true)?);
+        self.last.put(x, &pairs);
+        Ok(pairs)
+    }
+
     fn active_pairs(
         &self,
         x: &[Point3<f64>],
@@ -320,6 +378,7 @@ impl ContactSet {
                         return Err(());
                     }
                     active.push(Active::Node {
+                        obstacle: oi,
                         node: k,
                         gap,
                         normal: d.normal,
@@ -340,6 +399,7 @@ impl ContactSet {
                         return Err(());
                     }
                     active.push(Active::Segment {
+                        obstacle: oi,
                         index: k,
                         gap,
                         dist,
@@ -356,7 +416,7 @@ impl ContactSet {
         &self,
         x: &[Point3<f64>],
         out: Option<(&mut [Vector3<f64>], &mut dyn HessianSink)>,
-        keep: &dyn Fn(usize) -> bool,
+        only: Option<usize>,
     ) -> f64 {
         if let Some(k) = x.iter().position(|p| !p.iter().all(|v| v.is_finite())) {
             tracing::warn!(node = k, position = ?x[k], "contact: non-finite node position, energy is +inf");
@@ -372,19 +432,26 @@ impl ContactSet {
             );
             return f64::INFINITY;
         }
-        let Ok(active) = self.active_pairs(x, out.is_some(), keep) else {
+        let active = match only {
+            None => self.all_pairs(x),
+            Some(o) => self
+                .active_pairs(x, out.is_some(), &|oi| oi == o)
+                .map(Arc::new),
+        };
+        let Ok(active) = active else {
             return f64::INFINITY;
         };
         let b = &self.params;
         let mut energy = 0.0;
         let mut out = out;
-        for pair in &active {
+        for pair in active.iter() {
             match pair {
                 Active::Node {
                     node,
                     gap,
                     normal,
                     hessian,
+                    ..
                 } => {
                     energy += b.energy(*gap);
                     if let Some((grad, hess)) = out.as_mut() {
@@ -397,7 +464,9 @@ impl ContactSet {
                         hess.add_block(*node, *node, &h);
                     }
                 }
-                Active::Segment { index, gap, dist } => {
+                Active::Segment {
+                    index, gap, dist, ..
+                } => {
                     energy += b.energy(*gap);
                     if let Some((grad, hess)) = out.as_mut() {
                         let (k, l) = (*index, *index + 1);
@@ -423,7 +492,7 @@ impl ContactSet {
 
     /// Energy of the pairs with obstacle `obstacle` only (`0` for an unknown index).
     pub fn obstacle_energy(&self, x: &[Point3<f64>], obstacle: usize) -> f64 {
-        self.evaluate(x, None, &|o| o == obstacle)
+        self.evaluate(x, None, Some(obstacle))
     }
 
     /// Contact state of the configuration `x`: contacts, gaps, penetration and forces.
@@ -626,7 +695,7 @@ impl PositionTerm for ContactSet {
     }
 
     fn energy(&self, x: &[Point3<f64>]) -> f64 {
-        self.evaluate(x, None, &|_| true)
+        self.evaluate(x, None, None)
     }
 
     /// One evaluation: the barrier energy is finite exactly where every gap is positive and
@@ -676,31 +745,29 @@ impl PositionTerm for ContactSet {
         {
             return;
         }
-        let (r, gh) = (self.radius, self.params.activation_distance);
-        // The elements in the band at x_old with their gaps there.
-        // (obstacle, element, node-based, gap at x_old)
-        let mut band: Vec<(usize, usize, bool, f64)> = Vec::new();
-        for (oi, o) in self.obstacles.iter().enumerate() {
-            let node = self.node_based(o, n);
-            for k in 0..if node { n } else { n - 1 } {
-                let pts: &[&Point3<f64>] = if node {
-                    &[&x_old[k]]
-                } else {
-                    &[&x_old[k], &x_old[k + 1]]
-                };
-                if o.far_from(pts, r + gh) {
-                    continue;
-                }
-                let before = if node {
-                    o.closest_feature(&x_old[k]).eval(&x_old[k], false).phi
-                } else {
-                    segment_distance(o, &x_old[k], &x_old[k + 1], false).at.phi
-                } - r;
-                if before > 0.0 && before < gh {
-                    band.push((oi, k, node, before));
-                }
-            }
-        }
+        let r = self.radius;
+        // The elements in the band at x_old with their gaps there: (obstacle, element,
+        // node-based, gap). (An inadmissible x_old has nothing worth keeping.)
+        let Ok(pairs) = self.all_pairs(x_old) else {
+            return;
+        };
+        let band: Vec<(usize, usize, bool, f64)> = pairs
+            .iter()
+            .map(|p| match p {
+                Active::Node {
+                    obstacle,
+                    node,
+                    gap,
+                    ..
+                } => (*obstacle, *node, true, *gap),
+                Active::Segment {
+                    obstacle,
+                    index,
+                    gap,
+                    ..
+                } => (*obstacle, *index, false, *gap),
+            })
+            .collect();
         if band.is_empty() {
             return;
         }
@@ -756,7 +823,7 @@ impl PositionTerm for ContactSet {
         grad: &mut [Vector3<f64>],
         hess: &mut dyn HessianSink,
     ) -> f64 {
-        self.evaluate(x, Some((grad, hess)), &|_| true)
+        self.evaluate(x, Some((grad, hess)), None)
     }
 
     /// Exact for half-space nodes, conservative advancement with a convexity-based rate

@@ -1178,3 +1178,34 @@ fn min_width_of_each_obstacle_shape() {
     let w = mk(ObstacleShape::ConvexMesh { points: cube }).min_width();
     assert!((w - 1.0).abs() < 1e-12, "{w}");
 }
+
+#[test]
+fn cached_pairs_give_the_bits_of_a_fresh_evaluation() {
+    // Every shape, a cable near each: energy, then gradient and Hessian at the same positions
+    // (from the cache), at perturbed positions (a miss), and after an obstacle-restricted
+    // evaluation; each equal bit for bit to a fresh set's (an empty cache).
+    let mut rng = rng(91);
+    let all: Vec<Obstacle> = obstacles(&mut rng).into_iter().map(|(_, o)| o).collect();
+    for o in &all {
+        let floor = Obstacle::table("floor far below", -100.0).unwrap();
+        let set = ContactSet::new(R, params(), vec![o.clone(), floor]).unwrap();
+        for _ in 0..20 {
+            let target = rng.random_range(0.001..0.03);
+            let x = cable_near(o, &mut rng, target);
+            let fresh = |y: &[Point3<f64>]| energy_gradient_hessian(&set.clone(), y);
+            let e = set.energy(&x);
+            let (e1, g1, h1) = energy_gradient_hessian(&set, &x);
+            let (e0, g0, h0) = fresh(&x);
+            assert_eq!(e.to_bits(), e0.to_bits());
+            assert_eq!(e1.to_bits(), e0.to_bits());
+            assert_eq!(g1, g0);
+            assert_eq!(h1, h0);
+            let y = perturbed(&x, 4, 1e-3);
+            let _ = set.obstacle_energy(&y, 1);
+            let (e2, g2, h2) = energy_gradient_hessian(&set, &y);
+            let (e3, g3, h3) = fresh(&y);
+            assert_eq!(e2.to_bits(), e3.to_bits());
+            assert_eq!((g2, h2), (g3, h3));
+        }
+    }
+}
