@@ -145,17 +145,24 @@ fn scene_with(pegs: &[(f64, f64)], contact: bool, timed: bool) -> (Rod, Option<A
 }
 
 /// Where the time of a 1 mm re-solve goes: Newton iterations, calls into the contact term and
-/// their time, over 200 alternating re-solves.
+/// their time, over 200 alternating re-solves after 200 to warm up.
 fn breakdown(name: &str, pegs: &[(f64, f64)]) {
     let (mut rod, timer) = scene_with(pegs, true, true);
     let timer = timer.unwrap();
+    let solves = 200;
+    let (mut x, mut sign, mut iterations) = (WORK[0], 1.0, 0);
+    // Warm up (caches, allocations) as criterion does before it measures.
+    for _ in 0..solves {
+        x += sign;
+        sign = -sign;
+        rod.solve_to(&[(End::Start, pose(x, WORK[1], WORK[2]))])
+            .unwrap();
+    }
     for s in &timer.stats {
         s.0.store(0, Ordering::Relaxed);
         s.1.store(0, Ordering::Relaxed);
     }
     timer.limited.store(0, Ordering::Relaxed);
-    let solves = 200;
-    let (mut x, mut sign, mut iterations) = (WORK[0], 1.0, 0);
     let t = Instant::now();
     for _ in 0..solves {
         x += sign;
