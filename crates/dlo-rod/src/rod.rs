@@ -670,13 +670,13 @@ impl Rod {
     /// `max_increment_translation_rel * L` and `max_increment_rotation` (rotation along the
     /// shortest arc). Each increment is solved by Newton's method from the previous one.
     ///
-    /// # Errors
-    /// [`SolveError::NotConverged`]; the rod is then exactly as before the call.
-    ///
     /// An attempt that does not converge is repeated from the start with 4 times as many
     /// increments, up to [`SolverSettings::max_refinements`] times; the report's
-    /// `increments` tells how many the successful attempt used, and the error is that of the
-    /// last attempt.
+    /// `increments` tells how many the successful attempt used.
+    ///
+    /// # Errors
+    /// [`SolveError::NotConverged`] (that of the last attempt); the rod is then exactly as
+    /// before the call.
     pub fn equilibrate(&mut self) -> Result<SolveReport, SolveError> {
         self.ws.backup.copy_from(&self.state);
         let quad_c = self.ws.quad_c;

@@ -338,7 +338,6 @@ impl ContactSet {
         }
     }
 
-    /// Pairs inside the activation band; `Err(())` if some gap is `<= 0` (infinite energy).
     /// The pairs in the band over all obstacles, with Hessian data, from the cache when `x`
     /// is the configuration last evaluated (see [`PairCache`]); `Err` if a gap is not
     /// positive. Expects finite positions.
@@ -351,6 +350,7 @@ impl ContactSet {
         Ok(pairs)
     }
 
+    /// Pairs inside the activation band; `Err(())` if some gap is `<= 0` (infinite energy).
     fn active_pairs(
         &self,
         x: &[Point3<f64>],
@@ -737,8 +737,8 @@ impl PositionTerm for ContactSet {
     /// A linear prediction both opens the gaps of a cable sliding around a peg (by `δ² / 2R`,
     /// where the stiff barrier then pulls hard) and can push a node resting on the board
     /// through it. If the corrected configuration is not admissible, `x_new` is left as it
-    /// was; so it is for mismatched or non-finite input. Elements outside the band are never
-    /// moved.
+    /// was; so it is for mismatched or non-finite input, and for an inadmissible `x_old`.
+    /// Elements outside the band are never moved.
     fn correct_prediction(&self, x_old: &[Point3<f64>], x_new: &mut [Point3<f64>]) {
         let n = x_old.len();
         if n < 2 || x_new.len() != n || check_finite(x_old).is_err() || check_finite(x_new).is_err()
