@@ -140,8 +140,17 @@ pub(crate) fn grid(
 
 /// Runs one cell of a built-in task. Errors become failures.
 pub(crate) fn run_cell(cell: &Cell, max_samples_total: Option<usize>) -> CellResult {
+    run_cell_with(cell, max_samples_total, None)
+}
+
+/// [`run_cell`] with the planner's `refit_on_zero_step` set (`None`: the scenario's).
+pub(crate) fn run_cell_with(
+    cell: &Cell,
+    max_samples_total: Option<usize>,
+    refit_on_zero_step: Option<bool>,
+) -> CellResult {
     let start = Instant::now();
-    let mut result = match run_cell_inner(cell, max_samples_total) {
+    let mut result = match run_cell_inner(cell, max_samples_total, refit_on_zero_step) {
         Ok(r) => r,
         Err(e) => failed(cell, format!("{e:#}")),
     };
@@ -184,7 +193,11 @@ fn failed(cell: &Cell, failure: String) -> CellResult {
     }
 }
 
-fn run_cell_inner(cell: &Cell, max_samples_total: Option<usize>) -> Result<CellResult> {
+fn run_cell_inner(
+    cell: &Cell,
+    max_samples_total: Option<usize>,
+    refit_on_zero_step: Option<bool>,
+) -> Result<CellResult> {
     let loaded = dlo_scenario::load(&cell.task)?;
     let estimator = EstimatorSpec::from_name(&cell.estimator)
         .with_context(|| format!("unknown estimator `{}`", cell.estimator))?;
@@ -194,6 +207,7 @@ fn run_cell_inner(cell: &Cell, max_samples_total: Option<usize>) -> Result<CellR
         estimator: Some(estimator),
         seed: Some(cell.seed(loaded.scenario.seed)),
         max_samples_total,
+        refit_on_zero_step,
     };
     let record = dlo_scenario::run(&loaded, &opts, &mut |_| {})?;
     let s: &Summary = &record.summary;

@@ -62,6 +62,10 @@ struct AblationArgs {
     /// Cap every cell at this many samples (for quick looks).
     #[arg(long = "max-samples")]
     max_samples: Option<usize>,
+    /// Fail at the first zero step instead of fitting the model again there
+    /// (`PlannerConfig::refit_on_zero_step = false`).
+    #[arg(long = "no-zero-step-refit")]
+    no_zero_step_refit: bool,
 }
 
 #[derive(Subcommand)]

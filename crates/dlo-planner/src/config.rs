@@ -340,6 +340,19 @@ pub struct PlannerConfig {
     /// segment. Everything is deterministic (no random numbers).
     #[serde(default)]
     pub excitation: Option<Excitation>,
+    /// When the model proposes a zero step (the remaining error lies where, according to
+    /// the model, the grippers have no effect) and samples have come in since it was
+    /// fitted, fit it again at once and decide with the new model; only if that one
+    /// proposes nothing either does the run fail with
+    /// [`Failure::ZeroStep`](crate::Failure::ZeroStep). Algorithm 2 has no such exit: it
+    /// would command zero motions until its next periodic refit, which this does without
+    /// the wait. `false` fails at the first zero step. Default `true`.
+    #[serde(default = "refit_on_zero_step_default")]
+    pub refit_on_zero_step: bool,
+}
+
+fn refit_on_zero_step_default() -> bool {
+    true
 }
 
 impl PlannerConfig {
@@ -361,6 +374,7 @@ impl PlannerConfig {
             max_samples_total: 500_000,
             stall: Some(StallConfig::default()),
             excitation: None,
+            refit_on_zero_step: refit_on_zero_step_default(),
         }
     }
 

@@ -159,7 +159,9 @@ pub enum Failure {
         detail: String,
     },
     /// The model proposes no motion: the remaining error lies where, according to the
-    /// model, the grippers have no effect.
+    /// model, the grippers have no effect (with
+    /// [`PlannerConfig::refit_on_zero_step`](crate::PlannerConfig::refit_on_zero_step),
+    /// also according to the model fitted again at that point).
     #[error(
         "goal index {goal}: the model proposes a zero step (norm {norm:.3e}) at MSE {mse:.6} above eps {eps}"
     )]

@@ -93,7 +93,9 @@
 //!   ([`Goal::forbidden`]).
 //! - [`Failure::Estimator`]: the estimator failed with no earlier good model (a
 //!   failed periodic refit just keeps the previous model and is logged in the trace).
-//! - [`Failure::ZeroStep`]: the model proposes no motion at all.
+//! - [`Failure::ZeroStep`]: the model proposes no motion at all, also after it was
+//!   fitted again on the samples since its last fit
+//!   ([`PlannerConfig::refit_on_zero_step`]).
 //!
 //! # Trace
 //!

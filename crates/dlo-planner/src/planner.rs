@@ -841,10 +841,30 @@ impl Planner {
     fn decide(&mut self, goal: usize, obs: &Observation, current: f64) -> Result<(), Failure> {
         let target = DVector::from_column_slice(&self.config.goals[goal].points);
         let dc = target - &obs.points;
-        let proposal = self
+        let mut proposal = self
             .estimator
             .propose(dc.as_slice())
             .map_err(|e| self.estimator_failure(EstimatorStage::Propose, &e))?;
+        let u = self.config.step_bound;
+        if self.config.refit_on_zero_step
+            && self.since_refit > 0
+            && let Some(dr) = &proposal
+            && self.scaled_norm(dr) <= ZERO_STEP_RELATIVE * u
+        {
+            // A stale model's stationary point: fit the window again before giving up.
+            info!(
+                goal,
+                sample = self.samples_total,
+                mse = current,
+                "zero step: fitting the model again"
+            );
+            self.since_refit = 0;
+            self.refit(Some(goal), current).ok();
+            proposal = self
+                .estimator
+                .propose(dc.as_slice())
+                .map_err(|e| self.estimator_failure(EstimatorStage::Propose, &e))?;
+        }
         let Some(mut dr) = proposal else {
             return Err(
                 self.estimator_failure(EstimatorStage::Propose, &"no model has been fitted")
@@ -857,7 +877,6 @@ impl Planner {
             ));
         }
         let proposed_norm = self.scaled_norm(&dr);
-        let u = self.config.step_bound;
         // `dr` is finite, so the norm is not NaN.
         if proposed_norm <= ZERO_STEP_RELATIVE * u {
             return Err(Failure::ZeroStep {

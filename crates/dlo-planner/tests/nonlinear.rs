@@ -1,6 +1,7 @@
 //! A smooth nonlinear plant (no rod) whose Jacobian turns by more than 90 degrees
 //! between the start and the goal: the initial model alone cannot get there, the
-//! periodic refit of Algorithm 2 can.
+//! periodic refit of Algorithm 2 can, and so can a refit when the stale model's step
+//! vanishes.
 
 mod common;
 
@@ -19,7 +20,7 @@ fn polar(radius: f64, angle_deg: f64) -> Vec<f64> {
     vec![radius * a.cos(), radius * a.sin()]
 }
 
-fn config(t_max: usize) -> PlannerConfig {
+fn config(t_max: usize, refit_on_zero_step: bool) -> PlannerConfig {
     let start = polar(10.0, 0.0);
     let goal = Goal::new(cable(&polar(10.0, 150.0)), 1e-4);
     let initial = vec![vec![
@@ -31,6 +32,7 @@ fn config(t_max: usize) -> PlannerConfig {
     c.sample_increment = 0.25;
     c.step_bound = 2.0;
     c.t_max = t_max;
+    c.refit_on_zero_step = refit_on_zero_step;
     c.n_max = 60;
     c.max_samples_per_goal = 20_000;
     c.stall = Some(StallConfig {
@@ -40,8 +42,8 @@ fn config(t_max: usize) -> PlannerConfig {
     c
 }
 
-fn run(t_max: usize) -> (dlo_planner::Outcome, Vec<f64>) {
-    let planner = Planner::new(config(t_max), TestLs::boxed(2, 6)).unwrap();
+fn run(t_max: usize, refit_on_zero_step: bool) -> (dlo_planner::Outcome, Vec<f64>) {
+    let planner = Planner::new(config(t_max, refit_on_zero_step), TestLs::boxed(2, 6)).unwrap();
     let mut plant = MapPlant::new(polar(10.0, 0.0), cable);
     let outcome = planner.run(&mut plant);
     (outcome, plant.r.clone())
@@ -50,8 +52,8 @@ fn run(t_max: usize) -> (dlo_planner::Outcome, Vec<f64>) {
 #[test]
 fn periodic_refit_is_needed() {
     let target = cable(&polar(10.0, 150.0));
-    let (with, r_with) = run(20);
-    let (without, r_without) = run(usize::MAX / 2);
+    let (with, r_with) = run(20, false);
+    let (without, r_without) = run(usize::MAX / 2, false);
 
     // With a refit every 20 samples the model follows the turning Jacobian.
     assert!(with.is_done(), "{:?}", with.result);
@@ -76,4 +78,23 @@ fn periodic_refit_is_needed() {
     let mses: Vec<f64> = without.trace.goal_samples(0).map(|s| s.mse).collect();
     let half = &mses[mses.len() / 2..];
     assert!(half.last().unwrap() > &(0.99 * half[0]));
+}
+
+#[test]
+fn a_refit_at_the_stale_models_stationary_point_gets_there_too() {
+    // A periodic refit every 200 samples comes too late: the model of the initial motions
+    // leads to its spurious fixed point first, where its step vanishes.
+    let target = cable(&polar(10.0, 150.0));
+    let (strict, _) = run(200, false);
+    assert!(
+        matches!(strict.result, Err(Failure::ZeroStep { .. })),
+        "{:?}",
+        strict.result
+    );
+    assert_eq!(strict.trace.refits().count(), 1);
+    // Fitting the window again there (and at the next such point) gets to the goal.
+    let (outcome, r) = run(200, true);
+    assert!(outcome.is_done(), "{:?}", outcome.result);
+    assert!(mse(&cable(&r), &target) <= 1e-4);
+    assert!(outcome.trace.refits().count() > 2);
 }

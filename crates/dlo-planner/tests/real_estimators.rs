@@ -47,7 +47,11 @@ fn polar(radius: f64, angle_deg: f64) -> Vec<f64> {
     vec![radius * a.cos(), radius * a.sin()]
 }
 
-fn nonlinear_run(kind: EstimatorKind, t_max: usize) -> (Result<(), Failure>, f64, usize) {
+fn nonlinear_run(
+    kind: EstimatorKind,
+    t_max: usize,
+    refit_on_zero_step: bool,
+) -> (Result<(), Failure>, f64, usize) {
     let target = cable(&polar(10.0, 150.0));
     let start = polar(10.0, 0.0);
     let mut config = PlannerConfig::new(
@@ -61,6 +65,7 @@ fn nonlinear_run(kind: EstimatorKind, t_max: usize) -> (Result<(), Failure>, f64
     config.sample_increment = 0.25;
     config.step_bound = 2.0;
     config.t_max = t_max;
+    config.refit_on_zero_step = refit_on_zero_step;
     config.n_max = 60;
     config.max_samples_per_goal = 20_000;
     let estimator = kind.default_config().build(2, 6).unwrap();
@@ -74,10 +79,11 @@ fn nonlinear_run(kind: EstimatorKind, t_max: usize) -> (Result<(), Failure>, f64
 #[test]
 fn forward_batch_estimators_need_the_periodic_refit() {
     for kind in [EstimatorKind::ForwardLs, EstimatorKind::RobustLs] {
-        let (with, mse_with, fits) = nonlinear_run(kind, 20);
+        // (Without the refit at a zero step, which would stand in for the periodic one.)
+        let (with, mse_with, fits) = nonlinear_run(kind, 20, false);
         assert!(with.is_ok(), "{kind}: {with:?}");
         assert!(mse_with <= 1e-4 && fits > 5, "{kind}");
-        let (without, mse_without, fits) = nonlinear_run(kind, usize::MAX / 2);
+        let (without, mse_without, fits) = nonlinear_run(kind, usize::MAX / 2, false);
         assert!(
             without.is_err() && mse_without > 100.0 && fits == 1,
             "{kind}: {without:?}"
@@ -89,8 +95,8 @@ fn forward_batch_estimators_need_the_periodic_refit() {
 fn every_estimator_ends_the_nonlinear_run() {
     // Whatever the estimator makes of it, the run ends: done, or a typed failure.
     for kind in EstimatorKind::ALL {
-        for t_max in [20, usize::MAX / 2] {
-            let (result, final_mse, _) = nonlinear_run(kind, t_max);
+        for (t_max, refit) in [(20, true), (usize::MAX / 2, true), (usize::MAX / 2, false)] {
+            let (result, final_mse, _) = nonlinear_run(kind, t_max, refit);
             match result {
                 Ok(()) => assert!(final_mse <= 1e-4, "{kind}"),
                 Err(f) => assert!(final_mse > 1e-4, "{kind}: {f}"),

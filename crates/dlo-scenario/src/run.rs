@@ -30,6 +30,8 @@ pub struct RunOptions {
     pub seed: Option<u64>,
     /// Total sample budget.
     pub max_samples_total: Option<usize>,
+    /// Whether a zero step fits the model again before the run fails.
+    pub refit_on_zero_step: Option<bool>,
 }
 
 /// Where a run is, reported to the caller's progress callback.
@@ -237,6 +239,9 @@ fn planner_for(
     let mut config = PlannerConfig::new(goals, paths);
     config.n_max = opts.n_max.unwrap_or(p.n_max);
     config.t_max = opts.t_max.unwrap_or(p.t_max);
+    if let Some(b) = opts.refit_on_zero_step.or(p.refit_on_zero_step) {
+        config.refit_on_zero_step = b;
+    }
     config.step_bound = p.step_bound;
     config.min_step = p.min_step;
     config.sample_increment = p.sample_increment;

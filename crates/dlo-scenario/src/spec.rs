@@ -379,6 +379,10 @@ pub struct PlannerSpec {
     /// Samples without MSE progress before the run fails as stalled.
     #[serde(default)]
     pub stall_window: Option<usize>,
+    /// Whether a zero step fits the model again before the run fails
+    /// (`PlannerConfig::refit_on_zero_step`); the planner's default (`true`) when absent.
+    #[serde(default)]
+    pub refit_on_zero_step: Option<bool>,
 }
 
 /// Gaussian sensor noise on each coordinate of the observed tracking points.
