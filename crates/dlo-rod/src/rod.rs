@@ -859,8 +859,11 @@ impl Rod {
         base_frames(&self.state, &mut self.ws.frames);
         // With extra terms (contacts) a linear prediction misses what is not linear in them
         // (a contact sliding around a curved obstacle, a barrier's stiffening): every term
-        // corrects it (`PositionTerm::correct_prediction`), and it competes with the blend /
-        // clamp-only candidates on energy.
+        // corrects it (`PositionTerm::correct_prediction`), and it competes with the
+        // uncorrected tangent and the blend / clamp-only candidates on energy. (The correction
+        // keeps each contact's gap near its old value; where the contact point slides along
+        // the cable, as around a peg, it can pull a node off its neighbours: on the Task C
+        // contact bench the uncorrected tangent starts Newton from a residual 45x smaller.)
         let with_terms = !self.terms.is_empty();
         // With terms, `fit_tangent_to_terms` leaves the (corrected, fitted) tangent
         // prediction in the trial.
@@ -874,14 +877,26 @@ impl Rod {
         self.ws.tangent_valid = false;
         let mut best: Option<(Predictor, f64)> = None;
         let mut last = None;
-        for kind in [Predictor::Tangent, Predictor::Blend, Predictor::ClampOnly] {
-            if kind == Predictor::Tangent && !tangent_ok {
+        for kind in [
+            Predictor::Tangent,
+            Predictor::TangentRaw,
+            Predictor::Blend,
+            Predictor::ClampOnly,
+        ] {
+            if matches!(kind, Predictor::Tangent | Predictor::TangentRaw) && !tangent_ok {
+                continue;
+            }
+            if kind == Predictor::TangentRaw && !with_terms {
+                // Without terms there is nothing to correct.
                 continue;
             }
             if !(kind == Predictor::Tangent && fitted) {
                 self.fill_prediction(kind, &motion, &clamp_pts);
             }
             last = Some(kind);
+            if kind == Predictor::TangentRaw && !self.trial_within_jump() {
+                continue;
+            }
             if let Some(e) = self.trial_energy()
                 && best.is_none_or(|(_, eb)| e < eb)
             {
@@ -937,7 +952,7 @@ impl Rod {
         }
         // The tangent prediction already turned the clamped edges to their clamp angles (up
         // to rounding): its energy is then that of the state, and Newton need not evaluate it.
-        let exact = kind == Predictor::Tangent
+        let exact = matches!(kind, Predictor::Tangent | Predictor::TangentRaw)
             && [(0usize, 0usize), (1, ne - 1)]
                 .iter()
                 .all(|&(c, j)| dtheta[c].abs() <= 1e-12 * (1.0 + self.state.theta[j].abs()));
@@ -978,7 +993,7 @@ impl Rod {
         ws.trial.x.copy_from_slice(&self.state.x);
         ws.trial.theta.copy_from_slice(&self.state.theta);
         match kind {
-            Predictor::Tangent => {
+            Predictor::Tangent | Predictor::TangentRaw => {
                 let dq = &ws.tangent_dq;
                 for i in 0..n {
                     ws.trial.x[i] += Vector3::new(dq[4 * i], dq[4 * i + 1], dq[4 * i + 2]);
@@ -1003,7 +1018,7 @@ impl Rod {
             }
             Predictor::ClampOnly => {}
         }
-        if kind != Predictor::ClampOnly {
+        if matches!(kind, Predictor::Tangent | Predictor::Blend) {
             for term in &self.terms {
                 term.correct_prediction(&self.state.x, &mut ws.trial.x);
             }
@@ -1133,6 +1148,18 @@ impl Rod {
             }
         }
         false
+    }
+
+    /// Whether the trial's node moves from the state are within every term's
+    /// [`PositionTerm::max_jump`] (leaves the moves in `ws.dx`).
+    fn trial_within_jump(&mut self) -> bool {
+        let ws = &mut self.ws;
+        for (d, (a, b)) in ws.dx.iter_mut().zip(ws.trial.x.iter().zip(&self.state.x)) {
+            *d = a - b;
+        }
+        self.terms
+            .iter()
+            .all(|t| t.max_jump(&self.state.x, &self.ws.dx) >= 1.0)
     }
 
     /// Makes the trial (positions, angles, transported frames, twists) the new state.
@@ -1910,7 +1937,10 @@ impl Rod {
 /// Predictor for the free DOFs of an increment.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Predictor {
+    /// The tangent prediction, corrected by the terms (with terms).
     Tangent,
+    /// The tangent prediction without the terms' corrections (with terms only).
+    TangentRaw,
     Blend,
     ClampOnly,
 }
