@@ -172,8 +172,9 @@ fn run_ablation(args: AblationArgs) -> Result<()> {
     };
     let start = std::time::Instant::now();
     let budget = args.max_samples;
+    let refit = args.no_zero_step_refit.then_some(false);
     let results = ablation::run_grid(&cells, &opts, &|c: &ablation::Cell| {
-        ablation::run_cell(c, budget)
+        ablation::run_cell_with(c, budget, refit)
     })?;
     let ok = results.iter().filter(|r| r.success).count();
     println!(
