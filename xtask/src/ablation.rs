@@ -139,12 +139,8 @@ pub(crate) fn grid(
 }
 
 /// Runs one cell of a built-in task. Errors become failures.
-pub(crate) fn run_cell(cell: &Cell, max_samples_total: Option<usize>) -> CellResult {
-    run_cell_with(cell, max_samples_total, None)
-}
-
-/// [`run_cell`] with the planner's `refit_on_zero_step` set (`None`: the scenario's).
-pub(crate) fn run_cell_with(
+/// `refit_on_zero_step` overrides the planner's (`None`: the scenario's).
+pub(crate) fn run_cell(
     cell: &Cell,
     max_samples_total: Option<usize>,
     refit_on_zero_step: Option<bool>,
@@ -580,7 +576,7 @@ mod tests {
     fn thread_count_does_not_change_results() {
         let cells = small_grid();
         let (a, b) = (tmp("t1"), tmp("t2"));
-        let runner = |c: &Cell| run_cell(c, Some(900));
+        let runner = |c: &Cell| run_cell(c, Some(900), None);
         run_grid(&cells, &opts(a.clone(), 1), &runner).unwrap();
         run_grid(&cells, &opts(b.clone(), 2), &runner).unwrap();
         let (ca, cb) = (csv_without_wall(&a), csv_without_wall(&b));
@@ -609,7 +605,7 @@ mod tests {
     fn merged_shards_equal_the_unsharded_run() {
         let cells = small_grid();
         let (whole, s1, s2, merged) = (tmp("whole"), tmp("s1"), tmp("s2"), tmp("merged"));
-        let runner = |c: &Cell| run_cell(c, Some(900));
+        let runner = |c: &Cell| run_cell(c, Some(900), None);
         run_grid(&cells, &opts(whole.clone(), 2), &runner).unwrap();
         for (k, dir) in [(1, &s1), (2, &s2)] {
             let mut o = opts(dir.clone(), 1);
@@ -640,7 +636,7 @@ mod tests {
             if c.n_max == 2000 && c.estimator == "inverse-ls" {
                 panic!("injected failure");
             }
-            run_cell(c, Some(900))
+            run_cell(c, Some(900), None)
         };
         let results = run_grid(&cells, &opts(out.clone(), 2), &runner).unwrap();
         assert_eq!(results.len(), cells.len());
@@ -682,6 +678,7 @@ mod tests {
                 t_max: 10,
             },
             Some(10),
+            None,
         );
         assert!(!r.success);
         assert!(r.failure.unwrap().contains("no-such-task"));
@@ -691,7 +688,7 @@ mod tests {
     fn resume_skips_finished_cells() {
         let cells = small_grid();
         let out = tmp("resume");
-        let runner = |c: &Cell| run_cell(c, Some(900));
+        let runner = |c: &Cell| run_cell(c, Some(900), None);
         run_grid(&cells, &opts(out.clone(), 2), &runner).unwrap();
         let mut o = opts(out.clone(), 2);
         o.resume = true;

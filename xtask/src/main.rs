@@ -174,7 +174,7 @@ fn run_ablation(args: AblationArgs) -> Result<()> {
     let budget = args.max_samples;
     let refit = args.no_zero_step_refit.then_some(false);
     let results = ablation::run_grid(&cells, &opts, &|c: &ablation::Cell| {
-        ablation::run_cell_with(c, budget, refit)
+        ablation::run_cell(c, budget, refit)
     })?;
     let ok = results.iter().filter(|r| r.success).count();
     println!(

@@ -88,6 +88,10 @@ pub struct Summary {
     pub t_max: usize,
     /// Seed.
     pub seed: u64,
+    /// Whether a zero step fitted the model again before failing
+    /// (`PlannerConfig::refit_on_zero_step`).
+    #[serde(default)]
+    pub refit_on_zero_step: bool,
 }
 
 /// Everything a run produced.

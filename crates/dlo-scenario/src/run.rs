@@ -358,6 +358,7 @@ pub fn run(
     let mut sim = initial.clone();
     let mut planner = planner_for(s, &sim, &goals, opts)?;
     let budget = planner.config().max_samples_total;
+    let refit_on_zero_step = planner.config().refit_on_zero_step;
     let mut sims: Vec<SimSample> = Vec::new();
     let mut achieved: Vec<Option<Vec<[f64; 3]>>> = vec![None; goals.len()];
     let mut max_penetration: f64 = 0.0;
@@ -443,6 +444,7 @@ pub fn run(
         n_max: trace.n_max,
         t_max: trace.t_max,
         seed,
+        refit_on_zero_step,
     };
     Ok(RunRecord {
         summary,

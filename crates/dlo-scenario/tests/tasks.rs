@@ -153,3 +153,30 @@ fn task_c_first_three_goals_between_the_pegs() {
     assert!(record.summary.goals.iter().all(|g| g.reached));
     assert!(record.summary.max_penetration <= 0.01 * loaded.scenario.cable.radius);
 }
+
+#[test]
+fn the_zero_step_refit_is_on_by_default_and_can_be_turned_off() {
+    // Short runs (a few hundred samples): the setting reaches the planner and the summary.
+    let loaded = load("task-a").unwrap();
+    let short = RunOptions {
+        max_samples_total: Some(300),
+        ..RunOptions::default()
+    };
+    let on = run(&loaded, &short, &mut |_| {}).unwrap();
+    assert!(on.summary.refit_on_zero_step);
+    let off = run(
+        &loaded,
+        &RunOptions {
+            refit_on_zero_step: Some(false),
+            ..short.clone()
+        },
+        &mut |_| {},
+    )
+    .unwrap();
+    assert!(!off.summary.refit_on_zero_step);
+    // From the scenario file as well.
+    let mut strict = loaded.clone();
+    strict.scenario.planner.refit_on_zero_step = Some(false);
+    let from_file = run(&strict, &short, &mut |_| {}).unwrap();
+    assert!(!from_file.summary.refit_on_zero_step);
+}
