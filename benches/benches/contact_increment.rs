@@ -15,9 +15,10 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use dlo_rod::contact::{BarrierParams, ContactSet, Obstacle};
-use dlo_rod::{End, HessianSink, PositionTerm, Rod, RodParams, SolverSettings};
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use dlo_benches::{TASK_C_PEGS, WORK, contact_scene, pose};
+use dlo_rod::contact::ContactSet;
+use dlo_rod::{End, HessianSink, PositionTerm, Rod};
+use nalgebra::{Point3, Vector3};
 
 /// Wraps the contact set and counts calls and time per method (the breakdown printed before
 /// each measurement; the measured rods use the bare set).
@@ -83,72 +84,35 @@ impl PositionTerm for Timed {
     }
 }
 
-const WORK: [f64; 3] = [60.0, 65.0, 30.0];
-
-fn pose(x: f64, y: f64, z: f64) -> Isometry3<f64> {
-    Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::identity())
-}
-
 fn scene(pegs: &[(f64, f64)], contact: bool) -> Rod {
-    scene_with(pegs, contact, false).0
+    let bare = |set: ContactSet| -> Arc<dyn PositionTerm> { Arc::new(set) };
+    contact_scene(
+        pegs,
+        contact.then_some(&bare as &dyn Fn(ContactSet) -> Arc<dyn PositionTerm>),
+    )
 }
 
-fn scene_with(pegs: &[(f64, f64)], contact: bool, timed: bool) -> (Rod, Option<Arc<Timed>>) {
-    let params = RodParams::new(180.0, 85, 2.5, 1.5e4)
-        .with_poisson_ratio(0.5)
-        .with_linear_density(0.023_809_523_8)
-        .with_gravity(Vector3::new(0.0, 0.0, -981.0));
-    let mut rod = Rod::straight(params, Point3::new(4.0, 70.0, 19.0), Vector3::x()).unwrap();
-    let mut timer = None;
-    if contact {
-        let barrier =
-            BarrierParams::for_cable(2.5, 0.023_809_523_8 * 981.0, params.edge_length()).unwrap();
-        let mut obstacles = vec![Obstacle::table("board", 0.0).unwrap()];
-        for (i, (x, y)) in pegs.iter().enumerate() {
-            obstacles.push(
-                Obstacle::peg(
-                    format!("peg{i}"),
-                    Point3::new(*x, *y, 0.0),
-                    5.0,
-                    40.0,
-                    false,
-                )
-                .unwrap(),
-            );
-        }
-        let set = ContactSet::new(2.5, barrier, obstacles).unwrap();
-        if timed {
-            let t = Arc::new(Timed {
-                inner: set,
-                stats: Default::default(),
-                limited: AtomicU64::new(0),
-            });
-            rod.add_shared_term(t.clone());
-            timer = Some(t);
-        } else {
-            rod.add_shared_term(Arc::new(set));
-        }
-    }
-    rod.clamp_here(End::Start).unwrap();
-    rod.solve_to(&[(End::End, pose(178.5, 70.0, 19.0))])
-        .unwrap();
-    // Reach the working pose in small increments, then measure with the default settings.
-    let defaults = *rod.settings();
-    rod.set_settings(SolverSettings {
-        max_increment_translation_rel: 0.01,
-        ..defaults
-    });
-    rod.solve_to(&[(End::Start, pose(WORK[0], WORK[1], WORK[2]))])
-        .unwrap();
-    rod.set_settings(defaults);
-    (rod, timer)
+/// The contact scene with the set wrapped in a [`Timed`].
+fn timed_scene(pegs: &[(f64, f64)]) -> (Rod, Arc<Timed>) {
+    let timer: std::cell::RefCell<Option<Arc<Timed>>> = std::cell::RefCell::new(None);
+    let wrap = |set: ContactSet| -> Arc<dyn PositionTerm> {
+        let t = Arc::new(Timed {
+            inner: set,
+            stats: Default::default(),
+            limited: AtomicU64::new(0),
+        });
+        *timer.borrow_mut() = Some(t.clone());
+        t
+    };
+    let rod = contact_scene(pegs, Some(&wrap));
+    let t = timer.borrow_mut().take().unwrap();
+    (rod, t)
 }
 
 /// Where the time of a 1 mm re-solve goes: Newton iterations, calls into the contact term and
 /// their time, over 200 alternating re-solves after 200 to warm up.
 fn breakdown(name: &str, pegs: &[(f64, f64)]) {
-    let (mut rod, timer) = scene_with(pegs, true, true);
-    let timer = timer.unwrap();
+    let (mut rod, timer) = timed_scene(pegs);
     let solves = 200;
     let (mut x, mut sign, mut iterations) = (WORK[0], 1.0, 0);
     // Warm up (caches, allocations) as criterion does before it measures.
@@ -204,7 +168,7 @@ type Case = (&'static str, &'static [(f64, f64)], bool);
 fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("contact_increment");
     let cases: [Case; 3] = [
-        ("task_c_pegs", &[(90.0, 50.0), (80.0, 80.0)], true),
+        ("task_c_pegs", &TASK_C_PEGS, true),
         ("board_only", &[], true),
         ("no_contact", &[], false),
     ];

@@ -4,11 +4,19 @@
 //! (0, 0, -981)) hanging between two clamps 150 mm apart, for N in {48, 85, 200}. Each iteration
 //! moves the start gripper by +1 mm or -1 mm in x (alternating), so every measured solve is a
 //! real 1 mm re-solve from a converged state.
+//!
+//! `N=85 board+2 pegs`: the same cable at N = 85 on the Task C board against its pegs
+//! (`dlo_benches::contact_scene`), the left gripper moved by +1 / -1 mm in x from its
+//! working pose; `contact_increment` has the same case with a breakdown and two more.
 
 use std::hint::black_box;
 
+use std::sync::Arc;
+
 use criterion::{Criterion, criterion_group, criterion_main};
-use dlo_rod::{End, Rod, RodParams};
+use dlo_benches::{TASK_C_PEGS, WORK, contact_scene};
+use dlo_rod::contact::ContactSet;
+use dlo_rod::{End, PositionTerm, Rod, RodParams};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 fn task_c_rod(n: usize) -> Rod {
@@ -48,6 +56,19 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
+    let bare = |set: ContactSet| -> Arc<dyn PositionTerm> { Arc::new(set) };
+    let mut rod = contact_scene(&TASK_C_PEGS, Some(&bare));
+    let (mut x, mut sign) = (WORK[0], 1.0);
+    group.bench_function("N=85 board+2 pegs", |b| {
+        b.iter(|| {
+            x += sign;
+            sign = -sign;
+            let rep = rod
+                .solve_to(&[(End::Start, dlo_benches::pose(x, WORK[1], WORK[2]))])
+                .unwrap();
+            black_box(rep)
+        })
+    });
     group.finish();
 }
 
