@@ -169,6 +169,22 @@ struct Workspace {
 }
 
 impl Workspace {
+    /// Keeps the trial (positions, angles, twists, frames) as the best predictor so far.
+    fn keep_best_trial(&mut self) {
+        self.best_trial.x.copy_from_slice(&self.trial.x);
+        self.best_trial.theta.copy_from_slice(&self.trial.theta);
+        self.best_trial.twist.copy_from_slice(&self.trial_twist);
+        self.best_frames.clone_from_slice(&self.trial_frames);
+    }
+
+    /// Makes the kept best predictor the trial again.
+    fn restore_best_trial(&mut self) {
+        self.trial.x.copy_from_slice(&self.best_trial.x);
+        self.trial.theta.copy_from_slice(&self.best_trial.theta);
+        self.trial_twist.copy_from_slice(&self.best_trial.twist);
+        self.trial_frames.clone_from_slice(&self.best_frames);
+    }
+
     fn new(state: &State) -> Self {
         let n = state.x.len();
         let nd = 4 * n - 1;
@@ -776,9 +792,7 @@ impl Rod {
     /// part; equal to [`Rod::energy`] up to rounding.
     fn solved_energy(&mut self) -> f64 {
         base_frames(&self.state, &mut self.ws.frames);
-        self.ws.trial.x.copy_from_slice(&self.state.x);
-        self.ws.trial.theta.copy_from_slice(&self.state.theta);
-        match self.trial_energy() {
+        match self.base_energy(None) {
             Some(e) => e + gravity_energy_abs(&self.model, &self.state.x),
             None => self.energy(),
         }
@@ -894,21 +908,15 @@ impl Rod {
                 self.fill_prediction(kind, &motion, &clamp_pts);
             }
             last = Some(kind);
-            if kind == Predictor::TangentRaw && !self.trial_within_jump() {
+            if kind == Predictor::TangentRaw && self.trial_jump_fraction() < 1.0 {
                 continue;
             }
             if let Some(e) = self.trial_energy()
                 && best.is_none_or(|(_, eb)| e < eb)
             {
                 best = Some((kind, e));
-                if with_terms {
-                    // Kept, so that the best need not be filled and evaluated again.
-                    let ws = &mut self.ws;
-                    ws.best_trial.x.copy_from_slice(&ws.trial.x);
-                    ws.best_trial.theta.copy_from_slice(&ws.trial.theta);
-                    ws.best_trial.twist.copy_from_slice(&ws.trial_twist);
-                    ws.best_frames.clone_from_slice(&ws.trial_frames);
-                }
+                // Kept, so that the best need not be filled and evaluated again.
+                self.ws.keep_best_trial();
                 if kind == Predictor::Tangent && !with_terms {
                     // Without extra terms the tangent prediction is the accurate one. With
                     // them the lowest-energy start is taken: which equilibrium Newton finds
@@ -917,7 +925,7 @@ impl Rod {
                 }
             }
         }
-        let Some((kind, mut e_kind)) = best else {
+        let Some((kind, e_kind)) = best else {
             // With terms an infinite energy is an inadmissible start (a barrier).
             return Err(if with_terms {
                 FailureReason::NoAdmissibleStart
@@ -927,16 +935,7 @@ impl Rod {
         };
         trace!(?kind, "predictor");
         if last != Some(kind) {
-            if with_terms {
-                let ws = &mut self.ws;
-                ws.trial.x.copy_from_slice(&ws.best_trial.x);
-                ws.trial.theta.copy_from_slice(&ws.best_trial.theta);
-                ws.trial_twist.copy_from_slice(&ws.best_trial.twist);
-                ws.trial_frames.clone_from_slice(&ws.best_frames);
-            } else {
-                self.fill_prediction(kind, &motion, &clamp_pts);
-                e_kind = self.trial_energy().ok_or(FailureReason::NonFinite)?;
-            }
+            self.ws.restore_best_trial();
         }
         let e_kind = e_kind + self.gravity_rebase();
         self.accept_trial();
@@ -1122,25 +1121,14 @@ impl Rod {
     ) -> bool {
         for _ in 0..4 {
             self.fill_prediction(Predictor::Tangent, motion, clamp_pts);
-            let ws = &mut self.ws;
-            for (d, (a, b)) in ws.dx.iter_mut().zip(ws.trial.x.iter().zip(&self.state.x)) {
-                *d = a - b;
-            }
-            let mut a: f64 = 1.0;
-            for term in &self.terms {
-                let t = term.max_jump(&self.state.x, &ws.dx);
-                a = if t.is_finite() && t > 0.0 {
-                    a.min(t)
-                } else {
-                    0.0
-                };
-            }
+            let a = self.trial_jump_fraction();
             if a >= 1.0 {
                 return true;
             }
             if !(a > 1e-6) {
                 return false;
             }
+            let ws = &mut self.ws;
             for d in 0..ws.tangent_dq.len() {
                 if !ws.fixed[d] {
                     ws.tangent_dq[d] *= 0.99 * a;
@@ -1150,16 +1138,30 @@ impl Rod {
         false
     }
 
-    /// Whether the trial's node moves from the state are within every term's
-    /// [`PositionTerm::max_jump`] (leaves the moves in `ws.dx`).
-    fn trial_within_jump(&mut self) -> bool {
+    /// The largest fraction (at most 1) of the trial's node moves from the state, left in
+    /// `ws.dx`, that is within every term's [`PositionTerm::max_jump`] (see
+    /// [`Self::jump_fraction`]).
+    fn trial_jump_fraction(&mut self) -> f64 {
         let ws = &mut self.ws;
         for (d, (a, b)) in ws.dx.iter_mut().zip(ws.trial.x.iter().zip(&self.state.x)) {
             *d = a - b;
         }
-        self.terms
-            .iter()
-            .all(|t| t.max_jump(&self.state.x, &self.ws.dx) >= 1.0)
+        self.jump_fraction()
+    }
+
+    /// The smallest of 1 and every term's [`PositionTerm::max_jump`] for the node moves in
+    /// `ws.dx`; 0 if a term refuses them (an answer that is not finite and positive).
+    fn jump_fraction(&self) -> f64 {
+        let mut alpha: f64 = 1.0;
+        for term in &self.terms {
+            let a = term.max_jump(&self.state.x, &self.ws.dx);
+            alpha = if a.is_finite() && a > 0.0 {
+                alpha.min(a)
+            } else {
+                0.0
+            };
+        }
+        alpha
     }
 
     /// Makes the trial (positions, angles, transported frames, twists) the new state.
@@ -1696,15 +1698,7 @@ impl Rod {
                 alpha = 2.0 * max_rot / dth;
             }
         }
-        for term in &self.terms {
-            let a = term.max_jump(&self.state.x, &self.ws.dx);
-            if a.is_finite() && a > 0.0 {
-                alpha = alpha.min(a);
-            } else {
-                alpha = 0.0;
-            }
-        }
-        alpha
+        alpha.min(self.jump_fraction())
     }
 
     /// Whether the current iterate's gradient (`ws.grad`) is within its rounding floor

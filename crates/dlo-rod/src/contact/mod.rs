@@ -169,6 +169,26 @@ enum Active {
     },
 }
 
+impl Active {
+    /// (obstacle, element index, node-based, gap).
+    fn element(&self) -> (usize, usize, bool, f64) {
+        match *self {
+            Active::Node {
+                obstacle,
+                node,
+                gap,
+                ..
+            } => (obstacle, node, true, gap),
+            Active::Segment {
+                obstacle,
+                index,
+                gap,
+                ..
+            } => (obstacle, index, false, gap),
+        }
+    }
+}
+
 /// The pairs in the activation band (with their Hessian data) of the last admissible
 /// configuration evaluated over all obstacles, and that configuration. The solver evaluates
 /// a trial's energy and then, once it is accepted, its gradient and Hessian at the same
@@ -751,24 +771,7 @@ impl PositionTerm for ContactSet {
         let Ok(pairs) = self.all_pairs(x_old) else {
             return;
         };
-        let band: Vec<(usize, usize, bool, f64)> = pairs
-            .iter()
-            .map(|p| match p {
-                Active::Node {
-                    obstacle,
-                    node,
-                    gap,
-                    ..
-                } => (*obstacle, *node, true, *gap),
-                Active::Segment {
-                    obstacle,
-                    index,
-                    gap,
-                    ..
-                } => (*obstacle, *index, false, *gap),
-            })
-            .collect();
-        if band.is_empty() {
+        if pairs.is_empty() {
             return;
         }
         let raw = x_new.to_vec();
@@ -778,7 +781,7 @@ impl PositionTerm for ContactSet {
         for _ in 0..PREDICTION_PASSES {
             shift.iter_mut().for_each(|s| *s = (Vector3::zeros(), 0.0));
             let mut moved = false;
-            for &(oi, k, node, before) in &band {
+            for (oi, k, node, before) in pairs.iter().map(Active::element) {
                 let o = &self.obstacles[oi];
                 let (g, normal) = if node {
                     let d = o.closest_feature(&x_new[k]).eval(&x_new[k], false);
