@@ -142,4 +142,6 @@ pub mod term;
 pub use error::{FailureReason, ParamError, RodError, SolveError};
 pub use params::{CrossSection, Mass, RodParams, Shear, SolverSettings, Stiffness};
 pub use rod::{End, EnergyBreakdown, Rod, SolveReport, Wrench};
-pub use term::{HessianSink, NullSink, PointLoad, PositionTerm};
+pub use term::{
+    Compliance, HessianSink, NodeVector, NullSink, PointLoad, PositionTerm, Stiffening,
+};

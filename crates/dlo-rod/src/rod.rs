@@ -12,7 +12,7 @@ use crate::energy::{
 };
 use crate::error::{FailureReason, RodError, SolveError};
 use crate::params::{RodParams, SolverSettings};
-use crate::term::{HessianSink, PositionTerm};
+use crate::term::{Compliance, HessianSink, NodeVector, PositionTerm, Stiffening};
 
 /// Half-bandwidth of the interleaved DOF layout `[x0, θ0, x1, θ1, ..., x_{N-1}]`: a bending /
 /// twisting stencil spans 11 consecutive DOFs.
@@ -242,6 +242,61 @@ impl HessianSink for BandSink<'_> {
             }
         }
         // (i, j) with i < j is the transpose of the (j, i) block, which the term also adds.
+    }
+}
+
+/// `M⁻¹ a` with the factor of the current Newton matrix, for [`PositionTerm::stiffen_step`];
+/// keeps every answer (`a` and `M⁻¹ a` over all DOFs) for the Woodbury update.
+struct FactorCompliance<'a> {
+    factor: &'a BandMatrix,
+    fixed: &'a [bool],
+    answers: &'a mut Vec<(NodeVector, Vec<f64>)>,
+}
+
+impl FactorCompliance<'_> {
+    /// `M⁻¹ a` over all DOFs (`None` for entries out of range or not finite).
+    fn solve(&self, a: &[(usize, Vector3<f64>)]) -> Option<Vec<f64>> {
+        let nd = self.fixed.len();
+        let mut rhs = vec![0.0; nd];
+        for (node, v) in a {
+            for k in 0..3 {
+                let d = 4 * node + k;
+                if d >= nd || !v[k].is_finite() {
+                    return None;
+                }
+                if !self.fixed[d] {
+                    rhs[d] += v[k];
+                }
+            }
+        }
+        self.factor.solve_in_place(&mut rhs);
+        Some(rhs)
+    }
+
+    /// `M⁻¹ a`, from the answers so far if `a` was asked before.
+    fn answer(&mut self, a: &[(usize, Vector3<f64>)]) -> Option<usize> {
+        if let Some(i) = self.answers.iter().position(|(q, _)| q.as_slice() == a) {
+            return Some(i);
+        }
+        let u = self.solve(a)?;
+        self.answers.push((a.to_vec(), u));
+        Some(self.answers.len() - 1)
+    }
+}
+
+impl Compliance for FactorCompliance<'_> {
+    fn displacement(&mut self, a: &[(usize, Vector3<f64>)], out: &mut [Vector3<f64>]) -> bool {
+        if 4 * out.len() != self.fixed.len() + 1 {
+            return false;
+        }
+        let Some(i) = self.answer(a) else {
+            return false;
+        };
+        let u = &self.answers[i].1;
+        for (k, o) in out.iter_mut().enumerate() {
+            *o = Vector3::new(u[4 * k], u[4 * k + 1], u[4 * k + 2]);
+        }
+        true
     }
 }
 
@@ -1493,7 +1548,13 @@ impl Rod {
             lambda_prev = lambda;
             shifted = lambda > 0.0;
             self.ws.factor_ok = lambda == 0.0 && !modified;
-            let slope = self.factor_direction();
+            let mut slope = self.factor_direction();
+            if slope.is_finite()
+                && slope < 0.0
+                && let Some(s) = self.stiffen_for_terms()
+            {
+                slope = s;
+            }
             if !(slope.is_finite() && slope < 0.0) {
                 return Err(self.not_converged(inc, n_inc, iter, FailureReason::LineSearch, res));
             }
@@ -1580,6 +1641,82 @@ impl Rod {
             FailureReason::IterationLimit,
             (f64::NAN, f64::NAN),
         ))
+    }
+
+    /// Lets the terms stiffen the Newton matrix for the direction in `ws.dir` / `ws.dx`
+    /// ([`PositionTerm::stiffen_step`]) and replaces the direction by that of the stiffened
+    /// matrix `M + A K Aᵀ`: `dir - U (K⁻¹ + Aᵀ U)⁻¹ Aᵀ dir` with `U = M⁻¹ A` (Woodbury; the
+    /// factor of `M` stays). Returns the new slope `g · dir`, or `None` if nothing changed.
+    fn stiffen_for_terms(&mut self) -> Option<f64> {
+        if self.terms.is_empty() {
+            return None;
+        }
+        let ws = &mut self.ws;
+        let mut answers = Vec::new();
+        let mut comp = FactorCompliance {
+            factor: &ws.factor,
+            fixed: &ws.fixed,
+            answers: &mut answers,
+        };
+        let mut rank_one: Vec<(usize, f64)> = Vec::new();
+        for term in &self.terms {
+            for Stiffening {
+                direction,
+                stiffness,
+            } in term.stiffen_step(&self.state.x, &ws.dx, &mut comp)
+            {
+                if !(stiffness.is_finite() && stiffness > 0.0) {
+                    continue;
+                }
+                if let Some(i) = comp.answer(&direction) {
+                    rank_one.push((i, stiffness));
+                }
+            }
+        }
+        let r = rank_one.len();
+        if r == 0 {
+            return None;
+        }
+        // a_i · v over the free position DOFs.
+        let dot = |a: &[(usize, Vector3<f64>)], v: &[f64]| -> f64 {
+            let mut s = 0.0;
+            for (node, f) in a {
+                for k in 0..3 {
+                    let d = 4 * node + k;
+                    if !ws.fixed[d] {
+                        s += f[k] * v[d];
+                    }
+                }
+            }
+            s
+        };
+        let mut small = nalgebra::DMatrix::<f64>::zeros(r, r);
+        let mut y = nalgebra::DVector::<f64>::zeros(r);
+        for (p, (ip, kp)) in rank_one.iter().enumerate() {
+            let ap = &answers[*ip].0;
+            y[p] = dot(ap, &ws.dir);
+            for (q, (iq, _)) in rank_one.iter().enumerate() {
+                small[(p, q)] = dot(ap, &answers[*iq].1);
+            }
+            small[(p, p)] += 1.0 / kp;
+        }
+        let small = (&small + small.transpose()) * 0.5;
+        let z = small.cholesky()?.solve(&y);
+        if !z.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let n = self.state.x.len();
+        for (p, (ip, _)) in rank_one.iter().enumerate() {
+            let u = &answers[*ip].1;
+            for (d, ud) in ws.dir.iter_mut().zip(u.iter()) {
+                *d -= z[p] * ud;
+            }
+        }
+        for i in 0..n {
+            ws.dx[i] = V3::new(ws.dir[4 * i], ws.dir[4 * i + 1], ws.dir[4 * i + 2]);
+        }
+        trace!(rank = r, "Newton step stiffened");
+        Some(ws.grad.iter().zip(ws.dir.iter()).map(|(g, d)| g * d).sum())
     }
 
     /// Makes the gradient that [`Self::trial_residual`] left in `ws.grad2` for the trial just

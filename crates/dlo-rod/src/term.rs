@@ -15,6 +15,29 @@ pub trait HessianSink {
     fn add_block(&mut self, i: usize, j: usize, block: &nalgebra::Matrix3<f64>);
 }
 
+/// What the Newton matrix `M` of the current step answers to a force, for
+/// [`PositionTerm::stiffen_step`].
+pub trait Compliance {
+    /// The node displacements `M⁻¹ a` for the node forces `a`, given as `(node, force)`
+    /// entries (entries for one node add), into `out` (one vector per node; clamped nodes
+    /// take no force and do not move). `false` (and `out` unspecified) if an entry is out of
+    /// range or not finite, or `out` has the wrong length.
+    fn displacement(&mut self, a: &[(usize, Vector3<f64>)], out: &mut [Vector3<f64>]) -> bool;
+}
+
+/// A sparse vector over the nodes: `(node, vector)` entries (entries for one node add).
+pub type NodeVector = Vec<(usize, Vector3<f64>)>;
+
+/// A rank-one stiffening `stiffness · a aᵀ` of the Newton matrix
+/// ([`PositionTerm::stiffen_step`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Stiffening {
+    /// The node-force vector `a`.
+    pub direction: NodeVector,
+    /// The stiffness `k` (finite, > 0; others are ignored).
+    pub stiffness: f64,
+}
+
 /// An extra energy that depends only on node positions (contacts, external fields).
 pub trait PositionTerm: Send + Sync + std::fmt::Debug {
     /// Energy at node positions `x`.
@@ -68,6 +91,29 @@ pub trait PositionTerm: Send + Sync + std::fmt::Debug {
     /// infinite exactly where it is inadmissible (a barrier) answers with one evaluation.
     fn admissible_energy(&self, x: &[nalgebra::Point3<f64>]) -> Option<f64> {
         self.admissible(x).then(|| self.energy(x))
+    }
+
+    /// Stiffens the Newton matrix where this term's linearisation makes the Newton step `dx`
+    /// from `x` overshoot. The solver asks before every line search of a Newton iteration;
+    /// the term may answer with rank-one stiffenings `k a aᵀ` (`k >= 0`, `a` a node-force
+    /// vector) to add to the Newton matrix `M`, and may ask `compliance` for `M⁻¹ a` first.
+    /// The solver then takes the step of the stiffened matrix (the Sherman-Morrison-Woodbury
+    /// update of `dx`, no new factorisation). Only the matrix changes, never the gradient:
+    /// the step stays a descent direction and the equilibrium stays exactly that of the
+    /// energy. Default: none.
+    ///
+    /// [`ContactSet`](crate::contact::ContactSet) gives a contact whose gap the step would
+    /// more than halve the secant stiffness at which the linear model and the barrier agree:
+    /// a barrier's force grows like `1 / gap`, and its tangent predicts far too soft a
+    /// contact when the contact takes up load.
+    fn stiffen_step(
+        &self,
+        x: &[nalgebra::Point3<f64>],
+        dx: &[nalgebra::Vector3<f64>],
+        compliance: &mut dyn Compliance,
+    ) -> Vec<Stiffening> {
+        let _ = (x, dx, compliance);
+        Vec::new()
     }
 
     /// Checks a gripper target: `nodes` are the two cable nodes the clamp would hold at

@@ -140,4 +140,155 @@ impl BarrierParams {
             f64::INFINITY
         }
     }
+
+    /// The gap at which the barrier's force `-b'(g)` equals `force` (> 0), in `(0, ĝ)`;
+    /// Newton's method from below (the force is convex and decreasing in the gap, so the
+    /// iterates increase monotonically to the root), starting from `hint` (or below it) if
+    /// it is in `(0, ĝ)`. `None` if `force` is not finite and positive.
+    pub(crate) fn gap_for_force(&self, force: f64, hint: f64) -> Option<f64> {
+        if !(force.is_finite() && force > 0.0) {
+            return None;
+        }
+        let gh = self.activation_distance;
+        let mut g = if hint > 0.0 && hint < gh {
+            hint
+        } else {
+            0.5 * gh
+        };
+        for _ in 0..1100 {
+            if -self.derivative(g) > force {
+                break;
+            }
+            g *= 0.5;
+            if g < f64::MIN_POSITIVE {
+                return None;
+            }
+        }
+        for _ in 0..100 {
+            let r = -self.derivative(g) - force;
+            let next = g + r / self.second_derivative(g);
+            if !(next > g && next < gh) || next - g <= 1e-13 * next {
+                return Some(if next > g && next < gh { next } else { g });
+            }
+            g = next;
+        }
+        Some(g)
+    }
+
+    /// The gaps at which contacts at the gaps `g0`, pushed by a linear structure, balance:
+    /// `g = g0 + push + C (F(g) - F(g0))` with the barrier's force `F = -b'` (zero from
+    /// `ĝ` on), where `push` is the gap change the structure makes with the contact forces
+    /// held at `F(g0)` and `C` (symmetric positive definite) its compliance between the
+    /// contacts (gap change per unit force).
+    ///
+    /// In the forces `f = F(g)` these are the optimality conditions of the strictly convex
+    /// `ψ(f) = ½ (f - F0)ᵀ C (f - F0) + (g0 + push)ᵀ f - Σ H(f_i)` on `f >= 0`, with
+    /// `H' = F⁻¹`: a contact the others lift off has `f_i = 0` and the linear gap
+    /// `g_i >= ĝ`. The Hessian `C + diag(1 / b''(g))` is well conditioned even where `C`
+    /// is nearly singular (contacts that share a node). Projected Newton from `F0`: the
+    /// contacts at zero force are held there while their linear gap stays at or above `ĝ`,
+    /// the others take Newton steps cut to stay at positive forces (a contact whose force
+    /// would end up below a millionth of its start is set to zero). `None` if the inputs
+    /// are out of range (a gap not in `(0, ĝ)`, `C` not positive definite, non-finite values)
+    /// or the iteration does not converge.
+    pub(crate) fn balanced_gaps(
+        &self,
+        g0: &[f64],
+        push: &[f64],
+        compliance: &nalgebra::DMatrix<f64>,
+    ) -> Option<Vec<f64>> {
+        use nalgebra::{DMatrix, DVector};
+        let m = g0.len();
+        if push.len() != m || compliance.nrows() != m || compliance.ncols() != m || m == 0 {
+            return None;
+        }
+        let gh = self.activation_distance;
+        if !g0.iter().all(|g| *g > 0.0 && *g < gh)
+            || !push.iter().chain(compliance.iter()).all(|v| v.is_finite())
+            || compliance.clone().cholesky().is_none()
+        {
+            return None;
+        }
+        let f0 = DVector::from_iterator(m, g0.iter().map(|g| -self.derivative(*g)));
+        let t = DVector::from_iterator(m, (0..m).map(|i| g0[i] + push[i]));
+        // The barrier's gaps at the forces f (ĝ at zero force), hinted by the gaps `hint`.
+        let gaps = |f: &DVector<f64>, hint: &DVector<f64>| -> Option<DVector<f64>> {
+            let mut g = DVector::from_element(m, gh);
+            for i in 0..m {
+                if f[i] > 0.0 {
+                    g[i] = self.gap_for_force(f[i], hint[i])?;
+                }
+            }
+            Some(g)
+        };
+        // ψ, with H(f) = f h(f) + b(h(f)) (integration by parts, b(ĝ) = 0).
+        let psi = |f: &DVector<f64>, g: &DVector<f64>| {
+            let d = f - &f0;
+            let mut v = 0.5 * d.dot(&(compliance * &d)) + t.dot(f);
+            for i in 0..m {
+                v -= f[i] * g[i] + self.energy(g[i]);
+            }
+            v
+        };
+        // The barrier's stiffness vanishes at ĝ; Newton's scaling uses at least its value at
+        // 0.9 ĝ, so that a contact at zero force can take up load again.
+        let stiff_floor = self.second_derivative(0.9 * gh);
+        let mut f = f0.clone();
+        let mut g = DVector::from_column_slice(g0);
+        let mut value = psi(&f, &g);
+        for _ in 0..200 {
+            // ∇ψ: the linear structure's gap minus the barrier's.
+            let r = compliance * (&f - &f0) + &t - &g;
+            // Held at zero force: the contacts that ψ would push below it.
+            let free: Vec<usize> = (0..m).filter(|&i| f[i] > 0.0 || r[i] < 0.0).collect();
+            if free.iter().all(|&i| r[i].abs() <= 1e-7 * g[i]) {
+                // The linear gap of a contact at zero force (>= ĝ).
+                return Some(
+                    (0..m)
+                        .map(|i| if f[i] > 0.0 { g[i] } else { g[i] + r[i] })
+                        .collect(),
+                );
+            }
+            let k = free.len();
+            let mut hess = DMatrix::zeros(k, k);
+            let mut rhs = DVector::zeros(k);
+            for (p, &i) in free.iter().enumerate() {
+                rhs[p] = -r[i];
+                for (q, &j) in free.iter().enumerate() {
+                    hess[(p, q)] = compliance[(i, j)];
+                }
+                hess[(p, p)] += 1.0 / self.second_derivative(g[i]).max(stiff_floor);
+            }
+            let d = hess.cholesky()?.solve(&rhs);
+            let mut step = DVector::zeros(m);
+            for (p, &i) in free.iter().enumerate() {
+                step[i] = d[p];
+            }
+            // Armijo along the projection arc f(α) = max(f + α d, 0).
+            let mut alpha = 1.0;
+            let mut accepted = None;
+            for _ in 0..60 {
+                let ft = (&f + &step * alpha).map(|v| v.max(0.0));
+                if let Some(gt) = gaps(&ft, &g) {
+                    let vt = psi(&ft, &gt);
+                    let rt = compliance * (&ft - &f0) + &t - &gt;
+                    // Near the solution ψ's decrease is below its rounding: then the residual
+                    // must halve instead.
+                    let worst =
+                        |r: &DVector<f64>| free.iter().map(|&i| r[i].abs()).fold(0.0, f64::max);
+                    if vt <= value + 1e-4 * r.dot(&(&ft - &f)) || worst(&rt) <= 0.5 * worst(&r) {
+                        accepted = Some((ft, gt, vt));
+                        break;
+                    }
+                }
+                alpha *= 0.5;
+            }
+            let (ft, gt, vt) = accepted?;
+            if ft == f {
+                return None;
+            }
+            (f, g, value) = (ft, gt, vt);
+        }
+        None
+    }
 }

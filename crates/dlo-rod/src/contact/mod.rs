@@ -116,7 +116,7 @@ use std::sync::{Arc, Mutex};
 
 use nalgebra::{Matrix3, Matrix6, Point3, SymmetricEigen, Vector3, Vector6};
 
-use crate::term::{HessianSink, PositionTerm};
+use crate::term::{Compliance, HessianSink, NodeVector, PositionTerm, Stiffening};
 use error::positive;
 use segment::{SegmentDistance, segment_distance};
 
@@ -129,6 +129,10 @@ pub const PREDICTION_GAP_FACTOR: f64 = 2.0;
 
 /// Passes of [`PositionTerm::correct_prediction`] over the elements in contact.
 const PREDICTION_PASSES: usize = 4;
+
+/// A Newton step that would shrink a contact's gap below this fraction of its gap gets the
+/// secant stiffness of [`PositionTerm::stiffen_step`] for that contact.
+pub const SECANT_TRIGGER: f64 = 0.5;
 
 /// Largest node move of a predictor jump, as a fraction of the narrowest obstacle's width
 /// plus the cable diameter ([`PositionTerm::max_jump`]).
@@ -827,6 +831,108 @@ impl PositionTerm for ContactSet {
         hess: &mut dyn HessianSink,
     ) -> f64 {
         self.evaluate(x, Some((grad, hess)), None)
+    }
+
+    /// The pairs in the activation band at `x` whose gap the linear step `dx` would shrink
+    /// below [`SECANT_TRIGGER`] of its gap `g0` are treated together: with their gap
+    /// gradients `A`, the compliances `C = Aᵀ M⁻¹ A` of the Newton matrix and (Woodbury,
+    /// removing the pairs' own tangent stiffnesses `K0 = diag b''(g0)`) the structure's push
+    /// and compliance without them give the gaps `g*` at which the barrier balances the
+    /// linear structure ([`BarrierParams::balanced_gaps`]). Each pair's stiffness along its
+    /// gradient then becomes the secant `(F(g*) - F(g0)) / (g0 - g*) >= b''(g0)` (the
+    /// barrier's force is convex in the gap), by adding the difference times `a aᵀ`: the new
+    /// step lands the pairs exactly at `g*`.
+    fn stiffen_step(
+        &self,
+        x: &[Point3<f64>],
+        dx: &[Vector3<f64>],
+        compliance: &mut dyn Compliance,
+    ) -> Vec<Stiffening> {
+        use nalgebra::{DMatrix, DVector};
+        if x.len() != dx.len() || check_finite(x).is_err() {
+            return Vec::new();
+        }
+        let Ok(pairs) = self.all_pairs(x) else {
+            return Vec::new();
+        };
+        let b = &self.params;
+        // (g0, Δg, gradient entries) of the pairs the step pushes too far.
+        let mut hit: Vec<(f64, f64, NodeVector)> = Vec::new();
+        for pair in pairs.iter() {
+            let (g0, dg) = match pair {
+                Active::Node {
+                    node, gap, normal, ..
+                } => (*gap, normal.dot(&dx[*node])),
+                Active::Segment {
+                    index, gap, dist, ..
+                } => {
+                    let d = dx[*index] * (1.0 - dist.s) + dx[*index + 1] * dist.s;
+                    (*gap, dist.at.normal.dot(&d))
+                }
+            };
+            if !(g0 + dg < SECANT_TRIGGER * g0) {
+                continue;
+            }
+            let a = match pair {
+                Active::Node { node, normal, .. } => vec![(*node, *normal)],
+                Active::Segment { index, dist, .. } => {
+                    let n = dist.at.normal;
+                    vec![(*index, n * (1.0 - dist.s)), (*index + 1, n * dist.s)]
+                }
+            };
+            hit.push((g0, dg, a));
+        }
+        let m = hit.len();
+        if m == 0 {
+            return Vec::new();
+        }
+        let mut c = DMatrix::<f64>::zeros(m, m);
+        let mut u = vec![Vector3::zeros(); x.len()];
+        for (i, (_, _, ai)) in hit.iter().enumerate() {
+            if !compliance.displacement(ai, &mut u) {
+                return Vec::new();
+            }
+            for (j, (_, _, aj)) in hit.iter().enumerate() {
+                c[(j, i)] = aj.iter().map(|(k, v)| v.dot(&u[*k])).sum();
+            }
+        }
+        let c = (&c + c.transpose()) * 0.5;
+        let g0: Vec<f64> = hit.iter().map(|h| h.0).collect();
+        let dg = DVector::from_iterator(m, hit.iter().map(|h| h.1));
+        let k0inv = DMatrix::from_diagonal(&DVector::from_iterator(
+            m,
+            g0.iter().map(|g| 1.0 / b.second_derivative(*g)),
+        ));
+        // (K0⁻¹ - C)⁻¹: positive definite exactly when the matrix without the pairs' tangent
+        // stiffness is (along the pairs).
+        let Some(w) = (&k0inv - &c).cholesky().map(|ch| ch.inverse()) else {
+            tracing::trace!(?c, ?k0inv, "contact: no Woodbury");
+            return Vec::new();
+        };
+        let c_rest = &c + &c * &w * &c;
+        let push = &dg + &c * (&w * &dg);
+        let Some(g) = b.balanced_gaps(&g0, push.as_slice(), &c_rest) else {
+            tracing::trace!(?g0, ?push, ?c_rest, "contact: no balance");
+            return Vec::new();
+        };
+        let mut out = Vec::with_capacity(2 * m);
+        for ((g0, _, a), g) in hit.into_iter().zip(g) {
+            if !(g < g0) {
+                continue;
+            }
+            let (f0, f) = (-b.derivative(g0), -b.derivative(g));
+            let secant = (f - f0) / (g0 - g);
+            let extra = secant - b.second_derivative(g0);
+            if !(extra > 0.0 && extra.is_finite()) {
+                continue;
+            }
+            tracing::trace!(g0, g, secant, "contact: secant stiffness");
+            out.push(Stiffening {
+                direction: a,
+                stiffness: extra,
+            });
+        }
+        out
     }
 
     /// Exact for half-space nodes, conservative advancement with a convexity-based rate
