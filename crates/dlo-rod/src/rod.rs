@@ -1646,7 +1646,8 @@ impl Rod {
     /// Lets the terms stiffen the Newton matrix for the direction in `ws.dir` / `ws.dx`
     /// ([`PositionTerm::stiffen_step`]) and replaces the direction by that of the stiffened
     /// matrix `M + A K Aᵀ`: `dir - U (K⁻¹ + Aᵀ U)⁻¹ Aᵀ dir` with `U = M⁻¹ A` (Woodbury; the
-    /// factor of `M` stays). Returns the new slope `g · dir`, or `None` if nothing changed.
+    /// factor of `M` stays). Returns the new slope `g · dir`, or `None` if nothing changed
+    /// (no stiffening, or the stiffened step would not be a descent direction).
     fn stiffen_for_terms(&mut self) -> Option<f64> {
         if self.terms.is_empty() {
             return None;
@@ -1665,7 +1666,7 @@ impl Rod {
                 stiffness,
             } in term.stiffen_step(&self.state.x, &ws.dx, &mut comp)
             {
-                if !(stiffness.is_finite() && stiffness > 0.0) {
+                if !(stiffness.is_finite() && stiffness != 0.0) {
                     continue;
                 }
                 if let Some(i) = comp.answer(&direction) {
@@ -1701,22 +1702,32 @@ impl Rod {
             small[(p, p)] += 1.0 / kp;
         }
         let small = (&small + small.transpose()) * 0.5;
-        let z = small.cholesky()?.solve(&y);
+        let z = small.lu().solve(&y)?;
         if !z.iter().all(|v| v.is_finite()) {
             return None;
         }
-        let n = self.state.x.len();
+        let mut dir = ws.dir.clone();
         for (p, (ip, _)) in rank_one.iter().enumerate() {
             let u = &answers[*ip].1;
-            for (d, ud) in ws.dir.iter_mut().zip(u.iter()) {
+            for (d, ud) in dir.iter_mut().zip(u.iter()) {
                 *d -= z[p] * ud;
             }
         }
+        let slope: f64 = ws.grad.iter().zip(dir.iter()).map(|(g, d)| g * d).sum();
+        if !(slope.is_finite() && slope < 0.0) {
+            trace!(
+                rank = r,
+                slope, "stiffened step is no descent direction: not taken"
+            );
+            return None;
+        }
+        ws.dir = dir;
+        let n = self.state.x.len();
         for i in 0..n {
             ws.dx[i] = V3::new(ws.dir[4 * i], ws.dir[4 * i + 1], ws.dir[4 * i + 2]);
         }
         trace!(rank = r, "Newton step stiffened");
-        Some(ws.grad.iter().zip(ws.dir.iter()).map(|(g, d)| g * d).sum())
+        Some(slope)
     }
 
     /// Makes the gradient that [`Self::trial_residual`] left in `ws.grad2` for the trial just

@@ -34,7 +34,10 @@ pub type NodeVector = Vec<(usize, Vector3<f64>)>;
 pub struct Stiffening {
     /// The node-force vector `a`.
     pub direction: NodeVector,
-    /// The stiffness `k` (finite, > 0; others are ignored).
+    /// The stiffness `k` (finite and non-zero; others are ignored). It may be negative to
+    /// soften a stiffness of the term's own, as long as the stiffened matrix stays positive
+    /// definite; the solver keeps the unstiffened step if the stiffened one is not a
+    /// descent direction.
     pub stiffness: f64,
 }
 
@@ -93,19 +96,21 @@ pub trait PositionTerm: Send + Sync + std::fmt::Debug {
         self.admissible(x).then(|| self.energy(x))
     }
 
-    /// Stiffens the Newton matrix where this term's linearisation makes the Newton step `dx`
+    /// Corrects the Newton matrix where this term's linearisation makes the Newton step `dx`
     /// from `x` overshoot. The solver asks before every line search of a Newton iteration;
-    /// the term may answer with rank-one stiffenings `k a aᵀ` (`k >= 0`, `a` a node-force
-    /// vector) to add to the Newton matrix `M`, and may ask `compliance` for `M⁻¹ a` first.
+    /// the term may answer with rank-one changes `k a aᵀ` (`a` a node-force vector, see
+    /// [`Stiffening`]) to add to the Newton matrix `M`, and may ask `compliance` for `M⁻¹ a`
+    /// first.
     /// The solver then takes the step of the stiffened matrix (the Sherman-Morrison-Woodbury
     /// update of `dx`, no new factorisation). Only the matrix changes, never the gradient:
     /// the step stays a descent direction and the equilibrium stays exactly that of the
     /// energy. Default: none.
     ///
     /// [`ContactSet`](crate::contact::ContactSet) gives a contact whose gap the step would
-    /// more than halve the secant stiffness at which the linear model and the barrier agree:
-    /// a barrier's force grows like `1 / gap`, and its tangent predicts far too soft a
-    /// contact when the contact takes up load.
+    /// change by more than a fifth the secant stiffness at which the linear model and the
+    /// barrier agree: a barrier's force grows like `1 / gap`, and its tangent predicts far
+    /// too soft a contact when the contact takes up load (and too stiff a one when it is
+    /// unloaded).
     fn stiffen_step(
         &self,
         x: &[nalgebra::Point3<f64>],

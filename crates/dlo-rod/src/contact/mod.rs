@@ -130,9 +130,9 @@ pub const PREDICTION_GAP_FACTOR: f64 = 2.0;
 /// Passes of [`PositionTerm::correct_prediction`] over the elements in contact.
 const PREDICTION_PASSES: usize = 4;
 
-/// A Newton step that would shrink a contact's gap below this fraction of its gap gets the
-/// secant stiffness of [`PositionTerm::stiffen_step`] for that contact.
-pub const SECANT_TRIGGER: f64 = 0.5;
+/// A Newton step that would change a contact's gap by more than this fraction of it gets
+/// the secant stiffness of [`PositionTerm::stiffen_step`] for that contact.
+pub const SECANT_TRIGGER: f64 = 0.2;
 
 /// Largest node move of a predictor jump, as a fraction of the narrowest obstacle's width
 /// plus the cable diameter ([`PositionTerm::max_jump`]).
@@ -833,15 +833,18 @@ impl PositionTerm for ContactSet {
         self.evaluate(x, Some((grad, hess)), None)
     }
 
-    /// The pairs in the activation band at `x` whose gap the linear step `dx` would shrink
-    /// below [`SECANT_TRIGGER`] of its gap `g0` are treated together: with their gap
+    /// The pairs in the activation band at `x` whose gap the linear step `dx` would change
+    /// by more than [`SECANT_TRIGGER`] of its gap `g0` are treated together: with their gap
     /// gradients `A`, the compliances `C = Aᵀ M⁻¹ A` of the Newton matrix and (Woodbury,
     /// removing the pairs' own tangent stiffnesses `K0 = diag b''(g0)`) the structure's push
     /// and compliance without them give the gaps `g*` at which the barrier balances the
-    /// linear structure ([`BarrierParams::balanced_gaps`]). Each pair's stiffness along its
-    /// gradient then becomes the secant `(F(g*) - F(g0)) / (g0 - g*) >= b''(g0)` (the
-    /// barrier's force is convex in the gap), by adding the difference times `a aᵀ`: the new
-    /// step lands the pairs exactly at `g*`.
+    /// linear structure ([`BarrierParams::balanced_gaps`]; a pair may let go). Each pair's
+    /// stiffness along its gradient then becomes the secant `(F(g*) - F(g0)) / (g0 - g*)`,
+    /// by adding its difference to `b''(g0)` times `a aᵀ`: the new step lands the pairs
+    /// exactly at `g*`. The barrier's force is convex in the gap, so the secant is stiffer
+    /// than the tangent for a pair that takes up load and softer (but positive) for one
+    /// that is unloaded; the stiffened matrix is positive definite whenever the one without
+    /// the pairs' stiffness is, which is checked (else nothing is stiffened).
     fn stiffen_step(
         &self,
         x: &[Point3<f64>],
@@ -870,7 +873,7 @@ impl PositionTerm for ContactSet {
                     (*gap, dist.at.normal.dot(&d))
                 }
             };
-            if !(g0 + dg < SECANT_TRIGGER * g0) {
+            if !(dg.abs() > SECANT_TRIGGER * g0) {
                 continue;
             }
             let a = match pair {
@@ -917,13 +920,10 @@ impl PositionTerm for ContactSet {
         };
         let mut out = Vec::with_capacity(2 * m);
         for ((g0, _, a), g) in hit.into_iter().zip(g) {
-            if !(g < g0) {
-                continue;
-            }
             let (f0, f) = (-b.derivative(g0), -b.derivative(g));
             let secant = (f - f0) / (g0 - g);
             let extra = secant - b.second_derivative(g0);
-            if !(extra > 0.0 && extra.is_finite()) {
+            if !(secant > 0.0 && extra.is_finite() && extra != 0.0) {
                 continue;
             }
             tracing::trace!(g0, g, secant, "contact: secant stiffness");

@@ -1380,11 +1380,12 @@ impl Compliance for DenseCompliance {
 }
 
 #[test]
-fn one_stiffened_step_lands_nodes_pushed_into_the_board_at_their_equilibrium() {
+fn one_stiffened_step_lands_nodes_on_the_board_at_their_equilibrium() {
     // Two nodes resting on the board, each tied by a spring of stiffness ks to a point
-    // `depth` below it and to each other (kc): a linear structure, so one Newton step with
-    // the stiffened matrix must land both exactly at the equilibrium gaps (the board's gap
-    // is linear in the positions), where the tangent step goes through the board.
+    // `depth` below the board's surface and to each other (kc): a linear structure, so one
+    // Newton step with the stiffened matrix must land both exactly at the equilibrium gaps
+    // (the board's gap is linear in the positions). Pushed in, the tangent step goes
+    // through the board; lifted (an anchor above the surface), it opens the gaps too far.
     let (r, w, l) = (2.5, 23.36, 2.0);
     let set = ContactSet::new(
         r,
@@ -1394,10 +1395,12 @@ fn one_stiffened_step_lands_nodes_pushed_into_the_board_at_their_equilibrium() {
     .unwrap();
     let b = *set.params();
     let (ks, kc) = (2.0e3, 5.0e3);
-    for (depth, g0) in [
-        (0.5, [0.03, 0.05]),
-        (2.0, [0.0125, 0.1]),
-        (0.05, [0.02, 0.02]),
+    for (depth, g0, pushed) in [
+        (0.5, [0.03, 0.05], true),
+        (2.0, [0.0125, 0.1], true),
+        (0.05, [0.02, 0.02], true),
+        (-0.004, [0.002, 0.0025], false),
+        (-0.02, [0.008, 0.012], false),
     ] {
         let x = vec![
             Point3::new(0.0, 0.0, r + g0[0]),
@@ -1427,16 +1430,21 @@ fn one_stiffened_step_lands_nodes_pushed_into_the_board_at_their_equilibrium() {
         let dx: Vec<Vector3<f64>> = (0..2)
             .map(|k| Vector3::new(step[3 * k], step[3 * k + 1], step[3 * k + 2]))
             .collect();
-        assert!(
-            dx.iter().zip(&g0).all(|(d, g)| g + d.z < 0.0),
-            "the tangent step stays out of the board"
-        );
+        if pushed {
+            assert!(
+                dx.iter().zip(&g0).all(|(d, g)| g + d.z < 0.0),
+                "depth {depth}: the tangent step stays out of the board"
+            );
+        } else {
+            assert!(dx.iter().all(|d| d.z > 0.0), "depth {depth}: not lifted");
+        }
         let mut comp = DenseCompliance { m_inv };
         let stiff = set.stiffen_step(&x, &dx, &mut comp);
         assert_eq!(stiff.len(), 2);
         let mut stiffened = hess.clone();
         for s in &stiff {
-            assert!(s.stiffness > 0.0);
+            // Stiffer for a contact that takes up load, softer for one that is unloaded.
+            assert_eq!(s.stiffness > 0.0, pushed, "depth {depth}: {}", s.stiffness);
             let mut a = DMatrix::<f64>::zeros(6, 1);
             for (k, v) in &s.direction {
                 for d in 0..3 {
@@ -1462,7 +1470,7 @@ fn one_stiffened_step_lands_nodes_pushed_into_the_board_at_their_equilibrium() {
             );
         }
     }
-    // A step that lifts the nodes (or barely lowers them) is left alone.
+    // A step that changes the gaps by at most a fifth is left alone.
     let x = vec![
         Point3::new(0.0, 0.0, r + 0.05),
         Point3::new(2.0, 0.0, r + 0.05),
@@ -1470,7 +1478,7 @@ fn one_stiffened_step_lands_nodes_pushed_into_the_board_at_their_equilibrium() {
     let mut comp = DenseCompliance {
         m_inv: DMatrix::identity(6, 6),
     };
-    for dz in [0.1, 0.0, -0.02] {
+    for dz in [0.0, 0.0099, -0.0099] {
         let dx = vec![Vector3::new(0.0, 0.0, dz); 2];
         assert!(set.stiffen_step(&x, &dx, &mut comp).is_empty(), "dz {dz}");
     }
