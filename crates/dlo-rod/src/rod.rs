@@ -929,7 +929,8 @@ impl Rod {
         // With extra terms (contacts) a linear prediction misses what is not linear in them
         // (a contact sliding around a curved obstacle, a barrier's stiffening): every term
         // corrects it (`PositionTerm::correct_prediction`), and it competes with the
-        // uncorrected tangent and the blend / clamp-only candidates on energy. (The correction
+        // uncorrected tangent on energy; the blend / clamp-only candidates are tried only
+        // when neither is admissible. (The correction
         // keeps each contact's gap near its old value; where the contact point slides along
         // the cable, as around a peg, it can pull a node off its neighbours: on the Task C
         // contact bench the uncorrected tangent starts Newton from a residual 45x smaller.)
@@ -958,6 +959,18 @@ impl Rod {
             if kind == Predictor::TangentRaw && !with_terms {
                 // Without terms there is nothing to correct.
                 continue;
+            }
+            if matches!(kind, Predictor::Blend | Predictor::ClampOnly)
+                && best
+                    .is_some_and(|(k, _)| matches!(k, Predictor::Tangent | Predictor::TangentRaw))
+            {
+                // An admissible tangent prediction (corrected or not) is kept: the rigid
+                // candidates only serve where neither is admissible. (They used to compete
+                // on energy as well; since the secant stiffness (`stiffen_step`) lets Newton
+                // take up contact loads from the tangent, they no longer win: the two-peg
+                // bench, the random walk and Tasks A-C converge as before, two trial
+                // energies per re-solve cheaper.)
+                break;
             }
             if !(kind == Predictor::Tangent && fitted) {
                 self.fill_prediction(kind, &motion, &clamp_pts);
