@@ -14,8 +14,6 @@ use crate::error::{FailureReason, RodError, SolveError};
 use crate::params::{RodParams, SolverSettings};
 use crate::term::{Compliance, HessianSink, NodeVector, PositionTerm, Stiffening};
 
-/// Half-bandwidth of the interleaved DOF layout `[x0, θ0, x1, θ1, ..., x_{N-1}]`: a bending /
-/// twisting stencil spans 11 consecutive DOFs.
 /// Multiple of the estimated rounding floor of a gradient component added to its tolerance.
 const NOISE_FACTOR: f64 = 2.0;
 /// Slowly contracting shifted steps in a row after which Newton switches to the modified
@@ -45,6 +43,9 @@ enum Chord {
     /// Not a usable step: Newton goes on from the current state.
     Rejected,
 }
+
+/// Half-bandwidth of the interleaved DOF layout `[x0, θ0, x1, θ1, ..., x_{N-1}]`: a bending /
+/// twisting stencil spans 11 consecutive DOFs.
 pub(crate) const HALF_BANDWIDTH: usize = 10;
 
 /// One end of the rod.
@@ -1353,8 +1354,10 @@ impl Rod {
         // it made, and whether the modified Cholesky is on.
         let (mut shifted, mut slow, mut use_gmw) = (false, 0usize, false);
         // Chord steps are tried while they pay: after a rejected one, not again in this
-        // increment. Not with extra terms: a contact's barrier stiffens too fast for an old
-        // Hessian (measured: more iterations and more failed solves with chord steps).
+        // increment. With extra terms only once Newton is about to converge (the speculative
+        // check below) and then while they contract 100-fold: earlier, a contact's barrier
+        // stiffens too fast for an old Hessian (measured: more iterations and more failed
+        // solves with chord steps throughout).
         let (mut chord_on, mut chord_failed) = (self.terms.is_empty(), false);
         // Residual of the last accepted trial when `ws.grad2` holds its gradient.
         let mut trial_grad: Option<(f64, f64)> = None;
@@ -1367,6 +1370,7 @@ impl Rod {
             } else {
                 self.ws.quad_c * hist.1 * hist.1
             };
+            let mut spec = None;
             if full_step && est <= 100.0 && saved_here {
                 let res = self.assemble_all(false);
                 if res.0 <= tol_f && res.1 <= tol_m {
@@ -1374,16 +1378,22 @@ impl Rod {
                     self.ws.tangent_valid = true;
                     return Ok((iter, res));
                 }
+                spec = Some(res);
             }
+            // With terms, chord steps start only here, where Newton is about to converge: the
+            // last steps then cost a triangular solve each instead of a Hessian and its
+            // factorisation.
+            let chord_here = chord_on || (spec.is_some() && !chord_failed);
             // Chord (simplified Newton) step: the factor of an earlier Hessian (the last
             // converged state's, used by the tangent predictor, or an earlier iterate's) with
             // the gradient here, which costs a gradient instead of a Hessian and a
             // factorisation. Taken only as a full step that passes the line-search test and
             // contracts the residual; otherwise Newton goes on from this iterate as usual.
-            if chord_on && self.ws.factor_ok && iter < max_it {
-                let res = match trial_grad.take() {
-                    Some(r) => self.take_trial_gradient(r),
-                    None => self.assemble_all(false),
+            if chord_here && self.ws.factor_ok && iter < max_it {
+                let res = match (spec, trial_grad.take()) {
+                    (Some(r), _) => r,
+                    (None, Some(r)) => self.take_trial_gradient(r),
+                    (None, None) => self.assemble_all(false),
                 };
                 if !(res.0.is_finite() && res.1.is_finite()) {
                     return Err(self.not_converged(
