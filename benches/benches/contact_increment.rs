@@ -17,7 +17,7 @@ use std::time::Instant;
 use criterion::{Criterion, criterion_group, criterion_main};
 use dlo_benches::{TASK_C_PEGS, WORK, contact_scene, pose};
 use dlo_rod::contact::ContactSet;
-use dlo_rod::{End, HessianSink, PositionTerm, Rod};
+use dlo_rod::{Compliance, End, HessianSink, PositionTerm, Rod, Stiffening};
 use nalgebra::{Point3, Vector3};
 
 /// Wraps the contact set and counts calls and time per method (the breakdown printed before
@@ -26,8 +26,8 @@ use nalgebra::{Point3, Vector3};
 struct Timed {
     inner: ContactSet,
     /// (calls, nanoseconds) for energy, accumulate, max_step / max_jump, admissible,
-    /// correct_prediction.
-    stats: [(AtomicU64, AtomicU64); 5],
+    /// correct_prediction, stiffen_step.
+    stats: [(AtomicU64, AtomicU64); 6],
     /// Calls of max_step / max_jump that limited the step (returned < 1).
     limited: AtomicU64,
 }
@@ -78,6 +78,14 @@ impl PositionTerm for Timed {
     }
     fn correct_prediction(&self, x_old: &[Point3<f64>], x_new: &mut [Point3<f64>]) {
         self.time(4, || self.inner.correct_prediction(x_old, x_new))
+    }
+    fn stiffen_step(
+        &self,
+        x: &[Point3<f64>],
+        dx: &[Vector3<f64>],
+        compliance: &mut dyn Compliance,
+    ) -> Vec<Stiffening> {
+        self.time(5, || self.inner.stiffen_step(x, dx, compliance))
     }
     fn check_clamp(&self, end: dlo_rod::End, nodes: [Point3<f64>; 2]) -> Result<(), String> {
         self.inner.check_clamp(end, nodes)
@@ -143,6 +151,7 @@ fn breakdown(name: &str, pegs: &[(f64, f64)]) {
         "max_step / max_jump",
         "admissible",
         "correct_prediction",
+        "stiffen_step",
     ];
     let mut parts = String::new();
     let mut in_term = 0.0;

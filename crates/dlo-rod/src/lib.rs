@@ -58,12 +58,20 @@
 //! `δq_f = -H_ff⁻¹ H_fc δq_c` from the last converged Hessian. With extra terms, each term
 //! first corrects it for what is not linear in it ([`PositionTerm::correct_prediction`]: a
 //! contact sliding around a peg keeps its gap) and it is scaled back to the terms'
-//! [`PositionTerm::max_jump`]; then the lowest-energy admissible one of it, a blend of the
-//! grippers' rigid motions and the unchanged free DOFs is taken. Without extra terms, chord
+//! [`PositionTerm::max_jump`]; the lower-energy admissible one of the corrected and the
+//! uncorrected tangent is taken, and only if neither is admissible the better of a blend of
+//! the grippers' rigid motions and the unchanged free DOFs. Without extra terms, chord
 //! steps come first: the factor of the last converged Hessian (or of the last Newton
 //! iterate) with the new gradient, taken only as a full step that passes the line-search test
 //! and halves the residual, which saves a Hessian and a factorisation where they contract
-//! well (a 1 mm move: a chord step, a Newton step, a chord step). Newton's method
+//! well (a 1 mm move: a chord step, a Newton step, a chord step); with extra terms they are
+//! tried once quadratic convergence predicts the next residual within 100 tolerances.
+//! Before its line search, every Newton step is offered to the terms
+//! ([`PositionTerm::stiffen_step`]), which may change the Newton matrix by rank-one terms
+//! (the solver takes the new step by Woodbury, without a new factorisation): a contact whose
+//! gap the step would change by more than a fifth gets the secant stiffness at which the
+//! barrier balances the linear structure, so a contact that takes up load is not pushed
+//! through the obstacle by the barrier's too soft tangent. Newton's method
 //! uses a backtracking (Armijo) line search on the total energy
 //! that never exceeds any term's [`PositionTerm::max_jump`] (nor
 //! [`SolverSettings::max_step_rotation`]) and rejects inadmissible points; when the predicted

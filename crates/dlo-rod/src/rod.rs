@@ -1380,9 +1380,10 @@ impl Rod {
                 }
                 spec = Some(res);
             }
-            // With terms, chord steps start only here, where Newton is about to converge: the
-            // last steps then cost a triangular solve each instead of a Hessian and its
-            // factorisation.
+            // Here, where Newton is about to converge, a chord step is tried even when they
+            // are off (with terms always; without, after a shifted step or a chord step that
+            // contracted less than 100-fold): the last steps then cost a triangular solve
+            // each instead of a Hessian and its factorisation.
             let chord_here = chord_on || (spec.is_some() && !chord_failed);
             // Chord (simplified Newton) step: the factor of an earlier Hessian (the last
             // converged state's, used by the tangent predictor, or an earlier iterate's) with

@@ -106,6 +106,9 @@ pub trait PositionTerm: Send + Sync + std::fmt::Debug {
     /// the step stays a descent direction and the equilibrium stays exactly that of the
     /// energy. Default: none.
     ///
+    /// A term that wraps another (to time or log it) must forward this method too: the
+    /// default does nothing, and the wrapped term's Newton steps lose their stiffening.
+    ///
     /// [`ContactSet`](crate::contact::ContactSet) gives a contact whose gap the step would
     /// change by more than a fifth the secant stiffness at which the linear model and the
     /// barrier agree: a barrier's force grows like `1 / gap`, and its tangent predicts far
