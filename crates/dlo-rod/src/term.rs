@@ -102,9 +102,9 @@ pub trait PositionTerm: Send + Sync + std::fmt::Debug {
     /// [`Stiffening`]) to add to the Newton matrix `M`, and may ask `compliance` for `M⁻¹ a`
     /// first.
     /// The solver then takes the step of the stiffened matrix (the Sherman-Morrison-Woodbury
-    /// update of `dx`, no new factorisation). Only the matrix changes, never the gradient:
-    /// the step stays a descent direction and the equilibrium stays exactly that of the
-    /// energy. Default: none.
+    /// update of `dx`, no new factorisation) if it is a descent direction, which it is
+    /// whenever the stiffened matrix is positive definite. Only the matrix changes, never
+    /// the gradient: the equilibrium stays exactly that of the energy. Default: none.
     ///
     /// A term that wraps another (to time or log it) must forward this method too: the
     /// default does nothing, and the wrapped term's Newton steps lose their stiffening.

@@ -185,12 +185,13 @@ impl BarrierParams {
     /// `ψ(f) = ½ (f - F0)ᵀ C (f - F0) + (g0 + push)ᵀ f - Σ H(f_i)` on `f >= 0`, with
     /// `H' = F⁻¹`: a contact the others lift off has `f_i = 0` and the linear gap
     /// `g_i >= ĝ`. The Hessian `C + diag(1 / b''(g))` is well conditioned even where `C`
-    /// is nearly singular (contacts that share a node). Projected Newton from `F0`: the
-    /// contacts at zero force are held there while their linear gap stays at or above `ĝ`,
-    /// the others take Newton steps cut to stay at positive forces (a contact whose force
-    /// would end up below a millionth of its start is set to zero). `None` if the inputs
-    /// are out of range (a gap not in `(0, ĝ)`, `C` not positive definite, non-finite values)
-    /// or the iteration does not converge.
+    /// is nearly singular (contacts that share a node). Projected Newton from `F0`
+    /// (Bertsekas 1982): the contacts at zero force whose linear gap is at or above `ĝ` are
+    /// held there, the others take a Newton step, and the step is backtracked along its
+    /// projection onto `f >= 0` until ψ decreases (Armijo; near the solution, where ψ's
+    /// decrease is below its rounding, until the gap residual halves). `H(f) = f h(f) +
+    /// b(h(f))` by parts. `None` if the inputs are out of range (a gap not in `(0, ĝ)`, `C`
+    /// not positive definite, non-finite values) or the iteration does not converge.
     pub(crate) fn balanced_gaps(
         &self,
         g0: &[f64],

@@ -838,8 +838,9 @@ impl PositionTerm for ContactSet {
     /// gradients `A`, the compliances `C = Aᵀ M⁻¹ A` of the Newton matrix and (Woodbury,
     /// removing the pairs' own tangent stiffnesses `K0 = diag b''(g0)`) the structure's push
     /// and compliance without them give the gaps `g*` at which the barrier balances the
-    /// linear structure (a small convex problem in the contact forces; a pair may let go). Each pair's
-    /// stiffness along its gradient then becomes the secant `(F(g*) - F(g0)) / (g0 - g*)`,
+    /// linear structure (a small convex problem in the contact forces; a pair may let go).
+    /// Each pair's stiffness along its gradient then becomes the secant
+    /// `(F(g*) - F(g0)) / (g0 - g*)`,
     /// by adding its difference to `b''(g0)` times `a aᵀ`: the new step lands the pairs
     /// exactly at `g*`. The barrier's force is convex in the gap, so the secant is stiffer
     /// than the tangent for a pair that takes up load and softer (but positive) for one
@@ -859,7 +860,7 @@ impl PositionTerm for ContactSet {
             return Vec::new();
         };
         let b = &self.params;
-        // (g0, Δg, gradient entries) of the pairs the step pushes too far.
+        // (g0, Δg, gradient entries) of the pairs whose gap the step changes too much.
         let mut hit: Vec<(f64, f64, NodeVector)> = Vec::new();
         for pair in pairs.iter() {
             let (g0, dg) = match pair {
