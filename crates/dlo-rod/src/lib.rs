@@ -55,12 +55,12 @@
 //! increments of at most [`SolverSettings::max_increment_translation_rel`]` · L` (default 5 % of
 //! the length) and [`SolverSettings::max_increment_rotation`] (default 0.25 rad), rotation along
 //! the shortest arc. Each increment starts from a prediction: the tangent predictor
-//! `δq_f = -H_ff⁻¹ H_fc δq_c` from the last converged Hessian. With extra terms, each term
-//! first corrects it for what is not linear in it ([`PositionTerm::correct_prediction`]: a
+//! `δq_f = -H_ff⁻¹ H_fc δq_c` from the last converged Hessian. With extra terms it is taken
+//! if it is admissible and within every term's [`PositionTerm::max_jump`]; otherwise each
+//! term corrects it for what is not linear in it ([`PositionTerm::correct_prediction`]: a
 //! contact sliding around a peg keeps its gap) and it is scaled back to the terms'
-//! [`PositionTerm::max_jump`]; the lower-energy admissible one of the corrected and the
-//! uncorrected tangent is taken, and only if neither is admissible the better of a blend of
-//! the grippers' rigid motions and the unchanged free DOFs. Without extra terms, chord
+//! `max_jump`, and only if that is not admissible either, the better of a blend of the
+//! grippers' rigid motions and the unchanged free DOFs is taken. Without extra terms, chord
 //! steps come first: the factor of the last converged Hessian (or of the last Newton
 //! iterate) with the new gradient, taken only as a full step that passes the line-search test
 //! and halves the residual, which saves a Hessian and a factorisation where they contract

@@ -927,71 +927,64 @@ impl Rod {
                 })
             });
         base_frames(&self.state, &mut self.ws.frames);
-        // With extra terms (contacts) a linear prediction misses what is not linear in them
-        // (a contact sliding around a curved obstacle, a barrier's stiffening): every term
-        // corrects it (`PositionTerm::correct_prediction`), and it competes with the
-        // uncorrected tangent on energy; the blend / clamp-only candidates are tried only
-        // when neither is admissible. (The correction
-        // keeps each contact's gap near its old value; where the contact point slides along
-        // the cable, as around a peg, it can pull a node off its neighbours: on the Task C
-        // contact bench the uncorrected tangent starts Newton from a residual 45x smaller.)
+        // With extra terms (contacts) the uncorrected tangent prediction comes first: it is
+        // taken if it is admissible and within every term's `max_jump`. Otherwise every term
+        // corrects it for what is not linear in it (`PositionTerm::correct_prediction`: a
+        // contact sliding around a curved obstacle keeps its gap, a node on the board stays
+        // on it) and it is scaled back to the `max_jump`s; only if that is not admissible
+        // either, the blend and clamp-only candidates compete on energy. (Until the secant
+        // stiffness of the Newton step (`PositionTerm::stiffen_step`), the corrected, the
+        // uncorrected and the rigid candidates all competed on energy: around a peg the
+        // correction can pull a node off its neighbours, and the barrier's tangent could
+        // not take up the loads of an uncorrected start. Now Newton does from the
+        // uncorrected tangent what it did from the best of them, in as many iterations, and
+        // a re-solve saves a correction and up to three trial energies: the two-peg bench,
+        // the random walks, Tasks A-C and the ablation converge as before.)
         let with_terms = !self.terms.is_empty();
+        let tangent = self.ws.tangent_valid && self.tangent_step(&clamp_pts, next);
+        self.ws.tangent_valid = false;
+        let mut best: Option<(Predictor, f64)> = None;
+        let mut last = None;
+        if with_terms && tangent {
+            self.fill_prediction(Predictor::TangentRaw, &motion, &clamp_pts);
+            last = Some(Predictor::TangentRaw);
+            if self.trial_jump_fraction() >= 1.0
+                && let Some(e) = self.trial_energy()
+            {
+                best = Some((Predictor::TangentRaw, e));
+                self.ws.keep_best_trial();
+            }
+        }
         // With terms, `fit_tangent_to_terms` leaves the (corrected, fitted) tangent
         // prediction in the trial.
         let mut fitted = false;
-        let tangent_ok = self.ws.tangent_valid
-            && self.tangent_step(&clamp_pts, next)
+        let tangent_ok = tangent
+            && best.is_none()
             && (!with_terms || {
                 fitted = self.fit_tangent_to_terms(&motion, &clamp_pts);
                 fitted
             });
-        self.ws.tangent_valid = false;
-        let mut best: Option<(Predictor, f64)> = None;
-        let mut last = None;
-        for kind in [
-            Predictor::Tangent,
-            Predictor::TangentRaw,
-            Predictor::Blend,
-            Predictor::ClampOnly,
-        ] {
-            if matches!(kind, Predictor::Tangent | Predictor::TangentRaw) && !tangent_ok {
+        for kind in [Predictor::Tangent, Predictor::Blend, Predictor::ClampOnly] {
+            if kind == Predictor::Tangent && !tangent_ok {
                 continue;
             }
-            if kind == Predictor::TangentRaw && !with_terms {
-                // Without terms there is nothing to correct.
-                continue;
-            }
-            if matches!(kind, Predictor::Blend | Predictor::ClampOnly)
+            if kind != Predictor::Tangent
                 && best
                     .is_some_and(|(k, _)| matches!(k, Predictor::Tangent | Predictor::TangentRaw))
             {
-                // An admissible tangent prediction (corrected or not) is kept: the rigid
-                // candidates only serve where neither is admissible. (They used to compete
-                // on energy as well; since the secant stiffness (`stiffen_step`) lets Newton
-                // take up contact loads from the tangent, they no longer win: the two-peg
-                // bench, the random walk and Tasks A-C converge as before, two trial
-                // energies per re-solve cheaper.)
+                // An admissible tangent prediction is kept.
                 break;
             }
             if !(kind == Predictor::Tangent && fitted) {
                 self.fill_prediction(kind, &motion, &clamp_pts);
             }
             last = Some(kind);
-            if kind == Predictor::TangentRaw && self.trial_jump_fraction() < 1.0 {
-                continue;
-            }
             if let Some(e) = self.trial_energy()
                 && best.is_none_or(|(_, eb)| e < eb)
             {
                 best = Some((kind, e));
                 // Kept, so that the best need not be filled and evaluated again.
                 self.ws.keep_best_trial();
-                if kind == Predictor::Tangent && !with_terms {
-                    // Without extra terms the tangent prediction is the accurate one. With
-                    // them the lowest-energy start is taken: which equilibrium Newton finds
-                    // around a peg depends on it.
-                    break;
-                }
             }
         }
         let Some((kind, e_kind)) = best else {
