@@ -1317,7 +1317,7 @@ fn balanced_gaps_solve_a_linear_structure_against_the_barrier() {
             g[i]
         );
     }
-    // Random compliances and pushes, 1 to 5 contacts.
+    // Random compliances and pushes (a third of them lifting), 1 to 5 contacts.
     let mut rng = rng(17);
     let mut opened = 0;
     for _ in 0..200 {
@@ -1328,7 +1328,14 @@ fn balanced_gaps_solve_a_linear_structure_against_the_barrier() {
         let g0: Vec<f64> = (0..m).map(|_| gh * rng.random_range(0.01..0.99)).collect();
         let push: Vec<f64> = g0
             .iter()
-            .map(|g| -g * 10f64.powf(rng.random_range(-1.0..2.0)))
+            .map(|g| {
+                let sign = if rng.random_bool(1.0 / 3.0) {
+                    1.0
+                } else {
+                    -1.0
+                };
+                sign * g * 10f64.powf(rng.random_range(-1.0..2.0))
+            })
             .collect();
         let Some(g) = b.balanced_gaps(&g0, &push, &c) else {
             panic!("g0 {g0:?} push {push:?} c {c}")
