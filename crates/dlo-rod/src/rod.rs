@@ -178,6 +178,18 @@ impl Workspace {
         self.best_frames.clone_from_slice(&self.trial_frames);
     }
 
+    /// Fills the node part `dx` of the direction `dir` and returns its slope `grad · dir`.
+    fn take_direction(&mut self) -> f64 {
+        for (i, d) in self.dx.iter_mut().enumerate() {
+            *d = V3::new(self.dir[4 * i], self.dir[4 * i + 1], self.dir[4 * i + 2]);
+        }
+        self.grad
+            .iter()
+            .zip(self.dir.iter())
+            .map(|(g, d)| g * d)
+            .sum()
+    }
+
     /// Makes the kept best predictor the trial again.
     fn restore_best_trial(&mut self) {
         self.trial.x.copy_from_slice(&self.best_trial.x);
@@ -1723,25 +1735,22 @@ impl Rod {
         if !z.iter().all(|v| v.is_finite()) {
             return None;
         }
-        let mut dir = ws.dir.clone();
+        let unstiffened = ws.dir.clone();
         for (p, (ip, _)) in rank_one.iter().enumerate() {
             let u = &answers[*ip].1;
-            for (d, ud) in dir.iter_mut().zip(u.iter()) {
+            for (d, ud) in ws.dir.iter_mut().zip(u.iter()) {
                 *d -= z[p] * ud;
             }
         }
-        let slope: f64 = ws.grad.iter().zip(dir.iter()).map(|(g, d)| g * d).sum();
+        let slope = ws.take_direction();
         if !(slope.is_finite() && slope < 0.0) {
             trace!(
                 rank = r,
                 slope, "stiffened step is no descent direction: not taken"
             );
+            ws.dir = unstiffened;
+            ws.take_direction();
             return None;
-        }
-        ws.dir = dir;
-        let n = self.state.x.len();
-        for i in 0..n {
-            ws.dx[i] = V3::new(ws.dir[4 * i], ws.dir[4 * i + 1], ws.dir[4 * i + 2]);
         }
         trace!(rank = r, "Newton step stiffened");
         Some(slope)
@@ -1762,16 +1771,12 @@ impl Rod {
     /// The step `ws.dir = -F⁻¹ g` with the factor in `ws.factor` and the gradient in
     /// `ws.grad`, its node part in `ws.dx`; returns the slope `g · dir`.
     fn factor_direction(&mut self) -> f64 {
-        let n = self.state.x.len();
         let ws = &mut self.ws;
         for (d, g) in ws.dir.iter_mut().zip(ws.grad.iter()) {
             *d = -g;
         }
         ws.factor.solve_in_place(&mut ws.dir);
-        for i in 0..n {
-            ws.dx[i] = V3::new(ws.dir[4 * i], ws.dir[4 * i + 1], ws.dir[4 * i + 2]);
-        }
-        ws.grad.iter().zip(ws.dir.iter()).map(|(g, d)| g * d).sum()
+        ws.take_direction()
     }
 
     /// One chord step from the current state with the factor in `ws.factor` and the gradient

@@ -174,6 +174,20 @@ enum Active {
 }
 
 impl Active {
+    /// The gradient of the gap with respect to the node positions.
+    fn gap_gradient(&self) -> NodeVector {
+        match self {
+            Active::Node { node, normal, .. } => vec![(*node, *normal)],
+            Active::Segment { index, dist, .. } => {
+                let g = dist.gradient();
+                vec![
+                    (*index, g.fixed_rows::<3>(0).into_owned()),
+                    (*index + 1, g.fixed_rows::<3>(3).into_owned()),
+                ]
+            }
+        }
+    }
+
     /// (obstacle, element index, node-based, gap).
     fn element(&self) -> (usize, usize, bool, f64) {
         match *self {
@@ -877,14 +891,7 @@ impl PositionTerm for ContactSet {
             if !(dg.abs() > SECANT_TRIGGER * g0) {
                 continue;
             }
-            let a = match pair {
-                Active::Node { node, normal, .. } => vec![(*node, *normal)],
-                Active::Segment { index, dist, .. } => {
-                    let n = dist.at.normal;
-                    vec![(*index, n * (1.0 - dist.s)), (*index + 1, n * dist.s)]
-                }
-            };
-            hit.push((g0, dg, a));
+            hit.push((g0, dg, pair.gap_gradient()));
         }
         let m = hit.len();
         if m == 0 {
