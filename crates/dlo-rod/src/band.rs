@@ -71,9 +71,11 @@ impl BandMatrix {
         self.data[i * (self.kd + 1) + self.kd]
     }
 
-    /// Factorises `src + diag(shift)` into `self` as `L Lᵀ` (band Cholesky, `O(n kd²)`). The
-    /// factor's diagonal slots hold the reciprocals `1 / L_jj` (the solves multiply by them
-    /// instead of dividing); the strictly lower band holds `L`.
+    /// Factorises `src + diag(shift)` into `self` as `L D Lᵀ` with a unit lower triangular `L`
+    /// (the square-root-free band Cholesky, `O(n kd²)`). The factor's diagonal slots hold the
+    /// reciprocals `1 / D_jj` (the solves multiply by them instead of dividing); the strictly
+    /// lower band holds `L`. With a unit diagonal, each row of a triangular solve waits for
+    /// one multiply-add of the row before it, not for that and a scaling.
     /// Returns `false` if a pivot is not positive (relative to the diagonal) or not finite.
     pub(crate) fn cholesky_from(&mut self, src: &BandMatrix, shift: &[f64]) -> bool {
         debug_assert_eq!(self.n, src.n);
@@ -141,7 +143,7 @@ impl BandMatrix {
         ok.then_some(m.count)
     }
 
-    /// Solves `L Lᵀ x = b` in place, `self` holding the factor from [`Self::cholesky_from`].
+    /// Solves `L D Lᵀ x = b` in place, `self` holding the factor from [`Self::cholesky_from`].
     pub(crate) fn solve_in_place(&self, b: &mut [f64]) {
         if self.kd == 10 {
             solve_kernel::<10>(&self.data, b, self.n);
@@ -222,23 +224,25 @@ fn chol_dyn(
         if !pivot_ok(s, a0) {
             return false;
         }
-        let inv = 1.0 / s.sqrt();
+        let inv = 1.0 / s;
         d[j * w + kd] = inv;
+        let mut lcol = [0.0; 64];
         for r in 0..m {
             let i = j + 1 + r;
             let k = i * w + kd - (i - j);
-            let v = d[k] * inv;
-            d[k] = v;
+            let v = d[k];
             col[r] = v;
+            lcol[r] = v * inv;
+            d[k] = lcol[r];
         }
-        // a[i][k] -= L[i][j] L[k][j] for j < k <= i; row i, columns j+1..=i are the contiguous
-        // slots i*w + kd - (i - j - 1) ..= i*w + kd.
+        // a[i][k] -= L[i][j] D[j] L[k][j] for j < k <= i; row i, columns j+1..=i are the
+        // contiguous slots i*w + kd - (i - j - 1) ..= i*w + kd.
         for r in 0..m {
             let i = j + 1 + r;
-            let lij = col[r];
+            let vij = col[r];
             let start = i * w + kd - r;
-            for (a, c) in d[start..=start + r].iter_mut().zip(col[..=r].iter()) {
-                *a -= lij * c;
+            for (a, c) in d[start..=start + r].iter_mut().zip(lcol[..=r].iter()) {
+                *a -= vij * c;
             }
         }
     }
@@ -270,33 +274,36 @@ fn chol_kernel<const KD: usize>(
         if !pivot_ok(s, a0) {
             return false;
         }
-        let inv = 1.0 / s.sqrt();
+        let inv = 1.0 / s;
         d[j * w + KD] = inv;
+        // The column below the pivot, before (`col`) and after (`lcol`) scaling by 1 / D_jj.
         let mut col = [0.0; KD];
+        let mut lcol = [0.0; KD];
         for r in 0..m {
             let i = j + 1 + r;
             let k = i * w + KD - (i - j);
-            let v = d[k] * inv;
-            d[k] = v;
+            let v = d[k];
             col[r] = v;
+            lcol[r] = v * inv;
+            d[k] = lcol[r];
         }
         if m == KD {
             // The rows j+1 ..= j+KD are contiguous in storage: update them as one block.
             let block = &mut d[(j + 1) * w..(j + 1 + KD) * w];
             for r in 0..KD {
-                let lij = col[r];
+                let vij = col[r];
                 let row = &mut block[r * w + KD - r..=r * w + KD];
-                for (a, c) in row.iter_mut().zip(col.iter()) {
-                    *a -= lij * c;
+                for (a, c) in row.iter_mut().zip(lcol.iter()) {
+                    *a -= vij * c;
                 }
             }
         } else {
             for r in 0..m {
                 let i = j + 1 + r;
-                let lij = col[r];
+                let vij = col[r];
                 let start = i * w + KD - r;
-                for (a, c) in d[start..=start + r].iter_mut().zip(col[..=r].iter()) {
-                    *a -= lij * c;
+                for (a, c) in d[start..=start + r].iter_mut().zip(lcol[..=r].iter()) {
+                    *a -= vij * c;
                 }
             }
         }
@@ -304,21 +311,24 @@ fn chol_kernel<const KD: usize>(
     true
 }
 
-/// Forward and backward substitution with the factor, any `kd`.
+/// Forward and backward substitution with the factor, any `kd`: `L z = b`, `z ← D⁻¹ z`,
+/// `Lᵀ x = z`, all in place.
 fn solve_dyn(d: &[f64], b: &mut [f64], n: usize, kd: usize) {
     let w = kd + 1;
-    // Forward: L y = b, row-oriented (rows are contiguous and increasing in column).
+    // Forward: L z = b, row-oriented (rows are contiguous and increasing in column).
     for i in 0..n {
         let lo = i.saturating_sub(kd);
         let m = i - lo;
         let row = &d[i * w + kd - m..i * w + kd];
         let dot: f64 = row.iter().zip(b[lo..i].iter()).map(|(l, y)| l * y).sum();
-        b[i] = (b[i] - dot) * d[i * w + kd];
+        b[i] -= dot;
     }
-    // Backward: Lᵀ x = y, column-oriented with the rows of L.
+    for i in 0..n {
+        b[i] *= d[i * w + kd];
+    }
+    // Backward: Lᵀ x = z, column-oriented with the rows of L.
     for i in (0..n).rev() {
-        let xi = b[i] * d[i * w + kd];
-        b[i] = xi;
+        let xi = b[i];
         let lo = i.saturating_sub(kd);
         let m = i - lo;
         let row = &d[i * w + kd - m..i * w + kd];
@@ -337,23 +347,25 @@ fn solve_kernel<const KD: usize>(d: &[f64], b: &mut [f64], n: usize) {
     for i in 0..KD {
         let row = &d[i * w + KD - i..i * w + KD];
         let dot: f64 = row.iter().zip(b[..i].iter()).map(|(l, y)| l * y).sum();
-        b[i] = (b[i] - dot) * d[i * w + KD];
+        b[i] -= dot;
     }
     for i in KD..n {
         let row: &[f64; KD] = d[i * w..i * w + KD].try_into().expect("band row");
         let y: &[f64; KD] = b[i - KD..i].try_into().expect("band window");
         // The sum over the older entries does not depend on the row just solved, so only
-        // the last product is on the row-to-row dependency chain.
+        // the last multiply-add is on the row-to-row dependency chain.
         let mut acc = [0.0; 2];
         for k in 0..KD - 1 {
             acc[k % 2] += row[k] * y[k];
         }
         let older = b[i] - (acc[0] + acc[1]);
-        b[i] = (older - row[KD - 1] * y[KD - 1]) * d[i * w + KD];
+        b[i] = older - row[KD - 1] * y[KD - 1];
+    }
+    for (i, bi) in b.iter_mut().enumerate().take(n) {
+        *bi *= d[i * w + KD];
     }
     for i in (KD..n).rev() {
-        let xi = b[i] * d[i * w + KD];
-        b[i] = xi;
+        let xi = b[i];
         let row: &[f64; KD] = d[i * w..i * w + KD].try_into().expect("band row");
         let y: &mut [f64; KD] = (&mut b[i - KD..i]).try_into().expect("band window");
         for k in 0..KD {
@@ -361,8 +373,7 @@ fn solve_kernel<const KD: usize>(d: &[f64], b: &mut [f64], n: usize) {
         }
     }
     for i in (0..KD).rev() {
-        let xi = b[i] * d[i * w + KD];
-        b[i] = xi;
+        let xi = b[i];
         let row = &d[i * w + KD - i..i * w + KD];
         for (bk, l) in b[..i].iter_mut().zip(row.iter()) {
             *bk -= l * xi;
@@ -467,7 +478,7 @@ mod tests {
             }
         }
         assert_eq!(f.modified_cholesky_from(&spd, 0.1), Some(0));
-        // Every modified factor is definite: the step -(LLᵀ)⁻¹ g is a descent direction.
+        // Every modified factor is definite: the step -(LDLᵀ)⁻¹ g is a descent direction.
         let g: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
         f.modified_cholesky_from(&a, 0.1).unwrap();
         let mut d = g.clone();

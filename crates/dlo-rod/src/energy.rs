@@ -6,26 +6,15 @@
 //! second-order terms of the parallel transport and of the reference twist (the holonomy terms
 //! that the textbook DER Hessian omits; see the crate docs).
 
-use nalgebra::{Matrix3, Point3, SMatrix, SVector, Vector3};
+use nalgebra::{Matrix3, Point3, Vector3};
 
 use crate::band::BandMatrix;
 
 pub(crate) type V3 = Vector3<f64>;
 pub(crate) type M3 = Matrix3<f64>;
-type V6 = SVector<f64, 6>;
-type M6 = SMatrix<f64, 6, 6>;
-type M4 = SMatrix<f64, 4, 4>;
-type M34 = SMatrix<f64, 3, 4>;
-type M36 = SMatrix<f64, 3, 6>;
-pub(crate) type V8 = SVector<f64, 8>;
-pub(crate) type M8 = SMatrix<f64, 8, 8>;
-#[cfg(test)]
-pub(crate) type V11 = SVector<f64, 11>;
-#[cfg(test)]
-pub(crate) type M11 = SMatrix<f64, 11, 11>;
 
 /// Sign of the holonomy (solid angle) in the reference twist; fixed by the FD tests.
-const HOLONOMY_SIGN: f64 = 1.0;
+pub(crate) const HOLONOMY_SIGN: f64 = 1.0;
 
 /// The configuration of a rod: nodes, twist angles and the reference frames they are measured in.
 #[derive(Clone, Debug, PartialEq)]
@@ -264,400 +253,354 @@ pub(crate) fn gravity_energy_abs(model: &Model, x: &[Point3<f64>]) -> f64 {
 }
 
 // ---------------------------------------------------------------------------------------------
-// Local derivatives at the base point.
+// Local derivatives of a bend-twist stencil at the base point.
 // ---------------------------------------------------------------------------------------------
 
-/// Jacobian of a material director `m` of an edge w.r.t. `(δe, δθ)` at the base point.
-#[inline]
-fn director_jac(fr: &Frame, m: &V3) -> M34 {
-    let je = -skew(m) * skew(&fr.t) / fr.len;
-    let jt = fr.t.cross(m);
-    let mut j = M34::zeros();
-    j.fixed_view_mut::<3, 3>(0, 0).copy_from(&je);
-    j.fixed_view_mut::<3, 1>(0, 3).copy_from(&jt);
-    j
+/// The lower triangle (`r >= c`) of a symmetric 8x8 matrix in a stencil's local variables
+/// `[a (3), b (3), θa, θb]`, row-major; the entries above the diagonal are unused zeros.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub(crate) struct Lower8(pub [[f64; 8]; 8]);
+
+impl Lower8 {
+    /// Entry `(r, c)` of the symmetric matrix, from either triangle.
+    #[inline]
+    pub(crate) fn get(&self, r: usize, c: usize) -> f64 {
+        if r >= c { self.0[r][c] } else { self.0[c][r] }
+    }
+
+    /// `self += s u uᵀ`.
+    #[inline]
+    fn add_outer(&mut self, u: &[f64; 8], s: f64) {
+        for (r, row) in self.0.iter_mut().enumerate() {
+            let ur = u[r] * s;
+            for (h, uc) in row[..=r].iter_mut().zip(u.iter()) {
+                *h += ur * uc;
+            }
+        }
+    }
+
+    /// `self += v` at `(r, c)` of the symmetric matrix: the lower entry, or twice the
+    /// diagonal one (`v` is then both `(r, c)` and its mirror).
+    #[inline]
+    fn add_sym(&mut self, r: usize, c: usize, v: f64) {
+        if r > c {
+            self.0[r][c] += v;
+        } else if r < c {
+            self.0[c][r] += v;
+        } else {
+            self.0[r][r] += 2.0 * v;
+        }
+    }
 }
 
-/// Hessian of `w · m(δe, δθ)` at the base point (exact, including the second-order parallel
-/// transport of the reference frame).
+/// A local 8-vector `[a (3), b (3), θa, θb]` from its parts.
 #[inline]
-fn director_weighted_hess(fr: &Frame, m: &V3, w: &V3) -> M4 {
+fn local8(a: &V3, b: &V3, theta_a: f64, theta_b: f64) -> [f64; 8] {
+    [a.x, a.y, a.z, b.x, b.y, b.z, theta_a, theta_b]
+}
+
+/// `[x, y, z]` of a vector.
+#[inline]
+fn arr(v: &V3) -> [f64; 3] {
+    [v.x, v.y, v.z]
+}
+
+/// The Jacobian `J` (3x6, rows by component) of `κb(a, b) = 2 a×b / (|a||b| + a·b)` with
+/// respect to the edge vectors, and the gradient (6) of `f = |a||b| + a·b`.
+struct BinormalJacobian {
+    jac: [[f64; 6]; 3],
+}
+
+impl BinormalJacobian {
+    /// `Jᵀ v` (6).
+    #[inline]
+    fn t_mul(&self, v: &V3) -> [f64; 6] {
+        let mut out = [0.0; 6];
+        for (c, o) in out.iter_mut().enumerate() {
+            *o = self.jac[0][c] * v.x + self.jac[1][c] * v.y + self.jac[2][c] * v.z;
+        }
+        out
+    }
+}
+
+/// Adds the second-order terms of a material director `m(e, θ)` of one edge, weighted by
+/// `w` (the Hessian of `w · m` with the transported frame, `director_weighted_hess` in
+/// `energy_reference`), and its cross terms with the binormal (`Jᵀ ∂m` and its mirror) to
+/// `h`. The edge's position variables start at `p0`, its twist is variable `q`.
+///
+/// Both `m` and `w = κb` are orthogonal to the edge's tangent `t`, which drops three terms
+/// of the general path: `(m × w) × t`, the `(e, θ)` block `((t × m) × w) × t`, and the
+/// `(m · t) I` part of `∂m/∂e = ((m · t) I - t mᵀ) / |e|` all vanish.
+#[inline]
+fn add_director_terms(
+    h: &mut Lower8,
+    fr: &Frame,
+    m: &V3,
+    w: &V3,
+    jac: &BinormalJacobian,
+    p0: usize,
+    q: usize,
+) {
     let t = &fr.t;
     let l = fr.len;
-    let l2 = l * l;
-    let pp = M3::identity() - t * t.transpose();
-    let ga = m.cross(w).cross(t);
-    let mt = m.cross(t);
-    let wt = w.cross(t);
+    let il2 = 1.0 / (l * l);
+    let mt = arr(&m.cross(t));
+    let wt = arr(&w.cross(t));
     let mw = m.dot(w);
-    let hee = -(t * ga.transpose() + ga * t.transpose()) / l2
-        + (mt * wt.transpose() + wt * mt.transpose()) * (0.5 / l2)
-        - pp * (mw / l2);
-    let het = t.cross(m).cross(w).cross(t) / l;
-    let mut h = M4::zeros();
-    h.fixed_view_mut::<3, 3>(0, 0).copy_from(&hee);
-    h.fixed_view_mut::<3, 1>(0, 3).copy_from(&het);
-    h.fixed_view_mut::<1, 3>(3, 0).copy_from(&het.transpose());
-    h[(3, 3)] = -mw;
-    h
+    let ta = arr(t);
+    for r in 0..3 {
+        for c in 0..=r {
+            let delta = if r == c { 1.0 } else { 0.0 };
+            h.0[p0 + r][p0 + c] += (mt[r] * wt[c] + wt[r] * mt[c]) * (0.5 * il2)
+                - (delta - ta[r] * ta[c]) * (mw * il2);
+        }
+    }
+    h.0[q][q] -= mw;
+    // Cross terms Jᵀ [∂m/∂e | ∂m/∂θ] with ∂m/∂e = -t mᵀ / |e| and ∂m/∂θ = t × m.
+    let p = jac.t_mul(t);
+    let ma = arr(&(m / l));
+    for (r, pr) in p.iter().enumerate() {
+        for c in 0..3 {
+            h.add_sym(r, p0 + c, -pr * ma[c]);
+        }
+    }
+    let jt = jac.t_mul(&t.cross(m));
+    for (r, v) in jt.iter().enumerate() {
+        h.0[q][r] += v;
+    }
 }
 
-/// Quantities of `κb(a, b) = 2 a×b / (|a||b| + a·b)` at the base point.
-struct CurvatureBinormal {
-    kb: V3,
-    f: f64,
-    grad_f: V6,
-    jac: M36,
-    a: V3,
-    b: V3,
-    ta: V3,
-    tb: V3,
-    la: f64,
-    lb: f64,
+/// The bend-twist stencil at interior node `i`: the frames and twist angles of its two edges
+/// `a = x_i - x_{i-1}` and `b = x_{i+1} - x_i`, the reference twist `mu`, and which of the two
+/// energies to include. Its derivatives are in the local variables `[a (3), b (3), θa, θb]`.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Stencil<'a> {
+    pub model: &'a Model,
+    pub i: usize,
+    pub fa: &'a Frame,
+    pub fb: &'a Frame,
+    pub theta: [f64; 2],
+    pub mu: f64,
+    pub bend: bool,
+    pub twist: bool,
 }
 
-impl CurvatureBinormal {
-    fn new(fa: &Frame, fb: &Frame) -> Self {
-        let a = fa.t * fa.len;
-        let b = fb.t * fb.len;
+impl Stencil<'_> {
+    /// Bending and/or twisting energy with its exact gradient and Hessian (the lower
+    /// triangle).
+    ///
+    /// With `c_k = EI_k / l̄ (κ_k - κ̄_k)`, the bending Hessian is
+    /// `Σ_k EI_k / l̄ ∇κ_k ∇κ_kᵀ + Σ_k c_k ∇²κ_k`; the gradients `∇κ_k` are the closed forms of
+    /// [`Self::gradient`], and the second derivatives are linear in the weights, so both
+    /// curvatures share one evaluation of each part with combined weights:
+    /// - `∇²(κb · W)` with the directors held, `W = Σ_k c_k ∂κ_k/∂κb`;
+    /// - the directors' own second derivatives, weighted by `κb` (edge `a` with
+    ///   `M_a = (c1 m2,a - c2 m1,a) / 2`, edge `b` likewise);
+    /// - the cross terms `Jᵀ ∂M` of the binormal's Jacobian `J` with the directors'.
+    ///
+    /// The reference twist's derivatives include the holonomy (solid angle) terms. Written with
+    /// plain arrays and only the lower triangle; equal to the general path of
+    /// `energy_reference` up to rounding (tested).
+    pub(crate) fn hessian(&self) -> (f64, [f64; 8], Lower8) {
+        let (model, i, fa, fb) = (self.model, self.i, self.fa, self.fb);
+        let ([theta_a, theta_b], mu, bend, twist) = (self.theta, self.mu, self.bend, self.twist);
+        let lbar = model.vor_len[i];
+        let (ta, tb) = (&fa.t, &fb.t);
         let (la, lb) = (fa.len, fb.len);
-        let f = la * lb + a.dot(&b);
-        let n = a.cross(&b);
-        let kb = n * (2.0 / f);
-        let mut grad_f = V6::zeros();
-        grad_f.fixed_rows_mut::<3>(0).copy_from(&(fa.t * lb + b));
-        grad_f.fixed_rows_mut::<3>(3).copy_from(&(fb.t * la + a));
-        let mut jn = M36::zeros();
-        jn.fixed_view_mut::<3, 3>(0, 0).copy_from(&(-skew(&b)));
-        jn.fixed_view_mut::<3, 3>(0, 3).copy_from(&skew(&a));
-        let jac = jn * (2.0 / f) - n * grad_f.transpose() * (2.0 / (f * f));
-        Self {
-            kb,
-            f,
-            grad_f,
-            jac,
-            a,
-            b,
-            ta: fa.t,
-            tb: fb.t,
-            la,
-            lb,
-        }
-    }
-
-    /// Hessian of `f = |a||b| + a·b`.
-    fn hess_f(&self) -> M6 {
-        let i3 = M3::identity();
-        let mut hess_f = M6::zeros();
-        hess_f
-            .fixed_view_mut::<3, 3>(0, 0)
-            .copy_from(&((i3 - self.ta * self.ta.transpose()) * (self.lb / self.la)));
-        hess_f
-            .fixed_view_mut::<3, 3>(3, 3)
-            .copy_from(&((i3 - self.tb * self.tb.transpose()) * (self.la / self.lb)));
-        let ab = self.ta * self.tb.transpose() + i3;
-        hess_f.fixed_view_mut::<3, 3>(0, 3).copy_from(&ab);
-        hess_f
-            .fixed_view_mut::<3, 3>(3, 0)
-            .copy_from(&ab.transpose());
-        hess_f
-    }
-
-    /// Hessian of `w · κb` w.r.t. `(a, b)`.
-    fn weighted_hess(&self, w: &V3) -> M6 {
-        let f = self.f;
-        let s = w.dot(&self.a.cross(&self.b));
-        let mut gs = V6::zeros();
-        gs.fixed_rows_mut::<3>(0).copy_from(&self.b.cross(w));
-        gs.fixed_rows_mut::<3>(3).copy_from(&w.cross(&self.a));
-        let mut hs = M6::zeros();
-        let sw = skew(w);
-        hs.fixed_view_mut::<3, 3>(0, 3).copy_from(&(-sw));
-        hs.fixed_view_mut::<3, 3>(3, 0).copy_from(&sw);
-        let gf = &self.grad_f;
-        hs * (2.0 / f)
-            - (gs * gf.transpose() + gf * gs.transpose()) * (2.0 / (f * f))
-            - self.hess_f() * (2.0 * s / (f * f))
-            + gf * gf.transpose() * (4.0 * s / (f * f * f))
-    }
-}
-
-/// Gradient and Hessian of the reference twist w.r.t. `(a, b)` at the base point, exact for
-/// time-parallel transported frames (holonomy = solid angle of the tangent quadrilateral).
-fn reference_twist_derivs(fa: &Frame, fb: &Frame, want_hess: bool) -> (V6, M6) {
-    let ta = &fa.t;
-    let tb = &fb.t;
-    let k = ta.cross(tb);
-    let c = ta.dot(tb);
-    let d = 2.0 * (1.0 + c);
-    if !want_hess {
-        let g = k * (2.0 / d);
-        let mut grad = V6::zeros();
-        grad.fixed_rows_mut::<3>(0).copy_from(&(g / fa.len));
-        grad.fixed_rows_mut::<3>(3).copy_from(&(g / fb.len));
-        return (grad * HOLONOMY_SIGN, M6::zeros());
-    }
-    // Solid-angle derivatives in (ta, tb), projected onto the tangent planes:
-    // P_a s = tb - c ta, P_b s = ta - c tb with s = ta + tb; P_a [ta]x P_b = [ta]x - k tbᵀ.
-    let g = k * (2.0 / d);
-    let sa = tb - ta * c;
-    let sb = ta - tb * c;
-    let (la, lb) = (fa.len, fb.len);
-    let q = 2.0 / (d * d);
-    let haa =
-        ((k * sa.transpose() + sa * k.transpose()) * q + ta * g.transpose() + g * ta.transpose())
-            * (-1.0 / (la * la));
-    let hbb =
-        ((k * sb.transpose() + sb * k.transpose()) * q + tb * g.transpose() + g * tb.transpose())
-            * (-1.0 / (lb * lb));
-    let hab = ((skew(ta) - k * tb.transpose()) * (2.0 / d) - k * sb.transpose() * (2.0 * q))
-        * (1.0 / (la * lb));
-    let mut grad = V6::zeros();
-    grad.fixed_rows_mut::<3>(0).copy_from(&(g / la));
-    grad.fixed_rows_mut::<3>(3).copy_from(&(g / lb));
-    let mut h = M6::zeros();
-    h.fixed_view_mut::<3, 3>(0, 0).copy_from(&haa);
-    h.fixed_view_mut::<3, 3>(3, 3).copy_from(&hbb);
-    h.fixed_view_mut::<3, 3>(0, 3).copy_from(&hab);
-    h.fixed_view_mut::<3, 3>(3, 0).copy_from(&hab.transpose());
-    (grad * HOLONOMY_SIGN, h * HOLONOMY_SIGN)
-}
-
-/// `h += s · a aᵀ` in place, lower triangle only (`r >= c`; the stencil scatter reads only
-/// that triangle of the local Hessian, and the upper one is left untouched).
-#[inline]
-fn add_sym_outer(h: &mut M8, a: &V8, s: f64) {
-    let a = a.as_slice();
-    // Column-major storage: column c is h[8c .. 8c + 8].
-    for (c, col) in h.as_mut_slice().chunks_exact_mut(8).enumerate() {
-        let ac = a[c] * s;
-        for (hv, av) in col[c..].iter_mut().zip(a[c..].iter()) {
-            *hv += av * ac;
-        }
-    }
-}
-
-const IDX_A: [usize; 4] = [0, 1, 2, 6];
-const IDX_B: [usize; 4] = [3, 4, 5, 7];
-
-/// Bending and/or twisting energy of the stencil at interior node `i` with its exact gradient
-/// and Hessian in local variables `[a (3), b (3), θa, θb]` (`a`, `b` the two edge vectors).
-/// Only the lower triangle (`r >= c`) of the returned Hessian is complete: that is all the
-/// scatter into the symmetric band reads.
-pub(crate) fn bend_twist_local(
-    model: &Model,
-    i: usize,
-    fa: &Frame,
-    fb: &Frame,
-    theta_a: f64,
-    theta_b: f64,
-    mu: f64,
-    bend: bool,
-    twist: bool,
-    want_hess: bool,
-) -> (f64, V8, M8) {
-    let lbar = model.vor_len[i];
-    let mut e = 0.0;
-    let mut g = V8::zeros();
-    let mut h = M8::zeros();
-    if bend {
-        let cb = CurvatureBinormal::new(fa, fb);
-        // Second derivatives are linear in the weights, so both curvature components share one
-        // evaluation with combined weights c_k = EI_k / l̄ * sign_k * (κ_k - κ̄_k).
-        let mut w_tot = V3::zeros();
-        let mut ma_tot = V3::zeros();
-        let mut mb_tot = V3::zeros();
-        let jkt = cb.jac.transpose();
-        for k in 0..2 {
-            let ei = model.ei[k];
-            if ei == 0.0 {
-                continue;
+        let (ia, ib) = (1.0 / la, 1.0 / lb);
+        let c = ta.dot(tb);
+        let chi = 1.0 + c;
+        let k = ta.cross(tb);
+        let kb = k * (2.0 / chi);
+        let mut e = 0.0;
+        let mut g = [0.0; 8];
+        let mut h = Lower8::default();
+        if bend {
+            let ts = ta + tb;
+            let tt = ts / chi;
+            let m1s = fa.m1 + fb.m1;
+            let m2s = fa.m2 + fb.m2;
+            let k1 = 0.5 * kb.dot(&m2s);
+            let k2 = -0.5 * kb.dot(&m1s);
+            let kk = [model.ei[0] / lbar, model.ei[1] / lbar];
+            let d1 = k1 - model.kappa_bar[i][0];
+            let d2 = k2 - model.kappa_bar[i][1];
+            let (c1, c2) = (kk[0] * d1, kk[1] * d2);
+            e += 0.5 * (c1 * d1 + c2 * d2);
+            let (m1t, m2t) = (m1s / chi, m2s / chi);
+            let g1a = (tb.cross(&m2t) - tt * k1) * ia;
+            let g1b = (-ta.cross(&m2t) - tt * k1) * ib;
+            let g2a = (-tb.cross(&m1t) - tt * k2) * ia;
+            let g2b = (ta.cross(&m1t) - tt * k2) * ib;
+            let g1 = local8(&g1a, &g1b, -0.5 * kb.dot(&fa.m1), -0.5 * kb.dot(&fb.m1));
+            let g2 = local8(&g2a, &g2b, -0.5 * kb.dot(&fa.m2), -0.5 * kb.dot(&fb.m2));
+            for r in 0..8 {
+                g[r] = c1 * g1[r] + c2 * g2[r];
             }
-            let (ma, mb, sgn) = if k == 0 {
-                (&fa.m2, &fb.m2, 0.5)
-            } else {
-                (&fa.m1, &fb.m1, -0.5)
-            };
+            h.add_outer(&g1, kk[0]);
+            h.add_outer(&g2, kk[1]);
+            let ma = (fa.m2 * c1 - fa.m1 * c2) * 0.5;
+            let mb = (fb.m2 * c1 - fb.m1 * c2) * 0.5;
             let w = ma + mb;
-            let kappa = sgn * cb.kb.dot(&w);
-            let ja = director_jac(fa, ma);
-            let jb = director_jac(fb, mb);
-            let mut gk = V8::zeros();
-            let gab = jkt * w;
+            // ∇²(κb · w) with κb = 2 n / f, n = a × b, f = |a||b| + a·b:
+            // (2/f) ∇²(w·n) - (u ∇fᵀ + ∇f uᵀ) - (2 w·n / f²) ∇²f, u = (2/f²) ∇(w·n) - (2 w·n / f³) ∇f.
+            let (a, b) = (ta * la, tb * lb);
+            let f = la * lb * chi;
+            let n = a.cross(&b);
+            let s = w.dot(&n);
+            let gf = [
+                lb * ts.x,
+                lb * ts.y,
+                lb * ts.z,
+                la * ts.x,
+                la * ts.y,
+                la * ts.z,
+            ];
+            let (bw, wa) = (b.cross(&w), w.cross(&a));
+            let gs = [bw.x, bw.y, bw.z, wa.x, wa.y, wa.z];
+            let (f2, f3) = (2.0 / (f * f), 2.0 * s / (f * f * f));
+            let u: [f64; 6] = std::array::from_fn(|r| gs[r] * f2 - gf[r] * f3);
+            let sf = s * f2;
+            let (taa, tba) = (arr(ta), arr(tb));
+            let (rab, rba) = (lb * ia, la * ib);
             for r in 0..6 {
-                gk[r] = gab[r];
+                for cc in 0..=r {
+                    let delta = if r % 3 == cc % 3 { 1.0 } else { 0.0 };
+                    let hf = match (r < 3, cc < 3) {
+                        (true, true) => (delta - taa[r] * taa[cc]) * rab,
+                        (false, false) => (delta - tba[r - 3] * tba[cc - 3]) * rba,
+                        _ => tba[r - 3] * taa[cc] + delta,
+                    };
+                    h.0[r][cc] -= u[r] * gf[cc] + gf[r] * u[cc] + sf * hf;
+                }
             }
-            let ga = ja.transpose() * cb.kb;
-            let gb = jb.transpose() * cb.kb;
-            for r in 0..4 {
-                gk[IDX_A[r]] += ga[r];
-                gk[IDX_B[r]] += gb[r];
+            let sw = skew(&w) * (2.0 / f);
+            for r in 0..3 {
+                for cc in 0..3 {
+                    h.0[3 + r][cc] += sw[(r, cc)];
+                }
             }
-            gk *= sgn;
-            let dk = kappa - model.kappa_bar[i][k];
-            e += 0.5 * ei / lbar * dk * dk;
-            g += gk * (ei / lbar * dk);
-            if want_hess {
-                add_sym_outer(&mut h, &gk, ei / lbar);
-                let c = ei / lbar * sgn * dk;
-                w_tot += w * c;
-                ma_tot += ma * c;
-                mb_tot += mb * c;
+            // J = (2/f) [-[b]× | [a]×] - (2/f²) n ∇fᵀ.
+            let (sb, sa) = (skew(&b), skew(&a));
+            let nn = arr(&n);
+            let jac = BinormalJacobian {
+                jac: std::array::from_fn(|r| {
+                    std::array::from_fn(|cc| {
+                        let lin = if cc < 3 {
+                            -sb[(r, cc)]
+                        } else {
+                            sa[(r, cc - 3)]
+                        };
+                        lin * (2.0 / f) - nn[r] * gf[cc] * f2
+                    })
+                }),
+            };
+            add_director_terms(&mut h, fa, &ma, &kb, &jac, 0, 6);
+            add_director_terms(&mut h, fb, &mb, &kb, &jac, 3, 7);
+        }
+        if twist && model.gj != 0.0 {
+            let m = theta_b - theta_a + mu - model.twist_bar[i];
+            let kt = model.gj / lbar;
+            e += 0.5 * kt * m * m;
+            // ∇μ = (κb / 2) (1/|a|, 1/|b|), and its Hessian with the holonomy terms.
+            let gv = k / chi;
+            let sg = HOLONOMY_SIGN;
+            let gm = local8(&(gv * (sg * ia)), &(gv * (sg * ib)), -1.0, 1.0);
+            for r in 0..8 {
+                g[r] += kt * m * gm[r];
+            }
+            h.add_outer(&gm, kt);
+            let cw = kt * m * sg;
+            let d = 2.0 * chi;
+            let q = 2.0 / (d * d);
+            let (sa, sb) = (arr(&(tb - ta * c)), arr(&(ta - tb * c)));
+            let (kv, gva, taa, tba) = (arr(&k), arr(&gv), arr(ta), arr(tb));
+            let (ca, cb, cab) = (-cw * ia * ia, -cw * ib * ib, cw * ia * ib);
+            let st = skew(ta);
+            for r in 0..3 {
+                for cc in 0..=r {
+                    h.0[r][cc] += ca
+                        * ((kv[r] * sa[cc] + sa[r] * kv[cc]) * q
+                            + taa[r] * gva[cc]
+                            + gva[r] * taa[cc]);
+                    h.0[3 + r][3 + cc] += cb
+                        * ((kv[r] * sb[cc] + sb[r] * kv[cc]) * q
+                            + tba[r] * gva[cc]
+                            + gva[r] * tba[cc]);
+                }
+                // (b, a) block: the transpose of ((ta]× - k tbᵀ) (2/d) - 2q k sbᵀ) / (|a||b|).
+                for cc in 0..3 {
+                    h.0[3 + r][cc] += cab
+                        * ((st[(cc, r)] - kv[cc] * tba[r]) * (2.0 / d)
+                            - kv[cc] * sb[r] * (2.0 * q));
+                }
             }
         }
-        if want_hess {
-            let hw = cb.weighted_hess(&w_tot);
-            for (hc, wc) in h
-                .as_mut_slice()
-                .chunks_exact_mut(8)
-                .zip(hw.as_slice().chunks_exact(6))
-            {
-                for (a, b) in hc[..6].iter_mut().zip(wc.iter()) {
-                    *a += b;
-                }
-            }
-            let ha = director_weighted_hess(fa, &ma_tot, &cb.kb);
-            let hb = director_weighted_hess(fb, &mb_tot, &cb.kb);
-            for r in 0..4 {
-                for c in 0..4 {
-                    h[(IDX_A[r], IDX_A[c])] += ha[(r, c)];
-                    h[(IDX_B[r], IDX_B[c])] += hb[(r, c)];
-                }
-            }
-            let ca = jkt * director_jac(fa, &ma_tot);
-            let cbm = jkt * director_jac(fb, &mb_tot);
-            for r in 0..6 {
-                for c in 0..4 {
-                    h[(r, IDX_A[c])] += ca[(r, c)];
-                    h[(IDX_A[c], r)] += ca[(r, c)];
-                    h[(r, IDX_B[c])] += cbm[(r, c)];
-                    h[(IDX_B[c], r)] += cbm[(r, c)];
-                }
-            }
-        }
+        (e, g, h)
     }
-    if twist && model.gj != 0.0 {
-        let m = theta_b - theta_a + mu - model.twist_bar[i];
-        let (gmu, hmu) = reference_twist_derivs(fa, fb, want_hess);
-        let mut gm = V8::zeros();
-        for r in 0..6 {
-            gm[r] = gmu[r];
-        }
-        gm[6] = -1.0;
-        gm[7] = 1.0;
-        let kt = model.gj / lbar;
-        e += 0.5 * kt * m * m;
-        g += gm * (kt * m);
-        if want_hess {
-            add_sym_outer(&mut h, &gm, kt);
-            let c = kt * m;
-            for (hc, wc) in h
-                .as_mut_slice()
-                .chunks_exact_mut(8)
-                .zip(hmu.as_slice().chunks_exact(6))
-            {
-                for (a, b) in hc[..6].iter_mut().zip(wc.iter()) {
-                    *a += c * b;
-                }
+
+    /// The energy and gradient of [`Self::hessian`] alone, from the closed-form curvature
+    /// gradients (Bergou et al. 2010, "Discrete viscous threads", with `χ = 1 + ta·tb`,
+    /// `t̃ = (ta + tb) / χ`, `m̃_k = (m_k,a + m_k,b) / χ`):
+    /// `∂κ1/∂a = (-κ1 t̃ + tb × m̃2) / |a|`, `∂κ1/∂b = (-κ1 t̃ - ta × m̃2) / |b|`,
+    /// `∂κ2/∂a = (-κ2 t̃ - tb × m̃1) / |a|`, `∂κ2/∂b = (-κ2 t̃ + ta × m̃1) / |b|`,
+    /// `∂κ1/∂θ = -κb·m1 / 2`, `∂κ2/∂θ = -κb·m2 / 2` (per edge), and the reference twist's
+    /// `∂μ/∂a = κb / (2|a|)`, `∂μ/∂b = κb / (2|b|)`. Both curvatures share one evaluation with
+    /// the combined weights; equal to the general path up to rounding (tested).
+    #[inline]
+    pub(crate) fn gradient(&self) -> (f64, [f64; 8]) {
+        let (model, i, fa, fb) = (self.model, self.i, self.fa, self.fb);
+        let ([theta_a, theta_b], mu, bend, twist) = (self.theta, self.mu, self.bend, self.twist);
+        let lbar = model.vor_len[i];
+        let (ta, tb) = (&fa.t, &fb.t);
+        let chi = 1.0 + ta.dot(tb);
+        let kb = ta.cross(tb) * (2.0 / chi);
+        let (ia, ib) = (1.0 / fa.len, 1.0 / fb.len);
+        let mut e = 0.0;
+        let mut g = [0.0; 8];
+        if bend {
+            let tt = (ta + tb) / chi;
+            let m1s = fa.m1 + fb.m1;
+            let m2s = fa.m2 + fb.m2;
+            let k1 = 0.5 * kb.dot(&m2s);
+            let k2 = -0.5 * kb.dot(&m1s);
+            let c1 = model.ei[0] / lbar * (k1 - model.kappa_bar[i][0]);
+            let c2 = model.ei[1] / lbar * (k2 - model.kappa_bar[i][1]);
+            e += 0.5 * (c1 * (k1 - model.kappa_bar[i][0]) + c2 * (k2 - model.kappa_bar[i][1]));
+            // Σ_k c_k ∇κ_k, combined: -(c1 κ1 + c2 κ2) t̃ plus the cross terms with
+            // w = (c1 m2s - c2 m1s) / χ.
+            let ck = c1 * k1 + c2 * k2;
+            let w = (m2s * c1 - m1s * c2) / chi;
+            let ga = (tb.cross(&w) - tt * ck) * ia;
+            let gb = (-ta.cross(&w) - tt * ck) * ib;
+            for r in 0..3 {
+                g[r] = ga[r];
+                g[3 + r] = gb[r];
             }
+            g[6] = -0.5 * (c1 * kb.dot(&fa.m1) + c2 * kb.dot(&fa.m2));
+            g[7] = -0.5 * (c1 * kb.dot(&fb.m1) + c2 * kb.dot(&fb.m2));
         }
+        if twist && model.gj != 0.0 {
+            let m = theta_b - theta_a + mu - model.twist_bar[i];
+            let kt = model.gj / lbar;
+            e += 0.5 * kt * m * m;
+            let c = kt * m * HOLONOMY_SIGN * 0.5;
+            for r in 0..3 {
+                g[r] += c * kb[r] * ia;
+                g[3 + r] += c * kb[r] * ib;
+            }
+            g[6] -= kt * m;
+            g[7] += kt * m;
+        }
+        (e, g)
     }
-    (e, g, h)
 }
 
-/// [`bend_twist_local`] without the Hessian, from the closed-form curvature gradients
-/// (Bergou et al. 2010, "Discrete viscous threads", with `χ = 1 + ta·tb`,
-/// `t̃ = (ta + tb) / χ`, `m̃_k = (m_k,a + m_k,b) / χ`):
-/// `∂κ1/∂a = (-κ1 t̃ + tb × m̃2) / |a|`, `∂κ1/∂b = (-κ1 t̃ - ta × m̃2) / |b|`,
-/// `∂κ2/∂a = (-κ2 t̃ - tb × m̃1) / |a|`, `∂κ2/∂b = (-κ2 t̃ + ta × m̃1) / |b|`,
-/// `∂κ1/∂θ = -κb·m1 / 2`, `∂κ2/∂θ = -κb·m2 / 2` (per edge), and the reference twist's
-/// `∂μ/∂a = κb / (2|a|)`, `∂μ/∂b = κb / (2|b|)`. About a quarter of the flops of the
-/// general path; equal to it up to rounding (tested).
+/// Adds the local `[a, b, θa, θb]` gradient of the stencil at node `i` to the global
+/// interleaved gradient (`Bᵀ g` with the ±1 map `B`: the stencil DOFs are
+/// `[x_{i-1}, θ_{i-1}, x_i, θ_i, x_{i+1}]`, `a = x_i - x_{i-1}`, `b = x_{i+1} - x_i`).
 #[inline]
-pub(crate) fn bend_twist_grad_local(
-    model: &Model,
-    i: usize,
-    fa: &Frame,
-    fb: &Frame,
-    theta_a: f64,
-    theta_b: f64,
-    mu: f64,
-    bend: bool,
-    twist: bool,
-) -> (f64, V8) {
-    let lbar = model.vor_len[i];
-    let (ta, tb) = (&fa.t, &fb.t);
-    let chi = 1.0 + ta.dot(tb);
-    let kb = ta.cross(tb) * (2.0 / chi);
-    let (ia, ib) = (1.0 / fa.len, 1.0 / fb.len);
-    let mut e = 0.0;
-    let mut g = V8::zeros();
-    if bend {
-        let tt = (ta + tb) / chi;
-        let m1s = fa.m1 + fb.m1;
-        let m2s = fa.m2 + fb.m2;
-        let k1 = 0.5 * kb.dot(&m2s);
-        let k2 = -0.5 * kb.dot(&m1s);
-        let c1 = model.ei[0] / lbar * (k1 - model.kappa_bar[i][0]);
-        let c2 = model.ei[1] / lbar * (k2 - model.kappa_bar[i][1]);
-        e += 0.5 * (c1 * (k1 - model.kappa_bar[i][0]) + c2 * (k2 - model.kappa_bar[i][1]));
-        // Σ_k c_k ∇κ_k, combined: -(c1 κ1 + c2 κ2) t̃ plus the cross terms with
-        // w = (c1 m2s - c2 m1s) / χ.
-        let ck = c1 * k1 + c2 * k2;
-        let w = (m2s * c1 - m1s * c2) / chi;
-        let ga = (tb.cross(&w) - tt * ck) * ia;
-        let gb = (-ta.cross(&w) - tt * ck) * ib;
-        for r in 0..3 {
-            g[r] = ga[r];
-            g[3 + r] = gb[r];
-        }
-        g[6] = -0.5 * (c1 * kb.dot(&fa.m1) + c2 * kb.dot(&fa.m2));
-        g[7] = -0.5 * (c1 * kb.dot(&fb.m1) + c2 * kb.dot(&fb.m2));
-    }
-    if twist && model.gj != 0.0 {
-        let m = theta_b - theta_a + mu - model.twist_bar[i];
-        let kt = model.gj / lbar;
-        e += 0.5 * kt * m * m;
-        let c = kt * m * HOLONOMY_SIGN * 0.5;
-        for r in 0..3 {
-            g[r] += c * kb[r] * ia;
-            g[3 + r] += c * kb[r] * ib;
-        }
-        g[6] -= kt * m;
-        g[7] += kt * m;
-    }
-    (e, g)
-}
-
-/// Local variables that each stencil DOF `[x_{i-1}, θ_{i-1}, x_i, θ_i, x_{i+1}]` enters, with
-/// signs: `a = x_i - x_{i-1}`, `b = x_{i+1} - x_i`. Entries `(local index, sign)`; unused = 255.
-#[cfg(test)]
-const STENCIL_MAP: [[(u8, f64); 2]; 11] = [
-    [(0, -1.0), (255, 0.0)],
-    [(1, -1.0), (255, 0.0)],
-    [(2, -1.0), (255, 0.0)],
-    [(6, 1.0), (255, 0.0)],
-    [(0, 1.0), (3, -1.0)],
-    [(1, 1.0), (4, -1.0)],
-    [(2, 1.0), (5, -1.0)],
-    [(7, 1.0), (255, 0.0)],
-    [(3, 1.0), (255, 0.0)],
-    [(4, 1.0), (255, 0.0)],
-    [(5, 1.0), (255, 0.0)],
-];
-
-/// Adds the local `[a, b, θa, θb]` gradient and Hessian (its lower triangle) of the stencil at
-/// node `i` to the global
-/// interleaved gradient and band Hessian (`Bᵀ g`, `Bᵀ H B` with the ±1 map `B`: the stencil DOFs
-/// are `[x_{i-1}, θ_{i-1}, x_i, θ_i, x_{i+1}]`, `a = x_i - x_{i-1}`, `b = x_{i+1} - x_i`).
-#[inline]
-pub(crate) fn scatter_stencil(
-    i: usize,
-    g8: &V8,
-    h8: &M8,
-    grad: &mut [f64],
-    hess: Option<&mut BandMatrix>,
-) {
+pub(crate) fn scatter_gradient(i: usize, g8: &[f64; 8], grad: &mut [f64]) {
     let off = 4 * (i - 1);
     for k in 0..3 {
         grad[off + k] -= g8[k];
@@ -666,65 +609,51 @@ pub(crate) fn scatter_stencil(
     }
     grad[off + 3] += g8[6];
     grad[off + 7] += g8[7];
-    if let Some(hm) = hess {
-        // Only the lower triangle of `h8` is read (the diagonal blocks are mirrored).
-        let lower = |o: usize| {
-            M3::from_fn(|r, c| {
-                let (r, c) = if r >= c { (r, c) } else { (c, r) };
-                h8[(o + r, o + c)]
-            })
-        };
-        let haa = lower(0);
-        let hba = h8.fixed_view::<3, 3>(3, 0);
-        let hbb = lower(3);
-        // Position blocks (stencil DOFs x0 = 0..3, θ0 = 3, x1 = 4..7, θ1 = 7, x2 = 8..11),
-        // added straight into the band's lower triangle.
-        let x1x0 = hba - haa;
-        let x1x1 = haa - hba - hba.transpose() + hbb;
-        let x2x1 = hba - hbb;
-        let mut put = |r: usize, c: usize, v: f64| hm.add_lower(off + r, off + c, v);
-        for r in 0..3 {
-            for c in 0..3 {
-                if c <= r {
-                    put(r, c, haa[(r, c)]);
-                    put(4 + r, 4 + c, x1x1[(r, c)]);
-                    put(8 + r, 8 + c, hbb[(r, c)]);
-                }
-                put(4 + r, c, x1x0[(r, c)]);
-                put(8 + r, c, -hba[(r, c)]);
-                put(8 + r, 4 + c, x2x1[(r, c)]);
-            }
-        }
-        // Twist rows: the (θ, a) and (θ, b) couplings; lower triangle: the twist DOF's row
-        // for earlier DOFs, its column for later ones.
-        for k in 0..3 {
-            let (ha, hb) = (h8[(6, k)], h8[(6, 3 + k)]);
-            put(3, k, -ha);
-            put(4 + k, 3, ha - hb);
-            put(8 + k, 3, hb);
-            let (ha, hb) = (h8[(7, k)], h8[(7, 3 + k)]);
-            put(7, k, -ha);
-            put(7, 4 + k, ha - hb);
-            put(8 + k, 7, hb);
-        }
-        put(3, 3, h8[(6, 6)]);
-        put(7, 3, h8[(7, 6)]);
-        put(7, 7, h8[(7, 7)]);
-    }
 }
 
-/// Maps local `[a, b, θa, θb]` derivatives to the 11 stencil DOFs (dense reference version).
-#[cfg(test)]
-pub(crate) fn local_to_stencil(g8: &V8, h8: &M8) -> (V11, M11) {
-    let mut bm = SMatrix::<f64, 8, 11>::zeros();
-    for (p, m) in STENCIL_MAP.iter().enumerate() {
-        for &(r, s) in m {
-            if r != 255 {
-                bm[(r as usize, p)] = s;
+/// Adds the local Hessian of the stencil at node `i` to the band Hessian (`Bᵀ H B`, see
+/// [`scatter_gradient`]).
+#[inline]
+pub(crate) fn scatter_hessian(i: usize, h8: &Lower8, hm: &mut BandMatrix) {
+    let off = 4 * (i - 1);
+    let lower = |o: usize| M3::from_fn(|r, c| h8.get(o + r, o + c));
+    let haa = lower(0);
+    let hba = M3::from_fn(|r, c| h8.0[3 + r][c]);
+    let hbb = lower(3);
+    // Position blocks (stencil DOFs x0 = 0..3, θ0 = 3, x1 = 4..7, θ1 = 7, x2 = 8..11),
+    // added straight into the band's lower triangle.
+    let x1x0 = hba - haa;
+    let x1x1 = haa - hba - hba.transpose() + hbb;
+    let x2x1 = hba - hbb;
+    let mut put = |r: usize, c: usize, v: f64| hm.add_lower(off + r, off + c, v);
+    for r in 0..3 {
+        for c in 0..3 {
+            if c <= r {
+                put(r, c, haa[(r, c)]);
+                put(4 + r, 4 + c, x1x1[(r, c)]);
+                put(8 + r, 8 + c, hbb[(r, c)]);
             }
+            put(4 + r, c, x1x0[(r, c)]);
+            put(8 + r, c, -hba[(r, c)]);
+            put(8 + r, 4 + c, x2x1[(r, c)]);
         }
     }
-    (bm.transpose() * g8, bm.transpose() * h8 * bm)
+    // Twist rows: the (θ, a) and (θ, b) couplings; lower triangle: the twist DOF's row
+    // for earlier DOFs, its column for later ones.
+    let h = &h8.0;
+    for k in 0..3 {
+        let (ha, hb) = (h[6][k], h[6][3 + k]);
+        put(3, k, -ha);
+        put(4 + k, 3, ha - hb);
+        put(8 + k, 3, hb);
+        let (ha, hb) = (h[7][k], h[7][3 + k]);
+        put(7, k, -ha);
+        put(7, 4 + k, ha - hb);
+        put(8 + k, 7, hb);
+    }
+    put(3, 3, h[6][6]);
+    put(7, 3, h[7][6]);
+    put(7, 7, h[7][7]);
 }
 
 /// Stretching energy of edge `j` with gradient and Hessian w.r.t. the edge vector.
@@ -817,38 +746,27 @@ pub(crate) fn assemble(
         }
     }
     if parts.bend || parts.twist {
-        let want_hess = hess.is_some();
         for i in 1..ne {
-            if !want_hess {
-                let (e, g8) = bend_twist_grad_local(
-                    model,
-                    i,
-                    &frames[i - 1],
-                    &frames[i],
-                    state.theta[i - 1],
-                    state.theta[i],
-                    state.twist[i],
-                    parts.bend,
-                    parts.twist,
-                );
-                e_total += e;
-                scatter_stencil(i, &g8, &M8::zeros(), grad, None);
-                continue;
-            }
-            let (e, g8, h8) = bend_twist_local(
+            let stencil = Stencil {
                 model,
                 i,
-                &frames[i - 1],
-                &frames[i],
-                state.theta[i - 1],
-                state.theta[i],
-                state.twist[i],
-                parts.bend,
-                parts.twist,
-                want_hess,
-            );
-            e_total += e;
-            scatter_stencil(i, &g8, &h8, grad, hess.as_deref_mut());
+                fa: &frames[i - 1],
+                fb: &frames[i],
+                theta: [state.theta[i - 1], state.theta[i]],
+                mu: state.twist[i],
+                bend: parts.bend,
+                twist: parts.twist,
+            };
+            if let Some(hm) = hess.as_deref_mut() {
+                let (e, g8, h8) = stencil.hessian();
+                e_total += e;
+                scatter_gradient(i, &g8, grad);
+                scatter_hessian(i, &h8, hm);
+            } else {
+                let (e, g8) = stencil.gradient();
+                e_total += e;
+                scatter_gradient(i, &g8, grad);
+            }
         }
     }
     if parts.gravity {

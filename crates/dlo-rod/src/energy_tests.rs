@@ -6,6 +6,7 @@ use rand_chacha::ChaCha8Rng;
 
 use crate::band::BandMatrix;
 use crate::energy::*;
+use crate::energy_reference::{M8, V8, local_to_stencil};
 
 struct Setup {
     model: Model,
@@ -273,7 +274,14 @@ fn stencil_scatter_equals_dense_map() {
     let nd = 4 * 5 - 1;
     let mut grad = vec![0.0; nd];
     let mut band = BandMatrix::new(nd, 10);
-    scatter_stencil(2, &g8, &h8, &mut grad, Some(&mut band));
+    let mut lower = Lower8::default();
+    for r in 0..8 {
+        for c in 0..=r {
+            lower.0[r][c] = h8[(r, c)];
+        }
+    }
+    scatter_gradient(2, &g8.into(), &mut grad);
+    scatter_hessian(2, &lower, &mut band);
     for p in 0..11 {
         assert!((grad[4 + p] - g11[p]).abs() < 1e-14);
         for q in 0..11 {
