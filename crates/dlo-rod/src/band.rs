@@ -49,6 +49,17 @@ impl BandMatrix {
         self.data[k] += v;
     }
 
+    /// Adds `vals` to the lower-band entries `(i, i + 1 - vals.len() ..= i)` (the row's
+    /// last `vals.len() <= kd + 1` entries, up to the diagonal), which are contiguous.
+    #[inline]
+    pub(crate) fn add_row_tail(&mut self, i: usize, vals: &[f64]) {
+        debug_assert!(vals.len() <= self.kd + 1 && vals.len() <= i + 1);
+        let end = (i + 1) * (self.kd + 1);
+        for (d, v) in self.data[end - vals.len()..end].iter_mut().zip(vals) {
+            *d += v;
+        }
+    }
+
     /// Makes row and column `i` those of the identity (a fixed DOF).
     pub(crate) fn pin(&mut self, i: usize) {
         let lo = i.saturating_sub(self.kd);

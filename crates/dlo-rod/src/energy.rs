@@ -625,7 +625,10 @@ pub(crate) fn scatter_hessian(i: usize, h8: &Lower8, hm: &mut BandMatrix) {
     let x1x0 = hba - haa;
     let x1x1 = haa - hba - hba.transpose() + hbb;
     let x2x1 = hba - hbb;
-    let mut put = |r: usize, c: usize, v: f64| hm.add_lower(off + r, off + c, v);
+    // The stencil's 11x11 lower triangle, then added to the band row by row: the entries of
+    // a stencil row from its first DOF to the diagonal are contiguous in the band.
+    let mut h11 = [[0.0; 11]; 11];
+    let mut put = |r: usize, c: usize, v: f64| h11[r][c] += v;
     for r in 0..3 {
         for c in 0..3 {
             if c <= r {
@@ -654,6 +657,9 @@ pub(crate) fn scatter_hessian(i: usize, h8: &Lower8, hm: &mut BandMatrix) {
     put(3, 3, h[6][6]);
     put(7, 3, h[7][6]);
     put(7, 7, h[7][7]);
+    for (r, row) in h11.iter().enumerate() {
+        hm.add_row_tail(off + r, &row[..=r]);
+    }
 }
 
 /// Stretching energy of edge `j` with gradient and Hessian w.r.t. the edge vector.
