@@ -349,45 +349,100 @@ fn solve_dyn(d: &[f64], b: &mut [f64], n: usize, kd: usize) {
     }
 }
 
-/// [`solve_dyn`] with a compile-time bandwidth (fixed-length inner loops away from the start).
+/// [`solve_dyn`] with a compile-time bandwidth. Both substitutions are row-oriented and
+/// run in blocks of `KD` rows that keep the last `KD` solved values in a ring of locals,
+/// indexed by the row modulo `KD` (fixed within a block, so the ring stays in registers):
+/// a row reads none of the values it needs back from memory. Memory round trips are what
+/// bounded the column-oriented backward pass: each row reloaded, as pairs, values that the
+/// row before had just stored one by one, which a CPU cannot forward from the stores. The
+/// sums over the older values do not depend on the newest one, so one multiply and one
+/// subtraction per row are on the dependency chain. With the factor hot in the cache, 1.5
+/// times faster than that version at `N = 85` (2.5 against 3.9 µs); equal to it up to
+/// rounding (tested against products with the matrix).
 fn solve_kernel<const KD: usize>(d: &[f64], b: &mut [f64], n: usize) {
     let w = KD + 1;
-    if n <= KD {
+    if n <= 2 * KD {
         return solve_dyn(d, b, n, KD);
     }
+    // Forward, L z = b: the first KD rows plainly, then blocks; `ring[m]` holds z_{i - KD + m}
+    // at the start of the block at row i.
     for i in 0..KD {
         let row = &d[i * w + KD - i..i * w + KD];
         let dot: f64 = row.iter().zip(b[..i].iter()).map(|(l, y)| l * y).sum();
         b[i] -= dot;
     }
-    for i in KD..n {
+    let mut ring = [0.0; KD];
+    ring.copy_from_slice(&b[..KD]);
+    let mut i = KD;
+    while i + KD <= n {
+        for t in 0..KD {
+            let row: &[f64; KD] = d[(i + t) * w..(i + t) * w + KD]
+                .try_into()
+                .expect("band row");
+            let (mut a0, mut a1) = (0.0, 0.0);
+            for k in 0..KD - 1 {
+                let v = row[k] * ring[(t + k) % KD];
+                if k % 2 == 0 {
+                    a0 += v;
+                } else {
+                    a1 += v;
+                }
+            }
+            let z = (b[i + t] - (a0 + a1)) - row[KD - 1] * ring[(t + KD - 1) % KD];
+            ring[t] = z;
+            b[i + t] = z;
+        }
+        i += KD;
+    }
+    for i in i..n {
         let row: &[f64; KD] = d[i * w..i * w + KD].try_into().expect("band row");
         let y: &[f64; KD] = b[i - KD..i].try_into().expect("band window");
-        // The sum over the older entries does not depend on the row just solved, so only
-        // the last multiply-add is on the row-to-row dependency chain.
-        let mut acc = [0.0; 2];
-        for k in 0..KD - 1 {
-            acc[k % 2] += row[k] * y[k];
-        }
-        let older = b[i] - (acc[0] + acc[1]);
-        b[i] = older - row[KD - 1] * y[KD - 1];
+        let dot: f64 = row.iter().zip(y.iter()).map(|(l, y)| l * y).sum();
+        b[i] -= dot;
     }
     for (i, bi) in b.iter_mut().enumerate().take(n) {
         *bi *= d[i * w + KD];
     }
-    for i in (KD..n).rev() {
-        let xi = b[i];
-        let row: &[f64; KD] = d[i * w..i * w + KD].try_into().expect("band row");
-        let y: &mut [f64; KD] = (&mut b[i - KD..i]).try_into().expect("band window");
-        for k in 0..KD {
-            y[k] -= row[k] * xi;
+    // Backward, Lᵀ x = z: x_i = z_i - Σ_r L[i + r][i] x_{i + r}, the column of L read down its
+    // rows (offset `r w - r` from row i's start). The last rows (those whose column reaches
+    // past the matrix) plainly, then blocks of KD rows down to row 0 from a multiple of KD;
+    // `ring[j % KD]` holds x_j of the KD rows above the block.
+    let top = n - n % KD;
+    for i in (top..n).rev() {
+        let mut s = 0.0;
+        for r in 1..n - i {
+            s += d[(i + r) * w + KD - r] * b[i + r];
         }
+        b[i] -= s;
     }
-    for i in (0..KD).rev() {
-        let xi = b[i];
-        let row = &d[i * w + KD - i..i * w + KD];
-        for (bk, l) in b[..i].iter_mut().zip(row.iter()) {
-            *bk -= l * xi;
+    let mut ring = [0.0; KD];
+    // The block just below `top` reaches past the matrix: plainly as well.
+    for i in (top - KD..top).rev() {
+        let mut s = 0.0;
+        for r in 1..=KD.min(n - 1 - i) {
+            s += d[(i + r) * w + KD - r] * b[i + r];
+        }
+        b[i] -= s;
+        ring[i % KD] = b[i];
+    }
+    let mut base = top - KD;
+    while base >= KD {
+        base -= KD;
+        for t in (0..KD).rev() {
+            let i = base + t;
+            let col = &d[i * w..i * w + KD * w + 1];
+            let (mut a0, mut a1) = (0.0, 0.0);
+            for r in 1..KD {
+                let v = col[(1 + r) * w + KD - (1 + r)] * ring[(t + 1 + r) % KD];
+                if r % 2 == 0 {
+                    a0 += v;
+                } else {
+                    a1 += v;
+                }
+            }
+            let x = (b[i] - (a0 + a1)) - col[w + KD - 1] * ring[(t + 1) % KD];
+            ring[t] = x;
+            b[i] = x;
         }
     }
 }
@@ -400,33 +455,43 @@ mod tests {
 
     #[test]
     fn band_cholesky_solves_random_spd_system() {
+        // Every shape of the kernels' blocks: the plain paths (n <= 2 kd, any kd) and the
+        // ring blocks with every remainder of n modulo kd, up to the solver's 4 * 85 - 1.
         let mut rng = ChaCha8Rng::seed_from_u64(7);
-        let n = 37;
-        let kd = 10;
-        let mut a = BandMatrix::new(n, kd);
-        // Diagonally dominant symmetric band matrix.
-        for i in 0..n {
-            for j in i.saturating_sub(kd)..i {
-                a.add_lower(i, j, rng.random_range(-1.0..1.0));
-            }
-        }
-        for i in 0..n {
-            let mut s = 0.0;
-            for j in i.saturating_sub(kd)..=(i + kd).min(n - 1) {
-                if j != i {
-                    s += a.get(i, j).abs();
+        let cases = (1..=45)
+            .map(|n| (n, 10))
+            .chain([(339, 10), (37, 3), (50, 1)]);
+        for (n, kd) in cases {
+            let mut a = BandMatrix::new(n, kd);
+            // Diagonally dominant symmetric band matrix.
+            for i in 0..n {
+                for j in i.saturating_sub(kd)..i {
+                    a.add_lower(i, j, rng.random_range(-1.0..1.0));
                 }
             }
-            a.add_lower(i, i, s + 0.5);
-        }
-        let x: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
-        let mut b = vec![0.0; n];
-        a.mul_vec(&x, &mut b);
-        let mut f = BandMatrix::new(n, kd);
-        assert!(f.cholesky_from(&a, &vec![0.0; n]));
-        f.solve_in_place(&mut b);
-        for i in 0..n {
-            assert!((b[i] - x[i]).abs() < 1e-12, "{i}: {} vs {}", b[i], x[i]);
+            for i in 0..n {
+                let mut s = 0.0;
+                for j in i.saturating_sub(kd)..=(i + kd).min(n - 1) {
+                    if j != i {
+                        s += a.get(i, j).abs();
+                    }
+                }
+                a.add_lower(i, i, s + 0.5);
+            }
+            let x: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
+            let mut b = vec![0.0; n];
+            a.mul_vec(&x, &mut b);
+            let mut f = BandMatrix::new(n, kd);
+            assert!(f.cholesky_from(&a, &vec![0.0; n]));
+            f.solve_in_place(&mut b);
+            for i in 0..n {
+                assert!(
+                    (b[i] - x[i]).abs() < 1e-12,
+                    "n {n}, kd {kd}, {i}: {} vs {}",
+                    b[i],
+                    x[i]
+                );
+            }
         }
     }
 

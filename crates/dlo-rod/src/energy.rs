@@ -122,9 +122,13 @@ pub(crate) fn transport(a: &V3, b: &V3, v: &V3) -> V3 {
     v * c + k.cross(v) + k * (k.dot(v) / (1.0 + c))
 }
 
-/// Wraps an angle to `(-π, π]`.
+/// Wraps an angle to `[-π, π]` (`a - 2π round(a / 2π)`). Angles already inside, the usual
+/// case, are returned as they are, without the call to `round`: the same result.
 #[inline]
 pub(crate) fn wrap_pi(a: f64) -> f64 {
+    if a.abs() < std::f64::consts::PI {
+        return a;
+    }
     let two_pi = std::f64::consts::TAU;
     a - two_pi * (a / two_pi).round()
 }
