@@ -101,7 +101,7 @@ impl BandMatrix {
         }
         let mut m = Modify::default();
         if kd == 10 {
-            chol_kernel::<10>(&mut self.data, &src.data, shift, n, &mut m)
+            chol_kernel_10(&mut self.data, &src.data, shift, n, &mut m)
         } else {
             chol_dyn(&mut self.data, &src.data, shift, n, kd, &mut m)
         }
@@ -147,7 +147,7 @@ impl BandMatrix {
         self.data.copy_from_slice(&src.data);
         let zero = vec![0.0; 0];
         let ok = if kd == 10 {
-            chol_kernel::<10>(&mut self.data, &src.data, &zero, n, &mut m)
+            chol_kernel_10(&mut self.data, &src.data, &zero, n, &mut m)
         } else {
             chol_dyn(&mut self.data, &src.data, &zero, n, kd, &mut m)
         };
@@ -157,7 +157,7 @@ impl BandMatrix {
     /// Solves `L D Lᵀ x = b` in place, `self` holding the factor from [`Self::cholesky_from`].
     pub(crate) fn solve_in_place(&self, b: &mut [f64]) {
         if self.kd == 10 {
-            solve_kernel::<10>(&self.data, b, self.n);
+            solve_kernel_10(&self.data, b, self.n);
         } else {
             solve_dyn(&self.data, b, self.n, self.kd);
         }
@@ -210,6 +210,18 @@ impl Modify {
     }
 }
 
+/// The body once for each listed row of a block, with `$t` a constant: the ring indices
+/// `(t + k) % KD` of the solves are then constants and the ring stays in registers (a loop
+/// over `t` is not reliably unrolled once the kernel is inlined).
+macro_rules! rows_of_block {
+    ($t:ident in [$($v:literal),*] $body:block) => {
+        $({
+            let $t: usize = $v;
+            $body
+        })*
+    };
+}
+
 /// Right-looking (outer-product) band Cholesky on the row storage, any `kd`: the trailing
 /// updates are contiguous, independent multiply-adds, not reduction chains.
 fn chol_dyn(
@@ -260,14 +272,15 @@ fn chol_dyn(
     true
 }
 
-/// [`chol_dyn`] with a compile-time bandwidth: full-width columns get fixed-length loops.
-fn chol_kernel<const KD: usize>(
+/// [`chol_dyn`] for the rod's bandwidth, 10: full-width columns get fixed-length loops.
+fn chol_kernel_10(
     d: &mut [f64],
     src: &[f64],
     shift: &[f64],
     n: usize,
     modify: &mut Modify,
 ) -> bool {
+    const KD: usize = 10;
     let w = KD + 1;
     if n <= KD {
         return chol_dyn(d, src, shift, n, KD, modify);
@@ -349,17 +362,18 @@ fn solve_dyn(d: &[f64], b: &mut [f64], n: usize, kd: usize) {
     }
 }
 
-/// [`solve_dyn`] with a compile-time bandwidth. Both substitutions are row-oriented and
+/// [`solve_dyn`] for the rod's bandwidth, 10. Both substitutions are row-oriented and
 /// run in blocks of `KD` rows that keep the last `KD` solved values in a ring of locals,
 /// indexed by the row modulo `KD` (fixed within a block, so the ring stays in registers):
 /// a row reads none of the values it needs back from memory. Memory round trips are what
 /// bounded the column-oriented backward pass: each row reloaded, as pairs, values that the
 /// row before had just stored one by one, which a CPU cannot forward from the stores. The
 /// sums over the older values do not depend on the newest one, so one multiply and one
-/// subtraction per row are on the dependency chain. With the factor hot in the cache, 1.5
-/// times faster than that version at `N = 85` (2.5 against 3.9 µs); equal to it up to
-/// rounding (tested against products with the matrix).
-fn solve_kernel<const KD: usize>(d: &[f64], b: &mut [f64], n: usize) {
+/// subtraction per row are on the dependency chain. At `N = 85`, 1.9 times faster than
+/// that version (2.0 against 3.9 µs); equal to it up to rounding (tested against products
+/// with the matrix).
+fn solve_kernel_10(d: &[f64], b: &mut [f64], n: usize) {
+    const KD: usize = 10;
     let w = KD + 1;
     if n <= 2 * KD {
         return solve_dyn(d, b, n, KD);
@@ -375,7 +389,7 @@ fn solve_kernel<const KD: usize>(d: &[f64], b: &mut [f64], n: usize) {
     ring.copy_from_slice(&b[..KD]);
     let mut i = KD;
     while i + KD <= n {
-        for t in 0..KD {
+        rows_of_block!(t in [0, 1, 2, 3, 4, 5, 6, 7, 8, 9] {
             let row: &[f64; KD] = d[(i + t) * w..(i + t) * w + KD]
                 .try_into()
                 .expect("band row");
@@ -391,7 +405,7 @@ fn solve_kernel<const KD: usize>(d: &[f64], b: &mut [f64], n: usize) {
             let z = (b[i + t] - (a0 + a1)) - row[KD - 1] * ring[(t + KD - 1) % KD];
             ring[t] = z;
             b[i + t] = z;
-        }
+        });
         i += KD;
     }
     for i in i..n {
@@ -428,7 +442,7 @@ fn solve_kernel<const KD: usize>(d: &[f64], b: &mut [f64], n: usize) {
     let mut base = top - KD;
     while base >= KD {
         base -= KD;
-        for t in (0..KD).rev() {
+        rows_of_block!(t in [9, 8, 7, 6, 5, 4, 3, 2, 1, 0] {
             let i = base + t;
             let col = &d[i * w..i * w + KD * w + 1];
             let (mut a0, mut a1) = (0.0, 0.0);
@@ -443,7 +457,7 @@ fn solve_kernel<const KD: usize>(d: &[f64], b: &mut [f64], n: usize) {
             let x = (b[i] - (a0 + a1)) - col[w + KD - 1] * ring[(t + 1) % KD];
             ring[t] = x;
             b[i] = x;
-        }
+        });
     }
 }
 
