@@ -272,6 +272,17 @@ impl Lower8 {
         if r >= c { self.0[r][c] } else { self.0[c][r] }
     }
 
+    /// `self += s u uᵀ + t v vᵀ`.
+    #[inline]
+    fn add_outer2(&mut self, u: &[f64; 8], s: f64, v: &[f64; 8], t: f64) {
+        for (r, row) in self.0.iter_mut().enumerate() {
+            let (ur, vr) = (u[r] * s, v[r] * t);
+            for ((h, uc), vc) in row[..=r].iter_mut().zip(u.iter()).zip(v.iter()) {
+                *h += ur * uc + vr * vc;
+            }
+        }
+    }
+
     /// `self += s u uᵀ`.
     #[inline]
     fn add_outer(&mut self, u: &[f64; 8], s: f64) {
@@ -441,8 +452,7 @@ impl Stencil<'_> {
             for r in 0..8 {
                 g[r] = c1 * g1[r] + c2 * g2[r];
             }
-            h.add_outer(&g1, kk[0]);
-            h.add_outer(&g2, kk[1]);
+            h.add_outer2(&g1, kk[0], &g2, kk[1]);
             let ma = (fa.m2 * c1 - fa.m1 * c2) * 0.5;
             let mb = (fb.m2 * c1 - fb.m1 * c2) * 0.5;
             let w = ma + mb;
@@ -467,15 +477,21 @@ impl Stencil<'_> {
             let sf = s * f2;
             let (taa, tba) = (arr(ta), arr(tb));
             let (rab, rba) = (lb * ia, la * ib);
-            for r in 0..6 {
+            // ∇²f by blocks: (I - ta taᵀ) |b|/|a|, (I - tb tbᵀ) |a|/|b|, tb taᵀ + I below.
+            for r in 0..3 {
                 for cc in 0..=r {
-                    let delta = if r % 3 == cc % 3 { 1.0 } else { 0.0 };
-                    let hf = match (r < 3, cc < 3) {
-                        (true, true) => (delta - taa[r] * taa[cc]) * rab,
-                        (false, false) => (delta - tba[r - 3] * tba[cc - 3]) * rba,
-                        _ => tba[r - 3] * taa[cc] + delta,
-                    };
+                    let delta = if r == cc { 1.0 } else { 0.0 };
+                    let hf = (delta - taa[r] * taa[cc]) * rab;
                     h.0[r][cc] -= u[r] * gf[cc] + gf[r] * u[cc] + sf * hf;
+                    let (i, j) = (3 + r, 3 + cc);
+                    let hf = (delta - tba[r] * tba[cc]) * rba;
+                    h.0[i][j] -= u[i] * gf[j] + gf[i] * u[j] + sf * hf;
+                }
+                for cc in 0..3 {
+                    let delta = if r == cc { 1.0 } else { 0.0 };
+                    let i = 3 + r;
+                    let hf = tba[r] * taa[cc] + delta;
+                    h.0[i][cc] -= u[i] * gf[cc] + gf[i] * u[cc] + sf * hf;
                 }
             }
             let sw = skew(&w) * (2.0 / f);
