@@ -33,12 +33,17 @@
 //! solid angle swept by the two tangents; the textbook DER Hessian omits these terms, cf.
 //! Panetta et al. 2019). Unit tests check every term (stretch, bend, twist, gravity) against
 //! central and 4-point finite differences of `E(q; q0)` itself on random curved, twisted,
-//! anisotropic configurations with natural curvature.
+//! anisotropic configurations with natural curvature. The solver's stencil Hessian is a lean
+//! version (plain arrays, the lower triangle only, terms that vanish because the directors
+//! and the binormal are orthogonal to their edge dropped); a test holds it equal to the
+//! general path, kept as an oracle in the tests, to 1e-11 of its largest entry.
 //!
 //! # DOF layout
 //! `q = [x_0, θ_0, x_1, θ_1, ..., θ_{N-2}, x_{N-1}]` (`4N - 1` DOFs). A bending/twisting stencil
 //! spans 11 consecutive DOFs, so the Hessian is banded with half-bandwidth 10; it is stored in
-//! compact band form and factorised by a band Cholesky in `O(N)`.
+//! compact band form and factorised as `L D Lᵀ` (the square-root-free band Cholesky) in
+//! `O(N)`; the triangular solves run in blocks of 10 rows that keep the last 10 values in
+//! registers.
 //!
 //! # Grippers (conventions)
 //! Either end can be clamped by a gripper with a full 6-DOF pose ([`Rod::clamp`],
