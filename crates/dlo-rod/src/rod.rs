@@ -266,21 +266,30 @@ struct FactorCompliance<'a> {
     answers: &'a mut Vec<(NodeVector, Vec<f64>)>,
 }
 
+/// The entries of the node vector `a` on the free position DOFs, as `(DOF, value)` (every
+/// node of `a` must be in range).
+fn free_entries<'a>(
+    a: &'a [(usize, Vector3<f64>)],
+    fixed: &'a [bool],
+) -> impl Iterator<Item = (usize, f64)> + 'a {
+    a.iter()
+        .flat_map(|(node, v)| (0..3).map(move |k| (4 * node + k, v[k])))
+        .filter(|(d, _)| !fixed[*d])
+}
+
 impl FactorCompliance<'_> {
     /// `M⁻¹ a` over all DOFs (`None` for entries out of range or not finite).
     fn solve(&self, a: &[(usize, Vector3<f64>)]) -> Option<Vec<f64>> {
         let nd = self.fixed.len();
+        if !a
+            .iter()
+            .all(|(node, v)| 4 * node + 2 < nd && v.iter().all(|c| c.is_finite()))
+        {
+            return None;
+        }
         let mut rhs = vec![0.0; nd];
-        for (node, v) in a {
-            for k in 0..3 {
-                let d = 4 * node + k;
-                if d >= nd || !v[k].is_finite() {
-                    return None;
-                }
-                if !self.fixed[d] {
-                    rhs[d] += v[k];
-                }
-            }
+        for (d, v) in free_entries(a, self.fixed) {
+            rhs[d] += v;
         }
         self.factor.solve_in_place(&mut rhs);
         Some(rhs)
@@ -1709,16 +1718,7 @@ impl Rod {
         }
         // a_i · v over the free position DOFs.
         let dot = |a: &[(usize, Vector3<f64>)], v: &[f64]| -> f64 {
-            let mut s = 0.0;
-            for (node, f) in a {
-                for k in 0..3 {
-                    let d = 4 * node + k;
-                    if !ws.fixed[d] {
-                        s += f[k] * v[d];
-                    }
-                }
-            }
-            s
+            free_entries(a, &ws.fixed).map(|(d, f)| f * v[d]).sum()
         };
         let mut small = nalgebra::DMatrix::<f64>::zeros(r, r);
         let mut y = nalgebra::DVector::<f64>::zeros(r);

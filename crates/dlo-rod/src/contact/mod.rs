@@ -188,6 +188,18 @@ impl Active {
         }
     }
 
+    /// The linear change `∇g · dx` of the gap for the node moves `dx` (for a segment, the
+    /// normal times the move of its closest point, as [`Self::gap_gradient`] weights it).
+    fn gap_change(&self, dx: &[Vector3<f64>]) -> f64 {
+        match self {
+            Active::Node { node, normal, .. } => normal.dot(&dx[*node]),
+            Active::Segment { index, dist, .. } => {
+                let d = dx[*index] * (1.0 - dist.s) + dx[*index + 1] * dist.s;
+                dist.at.normal.dot(&d)
+            }
+        }
+    }
+
     /// (obstacle, element index, node-based, gap).
     fn element(&self) -> (usize, usize, bool, f64) {
         match *self {
@@ -877,17 +889,7 @@ impl PositionTerm for ContactSet {
         // (g0, Δg, gradient entries) of the pairs whose gap the step changes too much.
         let mut hit: Vec<(f64, f64, NodeVector)> = Vec::new();
         for pair in pairs.iter() {
-            let (g0, dg) = match pair {
-                Active::Node {
-                    node, gap, normal, ..
-                } => (*gap, normal.dot(&dx[*node])),
-                Active::Segment {
-                    index, gap, dist, ..
-                } => {
-                    let d = dx[*index] * (1.0 - dist.s) + dx[*index + 1] * dist.s;
-                    (*gap, dist.at.normal.dot(&d))
-                }
-            };
+            let (g0, dg) = (pair.element().3, pair.gap_change(dx));
             if !(dg.abs() > SECANT_TRIGGER * g0) {
                 continue;
             }

@@ -144,6 +144,11 @@ fn obstacles(rng: &mut ChaCha8Rng) -> Vec<(&'static str, Obstacle)> {
     ]
 }
 
+/// The barrier of the Task C cable: radius 2.5, weight 23.36 per mm, edges of 2.
+fn cable_barrier() -> BarrierParams {
+    BarrierParams::for_cable(2.5, 23.36, 2.0).unwrap()
+}
+
 fn set_of(o: &Obstacle) -> ContactSet {
     ContactSet::new(R, params(), vec![o.clone()]).unwrap()
 }
@@ -645,7 +650,7 @@ fn report_forces_are_minus_the_energy_gradient() {
 
 #[test]
 fn report_detects_touch_and_forbidden() {
-    let params = BarrierParams::for_cable(2.5, 23.36, 2.0).unwrap();
+    let params = cable_barrier();
     let set = ContactSet::new(
         2.5,
         params,
@@ -711,7 +716,7 @@ fn report_detects_touch_and_forbidden() {
 #[test]
 fn resting_cable_on_the_board_sits_within_one_percent_of_the_radius() {
     let (r, w, l) = (2.5, 23.36, 2.0);
-    let p = BarrierParams::for_cable(r, w, l).unwrap();
+    let p = cable_barrier();
     // Equilibrium gap of one node carrying w l, found by bisection on the force balance.
     let (mut lo, mut hi) = (1e-12, p.activation_distance);
     for _ in 0..200 {
@@ -927,7 +932,7 @@ fn newton_settles_a_node_on_the_board_at_the_rest_gap() {
     let (r, w, l) = (2.5, 23.36, 2.0);
     let set = ContactSet::new(
         r,
-        BarrierParams::for_cable(r, w, l).unwrap(),
+        cable_barrier(),
         vec![Obstacle::table("board", 0.0).unwrap()],
     )
     .unwrap();
@@ -955,7 +960,7 @@ fn newton_presses_a_segment_against_a_peg() {
     let r = 2.5;
     let set = ContactSet::new(
         r,
-        BarrierParams::for_cable(r, 23.36, 2.0).unwrap(),
+        cable_barrier(),
         vec![Obstacle::peg("peg", Point3::new(80.0, 80.0, 0.0), 5.0, 10.0, false).unwrap()],
     )
     .unwrap();
@@ -1010,7 +1015,7 @@ fn max_step_lets_the_cable_slide_along_a_peg() {
     let r = 2.5;
     let set = ContactSet::new(
         r,
-        BarrierParams::for_cable(r, 23.36, 2.0).unwrap(),
+        cable_barrier(),
         vec![Obstacle::peg("peg", Point3::new(80.0, 80.0, 0.0), 5.0, 10.0, false).unwrap()],
     )
     .unwrap();
@@ -1041,7 +1046,7 @@ fn arc_on_peg(g0: f64, angle: f64) -> (ContactSet, Vec<Point3<f64>>, Vec<Point3<
     let c = Point3::new(80.0, 80.0, 0.0);
     let set = ContactSet::new(
         r,
-        BarrierParams::for_cable(r, 23.36, 2.0).unwrap(),
+        cable_barrier(),
         vec![Obstacle::peg("peg", c, 5.0, 40.0, false).unwrap()],
     )
     .unwrap();
@@ -1124,7 +1129,7 @@ fn max_jump_bounds_node_moves_by_the_narrowest_obstacle() {
     // A half-space alone bounds nothing (the straight path stays above the plane).
     let table = ContactSet::new(
         2.5,
-        BarrierParams::for_cable(2.5, 23.36, 2.0).unwrap(),
+        cable_barrier(),
         vec![Obstacle::table("t", 0.0).unwrap()],
     )
     .unwrap();
@@ -1212,7 +1217,7 @@ fn cached_pairs_give_the_bits_of_a_fresh_evaluation() {
 
 #[test]
 fn gap_for_force_inverts_the_barrier_force() {
-    let b = BarrierParams::for_cable(2.5, 23.36, 2.0).unwrap();
+    let b = cable_barrier();
     let gh = b.activation_distance;
     for f in [1e-6, 1e-3, 0.1, 1.0, 46.72, 1e3, 1e5, 1e8] {
         let g = b.gap_for_force(f, 0.0).unwrap();
@@ -1258,7 +1263,7 @@ fn balance_residual(
 
 #[test]
 fn balanced_gaps_solve_a_linear_structure_against_the_barrier() {
-    let b = BarrierParams::for_cable(2.5, 23.36, 2.0).unwrap();
+    let b = cable_barrier();
     let gh = b.activation_distance;
     // One contact: the scalar equation, solved here by bisection.
     for (g0, push, c) in [(0.05, -0.2, 1e-3), (0.0125, -0.01, 1e-5), (0.1, -3.0, 1e-2)] {
@@ -1393,10 +1398,10 @@ fn one_stiffened_step_lands_nodes_on_the_board_at_their_equilibrium() {
     // Newton step with the stiffened matrix must land both exactly at the equilibrium gaps
     // (the board's gap is linear in the positions). Pushed in, the tangent step goes
     // through the board; lifted (an anchor above the surface), it opens the gaps too far.
-    let (r, w, l) = (2.5, 23.36, 2.0);
+    let r = 2.5;
     let set = ContactSet::new(
         r,
-        BarrierParams::for_cable(r, w, l).unwrap(),
+        cable_barrier(),
         vec![Obstacle::table("board", 0.0).unwrap()],
     )
     .unwrap();
