@@ -409,31 +409,47 @@ impl ContactSet {
     ) -> Result<Vec<Active>, ()> {
         let gh = self.params.activation_distance;
         let margin = self.radius + gh;
-        let mut active = Vec::new();
+        let mut active = Vec::with_capacity(x.len());
+        // Records node `k` at distance `phi` from obstacle `oi` if it is in the band.
+        let node_pair = |active: &mut Vec<Active>,
+                         obstacle: usize,
+                         node: usize,
+                         phi: f64,
+                         normal: Vector3<f64>,
+                         hessian: Matrix3<f64>| {
+            let gap = phi - self.radius;
+            if gap <= 0.0 {
+                return Err(());
+            }
+            if gap < gh {
+                active.push(Active::Node {
+                    obstacle,
+                    node,
+                    gap,
+                    normal,
+                    hessian,
+                });
+            }
+            Ok(())
+        };
         for (oi, o) in self.obstacles.iter().enumerate() {
             if !keep(oi) {
                 continue;
             }
-            if self.node_based(o, x.len()) {
+            if let Some((normal, offset)) = o.plane() {
+                // A half-space's distance is linear in the node: computed directly, without
+                // the general feature path.
+                for (k, p) in x.iter().enumerate() {
+                    let phi = normal.dot(&p.coords) - offset;
+                    node_pair(&mut active, oi, k, phi, normal, Matrix3::zeros())?;
+                }
+            } else if self.node_based(o, x.len()) {
                 for (k, p) in x.iter().enumerate() {
                     if o.far_from(&[p], margin) {
                         continue;
                     }
                     let d = o.closest_feature(p).eval(p, with_hessian);
-                    let gap = d.phi - self.radius;
-                    if gap >= gh {
-                        continue;
-                    }
-                    if gap <= 0.0 {
-                        return Err(());
-                    }
-                    active.push(Active::Node {
-                        obstacle: oi,
-                        node: k,
-                        gap,
-                        normal: d.normal,
-                        hessian: d.hessian,
-                    });
+                    node_pair(&mut active, oi, k, d.phi, d.normal, d.hessian)?;
                 }
             } else {
                 for (k, w) in x.windows(2).enumerate() {
@@ -964,11 +980,10 @@ impl PositionTerm for ContactSet {
         let r = self.radius;
         let mut alpha: f64 = 1.0;
         for o in &self.obstacles {
-            if o.is_half_space() {
+            if let Some((normal, offset)) = o.plane() {
                 for (p, d) in x.iter().zip(dx) {
-                    let f = o.closest_feature(p).eval(p, false);
-                    let g0 = f.phi - r;
-                    let rate = f.normal.dot(d);
+                    let g0 = normal.dot(&p.coords) - offset - r;
+                    let rate = normal.dot(d);
                     if g0 > 0.0 && rate < 0.0 {
                         alpha = alpha.min(STEP_FRACTION * g0 / -rate);
                     }
@@ -1019,7 +1034,9 @@ impl PositionTerm for ContactSet {
         }
         let r = self.radius;
         self.obstacles.iter().all(|o| {
-            if self.node_based(o, x.len()) {
+            if let Some((normal, offset)) = o.plane() {
+                x.iter().all(|p| normal.dot(&p.coords) - offset - r > 0.0)
+            } else if self.node_based(o, x.len()) {
                 x.iter()
                     .all(|p| o.far_from(&[p], r) || o.signed_distance(p) - r > 0.0)
             } else {

@@ -369,6 +369,14 @@ impl Obstacle {
         self.closest_feature(p).eval(p, false).phi
     }
 
+    /// The world boundary plane `(n, d)` of a half-space (signed distance `n·p - d`).
+    pub(crate) fn plane(&self) -> Option<(Vector3<f64>, f64)> {
+        match self.world_plane {
+            Some(Feature::Plane { normal, offset }) => Some((normal, offset)),
+            _ => None,
+        }
+    }
+
     /// Whether the AABB of the points, inflated by `margin`, misses the obstacle's AABB.
     /// Always `false` for a half-space.
     pub(crate) fn far_from(&self, pts: &[&Point3<f64>], margin: f64) -> bool {
@@ -576,7 +584,8 @@ fn local_feature(g: &Geometry, p: &Point3<f64>) -> Feature {
         }
         Geometry::Cylinder(c) => {
             let (hh, r) = (c.half_height, c.radius);
-            let rho = p.x.hypot(p.z);
+            // (Not `hypot`: it is several times slower, and only compared here.)
+            let rho = (p.x * p.x + p.z * p.z).sqrt();
             let side = Feature::Line {
                 point: Point3::origin(),
                 dir: Vector3::y(),
