@@ -118,6 +118,10 @@ pub struct SolveReport {
     pub moment_tolerance: f64,
     /// Total energy at the solution.
     pub energy: f64,
+    /// Newton steps that reused the rod's elastic Hessian instead of assembling it (see
+    /// [`SolverSettings::hessian_reuse_drift`]), over all increments of the last attempt;
+    /// one whose step failed and was taken again with the whole Hessian counts too.
+    pub hessians_reused: usize,
 }
 
 #[derive(Clone, Debug)]
@@ -153,6 +157,17 @@ struct Workspace {
     tangent_valid: bool,
     /// Unpinned copy of the last assembled Hessian.
     hess_saved: BandMatrix,
+    /// The built-in (elastic) part of the last Hessian assembled in full, for reuse (see
+    /// [`SolverSettings::hessian_reuse_drift`]).
+    hess_elastic: BandMatrix,
+    /// How far the state has moved since `hess_elastic` was assembled (the largest node move
+    /// over the rest edge length, or twist change, summed over the accepted steps);
+    /// infinite when it may not be reused.
+    elastic_drift: f64,
+    /// Whether the last [`Rod::assemble_all`] with a Hessian reused `hess_elastic`.
+    hess_reused: bool,
+    /// How many assemblies reused it in this solve.
+    reused_count: usize,
     /// Scratch state and frames (trial residuals).
     scratch: State,
     scratch_frames: Vec<Frame>,
@@ -223,6 +238,10 @@ impl Workspace {
             fixed: vec![false; nd],
             tangent_valid: false,
             hess_saved: BandMatrix::new(nd, HALF_BANDWIDTH),
+            hess_elastic: BandMatrix::new(nd, HALF_BANDWIDTH),
+            elastic_drift: f64::INFINITY,
+            hess_reused: false,
+            reused_count: 0,
             scratch: state.clone(),
             scratch_frames: vec![Frame::default(); n - 1],
             tangent_dq: vec![0.0; nd],
@@ -819,6 +838,7 @@ impl Rod {
             }
         }
         self.set_fixed();
+        self.ws.reused_count = 0;
         let mut prev = starts;
         let mut total_iter = 0;
         let mut max_iter = 0;
@@ -861,6 +881,7 @@ impl Rod {
             force_tolerance: tol_used.0,
             moment_tolerance: tol_used.1,
             energy,
+            hessians_reused: self.ws.reused_count,
         })
     }
 
@@ -1250,6 +1271,14 @@ impl Rod {
     /// Makes the trial (positions, angles, transported frames, twists) the new state.
     fn accept_trial(&mut self) {
         let ws = &mut self.ws;
+        if ws.elastic_drift.is_finite() {
+            let scale = 1.0 / self.params.edge_length();
+            let moved = (ws.trial.x.iter().zip(&self.state.x))
+                .map(|(a, b)| (a - b).norm() * scale)
+                .chain((ws.trial.theta.iter().zip(&self.state.theta)).map(|(a, b)| (a - b).abs()))
+                .fold(0.0, f64::max);
+            ws.elastic_drift += moved;
+        }
         self.state.x.copy_from_slice(&ws.trial.x);
         self.state.theta.copy_from_slice(&ws.trial.theta);
         for (d, f) in self.state.d1.iter_mut().zip(ws.trial_frames.iter()) {
@@ -1260,13 +1289,33 @@ impl Rod {
     }
 
     /// Gradient (and Hessian) of the total energy at the current state into the workspace.
-    /// Fixed DOFs get a zero gradient and identity rows. Returns the residual (force, moment).
+    /// Returns the residual (force, moment) over the free DOFs, whose gradient entries it
+    /// zeroes; the Hessian is unpinned. The built-in part of the Hessian is the one kept in
+    /// `ws.hess_elastic` if the state has moved less than
+    /// [`SolverSettings::hessian_reuse_drift`] since it was assembled (`ws.hess_reused`).
     fn assemble_all(&mut self, want_hess: bool) -> (f64, f64) {
         let ws = &mut self.ws;
         base_frames(&self.state, &mut ws.frames);
         ws.grad.iter_mut().for_each(|g| *g = 0.0);
+        // Without terms the chord steps reuse the whole factor instead.
+        let reuse_limit = if self.terms.is_empty() {
+            0.0
+        } else {
+            self.settings.hessian_reuse_drift
+        };
+        // (An infinite drift is no kept Hessian, whatever the limit.)
+        let reuse = want_hess
+            && reuse_limit > 0.0
+            && ws.elastic_drift.is_finite()
+            && ws.elastic_drift <= reuse_limit;
         if want_hess {
-            ws.hess.fill_zero();
+            ws.hess_reused = reuse;
+            if reuse {
+                ws.reused_count += 1;
+                ws.hess.clone_from(&ws.hess_elastic);
+            } else {
+                ws.hess.fill_zero();
+            }
         }
         assemble(
             &self.model,
@@ -1274,8 +1323,16 @@ impl Rod {
             &self.state,
             &ws.frames,
             &mut ws.grad,
-            if want_hess { Some(&mut ws.hess) } else { None },
+            if want_hess && !reuse {
+                Some(&mut ws.hess)
+            } else {
+                None
+            },
         );
+        if want_hess && !reuse && reuse_limit > 0.0 {
+            ws.hess_elastic.clone_from(&ws.hess);
+            ws.elastic_drift = 0.0;
+        }
         if !self.terms.is_empty() {
             ws.node_grad.iter_mut().for_each(|g| *g = V3::zeros());
             let mut null = crate::term::NullSink;
@@ -1356,6 +1413,8 @@ impl Rod {
         let tol_m = self.moment_tolerance();
         self.ws.eff_tol = (tol_f, tol_m);
         self.ws.solved_energy = None;
+        // The first Newton step of an increment assembles the whole Hessian.
+        self.ws.elastic_drift = f64::INFINITY;
         let norm = |r: (f64, f64)| (r.0 / tol_f).max(r.1 / tol_m);
         let max_it = self.settings.max_iterations;
         let mut lambda_prev: f64 = 0.0;
@@ -1463,6 +1522,9 @@ impl Rod {
                 self.ws.factor_ok = false;
                 return Ok((iter, res));
             }
+            // What a step from a reused elastic Hessian that fails changes back before
+            // Newton assembles the whole Hessian at this iterate.
+            let (hist_here, slow_here) = (hist, slow);
             hist = (hist.1, norm(res));
             if full_step && hist.0.is_finite() && hist.0 > 0.0 {
                 self.ws.quad_c = hist.1 / (hist.0 * hist.0);
@@ -1519,6 +1581,20 @@ impl Rod {
                 }
                 if self.ws.factor.cholesky_from(&self.ws.hess, &self.ws.shift) {
                     break;
+                }
+                if self.ws.hess_reused {
+                    // Not positive definite with the reused elastic Hessian: the whole
+                    // Hessian of this iterate, before any remedy.
+                    trace!("Cholesky failed with the reused elastic Hessian: assembling it");
+                    self.ws.elastic_drift = f64::INFINITY;
+                    self.assemble_all(true);
+                    self.ws.hess_saved.clone_from(&self.ws.hess);
+                    for d in 0..nd {
+                        if self.ws.fixed[d] {
+                            self.ws.hess.pin(d);
+                        }
+                    }
+                    continue;
                 }
                 trace!(projected, lambda, "Cholesky failed: regularising");
                 if !projected {
@@ -1593,7 +1669,21 @@ impl Rod {
             {
                 slope = s;
             }
+            // A step of a reused elastic Hessian that fails is tried again from the whole
+            // Hessian of this iterate (`retry_whole!`), before Newton gives up or stops.
+            macro_rules! retry_whole {
+                () => {
+                    if self.ws.hess_reused {
+                        trace!("step of the reused elastic Hessian failed: assembling it");
+                        self.ws.elastic_drift = f64::INFINITY;
+                        self.ws.factor_ok = false;
+                        (hist, slow) = (hist_here, slow_here);
+                        continue;
+                    }
+                };
+            }
             if !(slope.is_finite() && slope < 0.0) {
+                retry_whole!();
                 return Err(self.not_converged(inc, n_inc, iter, FailureReason::LineSearch, res));
             }
             let mut alpha = self.step_cap();
@@ -1654,6 +1744,7 @@ impl Rod {
                 }
             }
             if !accepted {
+                retry_whole!();
                 if at_floor!() {
                     return Ok(self.stop_at_floor(iter, res));
                 }

@@ -9,7 +9,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use dlo_rod::contact::{ContactSet, Obstacle, ObstacleShape};
-use dlo_rod::{End, FailureReason, PositionTerm, Rod, SolveError};
+use dlo_rod::{End, FailureReason, PositionTerm, Rod, SolveError, SolverSettings};
 use nalgebra::{Isometry3, Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -479,11 +479,87 @@ fn random_walk_of_the_gripper_among_the_task_c_pegs_never_penetrates_or_crosses_
         "{failed} solves did not converge"
     );
     // Contacts that take up load get the secant stiffness in the Newton step
-    // (`PositionTerm::stiffen_step`): 14 196 iterations for this walk, 24 971 without it.
+    // (`PositionTerm::stiffen_step`): 14 616 iterations for this walk (14 166 without the
+    // reuse of the elastic Hessian, `SolverSettings::hessian_reuse_drift`), 24 971 without it.
     const MAX_ITERATIONS: usize = 17_000;
     assert!(
         iterations <= MAX_ITERATIONS,
         "{iterations} Newton iterations for {moves} moves"
+    );
+}
+
+/// Largest distance between corresponding nodes.
+fn max_node_distance(a: &[Point3<f64>], b: &[Point3<f64>]) -> f64 {
+    a.iter()
+        .zip(b)
+        .map(|(p, q)| (p - q).norm())
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn reusing_the_elastic_hessian_keeps_every_solution_within_the_tolerances() {
+    // The same gripper path among the pegs with the default reuse, with none, and with an
+    // unbounded one (every Newton step after an increment's first reuses its elastic
+    // Hessian, however far the state moved: the fallbacks to the whole Hessian must then
+    // carry the solve). The path presses the cable onto the peg at (80, 80) as the
+    // contact bench does, then sweeps it across the board.
+    let (start, _) = task_c(85, &PEGS);
+    let with = |drift: f64| {
+        let mut rod = start.clone();
+        rod.set_settings(SolverSettings {
+            hessian_reuse_drift: drift,
+            ..*start.settings()
+        });
+        rod
+    };
+    let mut rods = [with(0.01), with(0.0), with(f64::INFINITY)];
+    assert_eq!(
+        rods[0].settings().hessian_reuse_drift,
+        SolverSettings::default().hessian_reuse_drift
+    );
+    let mut path = vec![[60.0, 65.0, 30.0]];
+    for k in 0..20 {
+        path.push([60.0 + (k % 2) as f64, 65.0, 30.0]);
+    }
+    for k in 0..30 {
+        path.push([
+            60.0 - k as f64,
+            65.0 - 0.5 * k as f64,
+            30.0 - 0.3 * k as f64,
+        ]);
+    }
+    let (mut reused, mut iterations) = ([0; 3], [0; 3]);
+    let mut worst: f64 = 0.0;
+    for (step, [x, y, z]) in path.into_iter().enumerate() {
+        let target = pose(x, y, z, 0.0);
+        for (r, rod) in rods.iter_mut().enumerate() {
+            let rep = rod
+                .solve_to(&[(End::Start, target)])
+                .unwrap_or_else(|e| panic!("step {step}, rod {r}: {e}"));
+            reused[r] += rep.hessians_reused;
+            iterations[r] += rep.iterations;
+        }
+        // Each solution meets the force tolerance (about 4e-6, 1e-9 of the weight); two of
+        // them then differ by that force over the structure's stiffness, under 1e-6 mm here.
+        for other in &rods[1..] {
+            let d = max_node_distance(rods[0].nodes(), other.nodes());
+            worst = worst.max(d);
+            assert!(d < 1e-6, "step {step}: solutions {d:.2e} mm apart");
+        }
+    }
+    eprintln!(
+        "Hessian reuse: reused {reused:?}, Newton iterations {iterations:?}, largest \
+         difference {worst:.2e} mm"
+    );
+    assert_eq!(reused[1], 0, "reuse off, yet a Hessian was reused");
+    assert!(reused[0] >= 40, "only {} Hessians reused", reused[0]);
+    assert!(reused[2] > reused[0]);
+    // The reused Hessians cost few iterations: the rod's part changes little over such steps.
+    assert!(
+        4 * iterations[0] <= 5 * iterations[1],
+        "{} iterations with reuse, {} without",
+        iterations[0],
+        iterations[1]
     );
 }
 
