@@ -72,9 +72,9 @@
 //! well (a 1 mm move: a chord step, a Newton step, a chord step); with extra terms they are
 //! tried once quadratic convergence predicts the next residual within 100 tolerances, and a
 //! Newton step reuses the rod's own (elastic) Hessian, with the terms' Hessians fresh, while
-//! the state has moved less than [`SolverSettings::hessian_reuse_drift`] (1 % of an edge)
-//! since it was assembled: near a contact it is the barrier, not the rod, whose Hessian
-//! changes from step to step. Before its line search, every Newton step is offered to the terms
+//! no edge vector has changed by more than [`SolverSettings::hessian_reuse_drift`] of its
+//! length (0.3 %) and no material director by more than that angle since it was assembled:
+//! near a contact it is the barrier, not the rod, whose Hessian changes from step to step. Before its line search, every Newton step is offered to the terms
 //! ([`PositionTerm::stiffen_step`]), which may change the Newton matrix by rank-one terms
 //! (the solver takes the new step by Woodbury, without a new factorisation): a contact whose
 //! gap the step would change by more than a fifth gets the secant stiffness at which the

@@ -320,16 +320,15 @@ pub struct SolverSettings {
     /// the first attempt is not affected.
     #[serde(default = "default_refinements")]
     pub max_refinements: usize,
-    /// With terms (contacts), how far the state may have moved since the rod's own
-    /// (elastic) Hessian was last assembled for a Newton step to use that Hessian again: no
-    /// node by more than this fraction of the rest edge length, and no twist angle by more
-    /// than this many radians, summed over the steps since. The terms' Hessians are always
-    /// fresh and the gradient always exact, so the solution meets the same tolerances; the
-    /// reuse saves the assembly where the contact barrier, not the rod, is what changes
-    /// from step to step. Every increment's first Newton step assembles the whole Hessian,
-    /// and so does a step whose reused Hessian is not positive definite or whose step the
-    /// line search refuses. Without terms the chord steps reuse the whole factor instead.
-    /// `0` turns reuse off. Default `0.01`.
+    /// With terms (contacts), how far the rod may have moved since its own (elastic) Hessian
+    /// was last assembled for a Newton step to use that Hessian again: no edge vector may have
+    /// changed by more than this fraction of its rest length, and no material director by
+    /// more than this (a rotation in radians). The terms' Hessians are always fresh and the
+    /// gradient always exact, so the solution meets the same tolerances; the reuse saves the
+    /// assembly where the contact barrier, not the rod, is what changes from step to step.
+    /// A reused Hessian that is not positive definite, or whose step the line search
+    /// refuses, is assembled again at the same iterate. Without terms the chord steps reuse
+    /// the whole factor instead. `0` turns reuse off. Default `0.003`.
     #[serde(default = "default_hessian_reuse")]
     pub hessian_reuse_drift: f64,
 }
@@ -339,7 +338,7 @@ fn default_refinements() -> usize {
 }
 
 fn default_hessian_reuse() -> f64 {
-    0.01
+    0.003
 }
 
 impl Default for SolverSettings {

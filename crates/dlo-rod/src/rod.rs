@@ -160,10 +160,9 @@ struct Workspace {
     /// The built-in (elastic) part of the last Hessian assembled in full, for reuse (see
     /// [`SolverSettings::hessian_reuse_drift`]).
     hess_elastic: BandMatrix,
-    /// How far the state has moved since `hess_elastic` was assembled (the largest node move
-    /// over the rest edge length, or twist change, summed over the accepted steps);
-    /// infinite when it may not be reused.
-    elastic_drift: f64,
+    /// The edge vectors and first material directors where `hess_elastic` was assembled
+    /// (empty when there is none).
+    elastic_at: Vec<(V3, V3)>,
     /// Whether the last [`Rod::assemble_all`] with a Hessian reused `hess_elastic`.
     hess_reused: bool,
     /// How many assemblies reused it in this solve.
@@ -239,7 +238,7 @@ impl Workspace {
             tangent_valid: false,
             hess_saved: BandMatrix::new(nd, HALF_BANDWIDTH),
             hess_elastic: BandMatrix::new(nd, HALF_BANDWIDTH),
-            elastic_drift: f64::INFINITY,
+            elastic_at: Vec::new(),
             hess_reused: false,
             reused_count: 0,
             scratch: state.clone(),
@@ -283,6 +282,23 @@ struct FactorCompliance<'a> {
     factor: &'a BandMatrix,
     fixed: &'a [bool],
     answers: &'a mut Vec<(NodeVector, Vec<f64>)>,
+}
+
+/// How far the rod has moved from where its elastic Hessian was kept (`at`: edge vectors and
+/// first material directors there) to the edges and material frames `frames`: the largest
+/// change of an edge vector over its rest length, or of a material director. Infinite if
+/// nothing is kept.
+fn elastic_drift(at: &[(V3, V3)], frames: &[Frame], rest_len: &[f64]) -> f64 {
+    if at.len() != frames.len() {
+        return f64::INFINITY;
+    }
+    let mut drift: f64 = 0.0;
+    for (((e0, m0), f), l0) in at.iter().zip(frames).zip(rest_len) {
+        let de = (f.t * f.len - e0).norm() / l0;
+        let dm = (f.m1 - m0).norm();
+        drift = drift.max(de).max(dm);
+    }
+    if drift.is_nan() { f64::INFINITY } else { drift }
 }
 
 /// The entries of the node vector `a` on the free position DOFs, as `(DOF, value)` (every
@@ -1271,14 +1287,6 @@ impl Rod {
     /// Makes the trial (positions, angles, transported frames, twists) the new state.
     fn accept_trial(&mut self) {
         let ws = &mut self.ws;
-        if ws.elastic_drift.is_finite() {
-            let scale = 1.0 / self.params.edge_length();
-            let moved = (ws.trial.x.iter().zip(&self.state.x))
-                .map(|(a, b)| (a - b).norm() * scale)
-                .chain((ws.trial.theta.iter().zip(&self.state.theta)).map(|(a, b)| (a - b).abs()))
-                .fold(0.0, f64::max);
-            ws.elastic_drift += moved;
-        }
         self.state.x.copy_from_slice(&ws.trial.x);
         self.state.theta.copy_from_slice(&ws.trial.theta);
         for (d, f) in self.state.d1.iter_mut().zip(ws.trial_frames.iter()) {
@@ -1303,11 +1311,16 @@ impl Rod {
         } else {
             self.settings.hessian_reuse_drift
         };
-        // (An infinite drift is no kept Hessian, whatever the limit.)
-        let reuse = want_hess
-            && reuse_limit > 0.0
-            && ws.elastic_drift.is_finite()
-            && ws.elastic_drift <= reuse_limit;
+        let drift = if want_hess && reuse_limit > 0.0 {
+            elastic_drift(&ws.elastic_at, &ws.frames, &self.model.rest_len)
+        } else {
+            f64::INFINITY
+        };
+        // (Nothing kept is an infinite drift, never reused, whatever the limit.)
+        let reuse = drift.is_finite() && drift <= reuse_limit;
+        if want_hess {
+            trace!(drift, reuse, "elastic Hessian");
+        }
         if want_hess {
             ws.hess_reused = reuse;
             if reuse {
@@ -1331,7 +1344,9 @@ impl Rod {
         );
         if want_hess && !reuse && reuse_limit > 0.0 {
             ws.hess_elastic.clone_from(&ws.hess);
-            ws.elastic_drift = 0.0;
+            ws.elastic_at.clear();
+            ws.elastic_at
+                .extend(ws.frames.iter().map(|f| (f.t * f.len, f.m1)));
         }
         if !self.terms.is_empty() {
             ws.node_grad.iter_mut().for_each(|g| *g = V3::zeros());
@@ -1413,8 +1428,6 @@ impl Rod {
         let tol_m = self.moment_tolerance();
         self.ws.eff_tol = (tol_f, tol_m);
         self.ws.solved_energy = None;
-        // The first Newton step of an increment assembles the whole Hessian.
-        self.ws.elastic_drift = f64::INFINITY;
         let norm = |r: (f64, f64)| (r.0 / tol_f).max(r.1 / tol_m);
         let max_it = self.settings.max_iterations;
         let mut lambda_prev: f64 = 0.0;
@@ -1586,7 +1599,7 @@ impl Rod {
                     // Not positive definite with the reused elastic Hessian: the whole
                     // Hessian of this iterate, before any remedy.
                     trace!("Cholesky failed with the reused elastic Hessian: assembling it");
-                    self.ws.elastic_drift = f64::INFINITY;
+                    self.ws.elastic_at.clear();
                     self.assemble_all(true);
                     self.ws.hess_saved.clone_from(&self.ws.hess);
                     for d in 0..nd {
@@ -1675,7 +1688,7 @@ impl Rod {
                 () => {
                     if self.ws.hess_reused {
                         trace!("step of the reused elastic Hessian failed: assembling it");
-                        self.ws.elastic_drift = f64::INFINITY;
+                        self.ws.elastic_at.clear();
                         self.ws.factor_ok = false;
                         (hist, slow) = (hist_here, slow_here);
                         continue;

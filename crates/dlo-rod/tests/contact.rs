@@ -479,7 +479,7 @@ fn random_walk_of_the_gripper_among_the_task_c_pegs_never_penetrates_or_crosses_
         "{failed} solves did not converge"
     );
     // Contacts that take up load get the secant stiffness in the Newton step
-    // (`PositionTerm::stiffen_step`): 14 616 iterations for this walk (14 166 without the
+    // (`PositionTerm::stiffen_step`): 14 589 iterations for this walk (14 166 without the
     // reuse of the elastic Hessian, `SolverSettings::hessian_reuse_drift`), 24 971 without it.
     const MAX_ITERATIONS: usize = 17_000;
     assert!(
@@ -499,9 +499,8 @@ fn max_node_distance(a: &[Point3<f64>], b: &[Point3<f64>]) -> f64 {
 #[test]
 fn reusing_the_elastic_hessian_keeps_every_solution_within_the_tolerances() {
     // The same gripper path among the pegs with the default reuse, with none, and with an
-    // unbounded one (every Newton step after an increment's first reuses its elastic
-    // Hessian, however far the state moved: the fallbacks to the whole Hessian must then
-    // carry the solve). The path presses the cable onto the peg at (80, 80) as the
+    // unbounded one (every Newton step reuses the last elastic Hessian, however far the rod
+    // moved: the fallbacks to the whole Hessian must then carry the solve). The path presses the cable onto the peg at (80, 80) as the
     // contact bench does, then sweeps it across the board.
     let (start, _) = task_c(85, &PEGS);
     let with = |drift: f64| {
@@ -512,7 +511,7 @@ fn reusing_the_elastic_hessian_keeps_every_solution_within_the_tolerances() {
         });
         rod
     };
-    let mut rods = [with(0.01), with(0.0), with(f64::INFINITY)];
+    let mut rods = [with(0.003), with(0.0), with(f64::INFINITY)];
     assert_eq!(
         rods[0].settings().hessian_reuse_drift,
         SolverSettings::default().hessian_reuse_drift
