@@ -83,32 +83,53 @@ impl BandMatrix {
     }
 
     /// Factorises `src + diag(shift)` into `self` as `L D Lᵀ` with a unit lower triangular `L`
-    /// (the square-root-free band Cholesky, `O(n kd²)`). The factor's diagonal slots hold the
-    /// reciprocals `1 / D_jj` (the solves multiply by them instead of dividing); the strictly
-    /// lower band holds `L`. With a unit diagonal, each row of a triangular solve waits for
-    /// one multiply-add of the row before it, not for that and a scaling.
+    /// (the square-root-free band Cholesky, `O(n kd²)`), with the rows and columns of the
+    /// DOFs marked in `fixed` (if any) taken as the identity's ([`Self::pin`]), so `src`
+    /// itself stays unpinned. The factor's diagonal slots hold the reciprocals `1 / D_jj`
+    /// (the solves multiply by them instead of dividing); the strictly lower band holds `L`.
+    /// With a unit diagonal, each row of a triangular solve waits for one multiply-add of the
+    /// row before it, not for that and a scaling.
     /// Returns `false` if a pivot is not positive (relative to the diagonal) or not finite.
-    pub(crate) fn cholesky_from(&mut self, src: &BandMatrix, shift: &[f64]) -> bool {
+    pub(crate) fn cholesky_from(
+        &mut self,
+        src: &BandMatrix,
+        shift: &[f64],
+        fixed: &[bool],
+    ) -> bool {
+        let diag0 = self.load(src, shift, fixed);
+        self.eliminate(&diag0, &mut Modify::default())
+    }
+
+    /// Copies `src` into `self`, pins the `fixed` DOFs and adds `shift` to the diagonal;
+    /// returns that diagonal (the reference of the pivot tests).
+    fn load(&mut self, src: &BandMatrix, shift: &[f64], fixed: &[bool]) -> Vec<f64> {
         debug_assert_eq!(self.n, src.n);
         debug_assert_eq!(self.kd, src.kd);
         debug_assert!(self.kd < 64);
-        let n = self.n;
-        let kd = self.kd;
+        let (n, kd) = (self.n, self.kd);
         let w = kd + 1;
         self.data.copy_from_slice(&src.data);
+        for (i, _) in fixed.iter().enumerate().take(n).filter(|(_, f)| **f) {
+            self.pin(i);
+        }
         for (j, s) in shift.iter().enumerate().take(n) {
             self.data[j * w + kd] += s;
         }
-        let mut m = Modify::default();
-        if kd == 10 {
-            chol_kernel_10(&mut self.data, &src.data, shift, n, &mut m)
+        (0..n).map(|j| self.data[j * w + kd]).collect()
+    }
+
+    /// The elimination of [`Self::cholesky_from`] on the loaded matrix.
+    fn eliminate(&mut self, diag0: &[f64], m: &mut Modify) -> bool {
+        if self.kd == 10 {
+            chol_kernel_10(&mut self.data, diag0, self.n, m)
         } else {
-            chol_dyn(&mut self.data, &src.data, shift, n, kd, &mut m)
+            chol_dyn(&mut self.data, diag0, self.n, self.kd, m)
         }
     }
 
-    /// Modified Cholesky (Gill, Murray and Wright 1981): factorises `src + E` into `self`,
-    /// where `E >= 0` is a diagonal matrix chosen during the elimination: a pivot `s` of row
+    /// Modified Cholesky (Gill, Murray and Wright 1981): factorises `src + E` into `self`
+    /// (with the `fixed` DOFs pinned as in [`Self::cholesky_from`]), where `E >= 0` is a
+    /// diagonal matrix chosen during the elimination: a pivot `s` of row
     /// `j` below `floor_rel · |src_jj|` is replaced by
     /// `max(|s|, floor_rel · |src_jj|, θ_j² / β²)` (`θ_j` the largest entry of its column of
     /// the Schur complement, `β² = max(γ, ξ / n, ε)` with `γ`, `ξ` the largest diagonal and
@@ -123,17 +144,15 @@ impl BandMatrix {
         &mut self,
         src: &BandMatrix,
         floor_rel: f64,
+        fixed: &[bool],
     ) -> Option<usize> {
-        debug_assert_eq!(self.n, src.n);
-        debug_assert_eq!(self.kd, src.kd);
-        debug_assert!(self.kd < 64);
-        let n = self.n;
-        let kd = self.kd;
+        let diag0 = self.load(src, &[], fixed);
+        let (n, kd) = (self.n, self.kd);
         let w = kd + 1;
         let (mut gamma, mut xi): (f64, f64) = (0.0, 0.0);
         for i in 0..n {
-            gamma = gamma.max(src.data[i * w + kd].abs());
-            for v in &src.data[i * w..i * w + kd] {
+            gamma = gamma.max(self.data[i * w + kd].abs());
+            for v in &self.data[i * w..i * w + kd] {
                 xi = xi.max(v.abs());
             }
         }
@@ -144,14 +163,7 @@ impl BandMatrix {
             beta2,
             count: 0,
         };
-        self.data.copy_from_slice(&src.data);
-        let zero = vec![0.0; 0];
-        let ok = if kd == 10 {
-            chol_kernel_10(&mut self.data, &src.data, &zero, n, &mut m)
-        } else {
-            chol_dyn(&mut self.data, &src.data, &zero, n, kd, &mut m)
-        };
-        ok.then_some(m.count)
+        self.eliminate(&diag0, &mut m).then_some(m.count)
     }
 
     /// Solves `L D Lᵀ x = b` in place, `self` holding the factor from [`Self::cholesky_from`].
@@ -224,18 +236,11 @@ macro_rules! rows_of_block {
 
 /// Right-looking (outer-product) band Cholesky on the row storage, any `kd`: the trailing
 /// updates are contiguous, independent multiply-adds, not reduction chains.
-fn chol_dyn(
-    d: &mut [f64],
-    src: &[f64],
-    shift: &[f64],
-    n: usize,
-    kd: usize,
-    modify: &mut Modify,
-) -> bool {
+fn chol_dyn(d: &mut [f64], diag0: &[f64], n: usize, kd: usize, modify: &mut Modify) -> bool {
     let w = kd + 1;
     let mut col = [0.0; 64];
     for j in 0..n {
-        let a0 = src[j * w + kd] + shift.get(j).copied().unwrap_or(0.0);
+        let a0 = diag0[j];
         let m = (j + kd).min(n - 1) - j;
         let mut s = d[j * w + kd];
         if modify.on {
@@ -273,20 +278,15 @@ fn chol_dyn(
 }
 
 /// [`chol_dyn`] for the rod's bandwidth, 10: full-width columns get fixed-length loops.
-fn chol_kernel_10(
-    d: &mut [f64],
-    src: &[f64],
-    shift: &[f64],
-    n: usize,
-    modify: &mut Modify,
-) -> bool {
+#[inline(never)]
+fn chol_kernel_10(d: &mut [f64], diag0: &[f64], n: usize, modify: &mut Modify) -> bool {
     const KD: usize = 10;
     let w = KD + 1;
     if n <= KD {
-        return chol_dyn(d, src, shift, n, KD, modify);
+        return chol_dyn(d, diag0, n, KD, modify);
     }
     for j in 0..n {
-        let a0 = src[j * w + KD] + shift.get(j).copied().unwrap_or(0.0);
+        let a0 = diag0[j];
         let m = (j + KD).min(n - 1) - j;
         let mut s = d[j * w + KD];
         if modify.on {
@@ -496,7 +496,7 @@ mod tests {
             let mut b = vec![0.0; n];
             a.mul_vec(&x, &mut b);
             let mut f = BandMatrix::new(n, kd);
-            assert!(f.cholesky_from(&a, &vec![0.0; n]));
+            assert!(f.cholesky_from(&a, &vec![0.0; n], &[]));
             f.solve_in_place(&mut b);
             for i in 0..n {
                 assert!(
@@ -540,8 +540,10 @@ mod tests {
             }
         }
         let mut f = BandMatrix::new(n, kd);
-        assert!(!f.cholesky_from(&a, &vec![0.0; n]));
-        let modified = f.modified_cholesky_from(&a, 0.1).expect("factorisation");
+        assert!(!f.cholesky_from(&a, &vec![0.0; n], &[]));
+        let modified = f
+            .modified_cholesky_from(&a, 0.1, &[])
+            .expect("factorisation");
         assert!(modified >= n / 2, "{modified} pivots modified");
         // A right-hand side on the definite chain gets the exact solution, zero elsewhere.
         let x: Vec<f64> = (0..n)
@@ -567,10 +569,10 @@ mod tests {
                 spd.add_lower(i, i - 1, -1.0);
             }
         }
-        assert_eq!(f.modified_cholesky_from(&spd, 0.1), Some(0));
+        assert_eq!(f.modified_cholesky_from(&spd, 0.1, &[]), Some(0));
         // Every modified factor is definite: the step -(LDLᵀ)⁻¹ g is a descent direction.
         let g: Vec<f64> = (0..n).map(|_| rng.random_range(-1.0..1.0)).collect();
-        f.modified_cholesky_from(&a, 0.1).unwrap();
+        f.modified_cholesky_from(&a, 0.1, &[]).unwrap();
         let mut d = g.clone();
         f.solve_in_place(&mut d);
         let slope: f64 = g.iter().zip(&d).map(|(a, b)| a * b).sum();
@@ -585,8 +587,8 @@ mod tests {
         a.add_lower(1, 1, 1.0);
         a.add_lower(2, 2, 1.0);
         let mut f = BandMatrix::new(3, 1);
-        assert!(!f.cholesky_from(&a, &[0.0; 3]));
+        assert!(!f.cholesky_from(&a, &[0.0; 3], &[]));
         // A large enough shift makes it definite.
-        assert!(f.cholesky_from(&a, &[2.0; 3]));
+        assert!(f.cholesky_from(&a, &[2.0; 3], &[]));
     }
 }

@@ -149,13 +149,16 @@ struct Workspace {
     /// Tolerances of the last convergence test (reported): the nominal ones, or `floor_tol`
     /// when Newton stopped at the rounding floor.
     eff_tol: (f64, f64),
+    /// The last assembled Hessian, unpinned (the factorisations pin the fixed DOFs in their
+    /// copy); exact, also after a factorisation that needed the stretch projection.
     hess: BandMatrix,
     factor: BandMatrix,
     fixed: Vec<bool>,
-    /// `hess_saved` holds the unpinned Hessian at (or one Newton step before) the current state
-    /// (for the tangent predictor).
+    /// `hess` holds the Hessian at (or one Newton step before) the current state (for the
+    /// tangent predictor).
     tangent_valid: bool,
-    /// Unpinned copy of the last assembled Hessian.
+    /// The exact Hessian while `hess` holds its stretch projection (a factorisation's
+    /// remedy).
     hess_saved: BandMatrix,
     /// The built-in (elastic) part of the last Hessian assembled in full, for reuse (see
     /// [`SolverSettings::hessian_reuse_drift`]).
@@ -1205,18 +1208,13 @@ impl Rod {
             let hi = (c + kd).min(nd - 1);
             for f in lo..=hi {
                 if !ws.fixed[f] {
-                    rhs[f] -= ws.hess_saved.get(f, c) * dq[c];
+                    rhs[f] -= ws.hess.get(f, c) * dq[c];
                 }
             }
         }
         if !ws.factor_ok {
-            for d in 0..nd {
-                if ws.fixed[d] {
-                    ws.hess_saved.pin(d);
-                }
-            }
             ws.shift.iter_mut().for_each(|v| *v = 0.0);
-            if !ws.factor.cholesky_from(&ws.hess_saved, &ws.shift) {
+            if !ws.factor.cholesky_from(&ws.hess, &ws.shift, &ws.fixed) {
                 return false;
             }
             ws.factor_ok = true;
@@ -1460,7 +1458,7 @@ impl Rod {
             if full_step && est <= 100.0 && saved_here {
                 let res = self.assemble_all(false);
                 if res.0 <= tol_f && res.1 <= tol_m {
-                    // hess_saved / factor are from the previous iterate: fine for a predictor.
+                    // hess / factor are from the previous iterate: fine for a predictor.
                     self.ws.tangent_valid = true;
                     return Ok((iter, res));
                 }
@@ -1527,7 +1525,6 @@ impl Rod {
                 return Err(self.not_converged(inc, n_inc, iter, FailureReason::NonFinite, res));
             }
             trace!(iter, force = res.0, moment = res.1, "newton");
-            self.ws.hess_saved.clone_from(&self.ws.hess);
             saved_here = true;
             if res.0 <= tol_f && res.1 <= tol_m {
                 // The converged Hessian is kept for the next tangent predictor.
@@ -1560,11 +1557,6 @@ impl Rod {
                     *floor_known.get_or_insert_with(|| self.at_rounding_floor(tol_f, tol_m))
                 };
             }
-            for d in 0..self.ws.fixed.len() {
-                if self.ws.fixed[d] {
-                    self.ws.hess.pin(d);
-                }
-            }
             if iter == max_it {
                 if at_floor!() {
                     return Ok(self.stop_at_floor(iter, res));
@@ -1592,7 +1584,11 @@ impl Rod {
                         lambda * (self.ws.hess.diag(d).abs() + 1e-12)
                     };
                 }
-                if self.ws.factor.cholesky_from(&self.ws.hess, &self.ws.shift) {
+                if self
+                    .ws
+                    .factor
+                    .cholesky_from(&self.ws.hess, &self.ws.shift, &self.ws.fixed)
+                {
                     break;
                 }
                 if self.ws.hess_reused {
@@ -1601,12 +1597,6 @@ impl Rod {
                     trace!("Cholesky failed with the reused elastic Hessian: assembling it");
                     self.ws.elastic_at.clear();
                     self.assemble_all(true);
-                    self.ws.hess_saved.clone_from(&self.ws.hess);
-                    for d in 0..nd {
-                        if self.ws.fixed[d] {
-                            self.ws.hess.pin(d);
-                        }
-                    }
                     continue;
                 }
                 trace!(projected, lambda, "Cholesky failed: regularising");
@@ -1614,6 +1604,7 @@ impl Rod {
                     // First remedy: drop the negative (compressive) transverse stretching
                     // stiffness, the usual source of indefiniteness in a slack cable.
                     projected = true;
+                    self.ws.hess_saved.clone_from(&self.ws.hess);
                     if energy::add_stretch_projection(
                         &self.model,
                         &self.ws.frames,
@@ -1633,28 +1624,15 @@ impl Rod {
                     // other modes and converges quadratically, where the uniform shift below
                     // would slow every mode down (linear convergence at a rate near 1).
                     gmw_tried = true;
-                    self.ws.hess.clone_from(&self.ws.hess_saved);
-                    for d in 0..nd {
-                        if self.ws.fixed[d] {
-                            self.ws.hess.pin(d);
-                        }
-                    }
-                    if let Some(pivots) = self
-                        .ws
-                        .factor
-                        .modified_cholesky_from(&self.ws.hess, PIVOT_FLOOR)
-                    {
+                    if let Some(pivots) = self.ws.factor.modified_cholesky_from(
+                        &self.ws.hess_saved,
+                        PIVOT_FLOOR,
+                        &self.ws.fixed,
+                    ) {
                         trace!(pivots, "modified Cholesky");
                         modified = true;
                         break;
                     }
-                    // Back to the projected Hessian for the shifted factorisations.
-                    energy::add_stretch_projection(
-                        &self.model,
-                        &self.ws.frames,
-                        &self.ws.fixed,
-                        &mut self.ws.hess,
-                    );
                 }
                 lambda = if lambda == 0.0 {
                     (lambda_prev * 0.1).max(1e-8)
@@ -1671,6 +1649,11 @@ impl Rod {
                         res,
                     ));
                 }
+            }
+            if projected {
+                // The exact Hessian again (the tangent predictor and the rounding floor read
+                // it).
+                self.ws.hess.clone_from(&self.ws.hess_saved);
             }
             lambda_prev = lambda;
             shifted = lambda > 0.0;
@@ -1728,7 +1711,7 @@ impl Rod {
                             trial_grad = Some(r);
                             if r.0 <= tol_f && r.1 <= tol_m {
                                 // Converged at the trial: its gradient is known, no need to
-                                // assemble again (hess_saved is from this iterate).
+                                // assemble again (hess is from this iterate).
                                 self.ws.solved_energy =
                                     Some(e + gravity_energy_abs(&self.model, &self.state.x));
                                 self.accept_trial();
@@ -1982,7 +1965,7 @@ impl Rod {
         scaled_residual(&self.ws.grad, &self.ws.tol, &self.ws.fixed) <= 1.0
     }
 
-    /// Per-DOF stagnation tolerances from the Hessian of the current iterate (`ws.hess_saved`,
+    /// Per-DOF stagnation tolerances from the Hessian of the current iterate (`ws.hess`,
     /// unpinned): `tol_d = base_d + NOISE_FACTOR · ε Σ_j |H_dj| |q_j|`, where `base_d` is the
     /// force (moment) tolerance. The second term is the rounding floor of the gradient
     /// component `d`: every DOF value `q_j` is only known to about `ε |q_j|`, and the gradient
@@ -2010,7 +1993,7 @@ impl Rod {
             let hi = (d + kd).min(nd - 1);
             let mut sigma = 0.0;
             for j in lo..=hi {
-                sigma += ws.hess_saved.get(d, j).abs() * q(j).abs();
+                sigma += ws.hess.get(d, j).abs() * q(j).abs();
             }
             let noise = NOISE_FACTOR * f64::EPSILON * sigma;
             let t = if d % 4 == 3 { tol_m } else { tol_f }
@@ -2028,7 +2011,7 @@ impl Rod {
     }
 
     /// Ends Newton at the current iterate, converged to within the rounding floor of the
-    /// gradient (its Hessian is in `hess_saved`, kept for the tangent predictor).
+    /// gradient (its Hessian is in `hess`, kept for the tangent predictor).
     fn stop_at_floor(&mut self, iter: usize, res: (f64, f64)) -> (usize, (f64, f64)) {
         debug!(
             iter,
