@@ -92,9 +92,16 @@ pub(crate) struct Frame {
 }
 
 impl Frame {
+    /// The frame of edge vector `e` with reference director `d1` and twist angle `theta`.
     pub(crate) fn new(e: &V3, d1: &V3, theta: f64) -> Frame {
         let len = e.norm();
-        let t = e / len;
+        Frame::with_tangent(e / len, len, d1, theta)
+    }
+
+    /// [`Frame::new`] from the edge's unit tangent `t = e / |e|` and length `len = |e|`
+    /// already at hand.
+    #[inline]
+    pub(crate) fn with_tangent(t: V3, len: f64, d1: &V3, theta: f64) -> Frame {
         let d2 = t.cross(d1);
         let (s, c) = theta.sin_cos();
         Frame {
@@ -203,7 +210,7 @@ pub(crate) fn energy_trial(
             return None;
         }
         let d1 = transport(t0, &t, &base.d1[j]);
-        out_frames[j] = Frame::new(&e, &d1, theta[j]);
+        out_frames[j] = Frame::with_tangent(t, len, &d1, theta[j]);
         if parts.stretch {
             let l0 = model.rest_len[j];
             let s = len / l0 - 1.0;
