@@ -1512,7 +1512,9 @@ impl Rod {
                         // Newton's quadratic prediction does not apply to chord steps.
                         hist = (f64::INFINITY, f64::INFINITY);
                         full_step = false;
-                        chord_on = ratio <= CHORD_KEEP_RATIO;
+                        // Another chord step if they contract fast, or if one more at this
+                        // rate would converge (within half the tolerance).
+                        chord_on = ratio <= CHORD_KEEP_RATIO || ratio * norm(residual) <= 0.5;
                         continue;
                     }
                     // Newton from this iterate.
