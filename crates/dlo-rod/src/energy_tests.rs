@@ -280,8 +280,8 @@ fn stencil_scatter_equals_dense_map() {
             lower.0[r][c] = h8[(r, c)];
         }
     }
-    scatter_gradient(2, &g8.into(), &mut grad);
-    scatter_hessian(2, &lower, &mut band);
+    scatter_gradient(2, &<[f64; 8]>::from(g8), 0, &mut grad);
+    scatter_hessian(2, &lower, 0, &mut band);
     for p in 0..11 {
         assert!((grad[4 + p] - g11[p]).abs() < 1e-14);
         for q in 0..11 {
@@ -327,5 +327,93 @@ fn every_energy_term_is_invariant_under_rigid_motions() {
         let g1 = gravity_energy_abs(&mm, &moved.x);
         let shift: f64 = -s.model.mass.iter().sum::<f64>() * mm.gravity.dot(&m.translation.vector);
         assert!((g1 - g0 - shift).abs() < 1e-12 * (1.0 + g0.abs()));
+    }
+}
+
+/// The stencils of `s` with the given energies: stencil `i` for `i` in `1..N - 1`.
+fn stencil_at(s: &Setup, bend: bool, twist: bool, i: usize) -> Stencil<'_> {
+    Stencil {
+        model: &s.model,
+        i,
+        fa: &s.frames[i - 1],
+        fb: &s.frames[i],
+        theta: [s.base.theta[i - 1], s.base.theta[i]],
+        mu: s.base.twist[i],
+        bend,
+        twist,
+    }
+}
+
+#[test]
+fn paired_stencil_hessians_are_bit_identical_to_single_ones() {
+    for seed in 30..34 {
+        let s = random_setup(seed, 24);
+        for (bend, twist) in [(true, false), (false, true), (true, true)] {
+            let (mut g2, mut h2) = ([F2::default(); 8], Lower8::<F2>::default());
+            for i in 1..s.frames.len() - 1 {
+                let pair = [
+                    stencil_at(&s, bend, twist, i),
+                    stencil_at(&s, bend, twist, i + 1),
+                ];
+                let e2 = pair[0].hessian_pair(&pair[1], &mut g2, &mut h2);
+                for (k, stencil) in pair.iter().enumerate() {
+                    let (e, g, h) = stencil.hessian();
+                    let at = format!("seed {seed} ({bend}, {twist}) stencil {} lane {k}", i + k);
+                    assert!(e != 0.0, "{at}: trivial energy");
+                    assert_eq!(e2.lane(k).to_bits(), e.to_bits(), "{at}: energy");
+                    for r in 0..8 {
+                        assert_eq!(g2[r].lane(k).to_bits(), g[r].to_bits(), "{at}: g[{r}]");
+                        for c in 0..8 {
+                            let (a, b) = (h2.0[r][c].lane(k), h.0[r][c]);
+                            assert_eq!(a.to_bits(), b.to_bits(), "{at}: H[{r}][{c}] {a} vs {b}");
+                        }
+                    }
+                }
+            }
+        }
+    }
+}
+
+#[test]
+fn assembly_with_paired_stencils_is_bit_identical_to_single_stencils() {
+    // An even (22) and an odd (23) number of interior nodes.
+    for (seed, n) in [(40, 24), (41, 25)] {
+        let s = random_setup(seed, n);
+        let nd = 4 * n - 1;
+        for (bend, twist) in [(true, false), (false, true), (true, true)] {
+            let parts = Parts {
+                stretch: false,
+                bend,
+                twist,
+                gravity: false,
+            };
+            let (mut grad, mut hess) = (vec![0.0; nd], BandMatrix::new(nd, 10));
+            let e = assemble(
+                &s.model,
+                parts,
+                &s.base,
+                &s.frames,
+                &mut grad,
+                Some(&mut hess),
+            );
+            // One stencil at a time, in order.
+            let (mut grad1, mut hess1) = (vec![0.0; nd], BandMatrix::new(nd, 10));
+            let mut e1 = 0.0;
+            for i in 1..n - 1 {
+                let (e, g8, h8) = stencil_at(&s, bend, twist, i).hessian();
+                e1 += e;
+                scatter_gradient(i, &g8, 0, &mut grad1);
+                scatter_hessian(i, &h8, 0, &mut hess1);
+            }
+            let at = format!("n {n} ({bend}, {twist})");
+            assert_eq!(e.to_bits(), e1.to_bits(), "{at}: energy");
+            for r in 0..nd {
+                assert_eq!(grad[r].to_bits(), grad1[r].to_bits(), "{at}: gradient {r}");
+                for c in r.saturating_sub(10)..=r {
+                    let (a, b) = (hess.get(r, c), hess1.get(r, c));
+                    assert_eq!(a.to_bits(), b.to_bits(), "{at}: H[{r}][{c}]");
+                }
+            }
+        }
     }
 }
