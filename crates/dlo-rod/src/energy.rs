@@ -820,51 +820,69 @@ impl Stencil<'_> {
     /// the combined weights; equal to the general path up to rounding (tested).
     #[inline]
     pub(crate) fn gradient(&self) -> (f64, [f64; 8]) {
-        let (model, i, fa, fb) = (self.model, self.i, self.fa, self.fb);
-        let ([theta_a, theta_b], mu, bend, twist) = (self.theta, self.mu, self.bend, self.twist);
-        let lbar = model.vor_len[i];
-        let (ta, tb) = (&fa.t, &fb.t);
-        let chi = 1.0 + ta.dot(tb);
-        let kb = ta.cross(tb) * (2.0 / chi);
-        let (ia, ib) = (1.0 / fa.len, 1.0 / fb.len);
-        let mut e = 0.0;
         let mut g = [0.0; 8];
-        if bend {
-            let tt = (ta + tb) / chi;
-            let m1s = fa.m1 + fb.m1;
-            let m2s = fa.m2 + fb.m2;
-            let k1 = 0.5 * kb.dot(&m2s);
-            let k2 = -0.5 * kb.dot(&m1s);
-            let c1 = model.ei[0] / lbar * (k1 - model.kappa_bar[i][0]);
-            let c2 = model.ei[1] / lbar * (k2 - model.kappa_bar[i][1]);
-            e += 0.5 * (c1 * (k1 - model.kappa_bar[i][0]) + c2 * (k2 - model.kappa_bar[i][1]));
-            // Σ_k c_k ∇κ_k, combined: -(c1 κ1 + c2 κ2) t̃ plus the cross terms with
-            // w = (c1 m2s - c2 m1s) / χ.
-            let ck = c1 * k1 + c2 * k2;
-            let w = (m2s * c1 - m1s * c2) / chi;
-            let ga = (tb.cross(&w) - tt * ck) * ia;
-            let gb = (-ta.cross(&w) - tt * ck) * ib;
-            for r in 0..3 {
-                g[r] = ga[r];
-                g[3 + r] = gb[r];
-            }
-            g[6] = -0.5 * (c1 * kb.dot(&fa.m1) + c2 * kb.dot(&fa.m2));
-            g[7] = -0.5 * (c1 * kb.dot(&fb.m1) + c2 * kb.dot(&fb.m2));
-        }
-        if twist && model.gj != 0.0 {
-            let m = theta_b - theta_a + mu - model.twist_bar[i];
-            let kt = model.gj / lbar;
-            e += 0.5 * kt * m * m;
-            let c = kt * m * HOLONOMY_SIGN * 0.5;
-            for r in 0..3 {
-                g[r] += c * kb[r] * ia;
-                g[3 + r] += c * kb[r] * ib;
-            }
-            g[6] -= kt * m;
-            g[7] += kt * m;
-        }
+        let e = stencil_gradient(&self.lanes(), self.bend, self.twisting(), &mut g);
         (e, g)
     }
+
+    /// [`Self::gradient`] of `self` and `next` at once, one stencil per SIMD lane (lane 0 is
+    /// `self`), as [`Self::hessian_pair`]: bit-identical to each stencil's own (tested).
+    pub(crate) fn gradient_pair(&self, next: &Stencil<'_>, g: &mut [F2; 8]) -> F2 {
+        debug_assert!(self.bend == next.bend && self.twisting() == next.twisting());
+        let s = StencilLanes::pair(&self.lanes(), &next.lanes());
+        stencil_gradient(&s, self.bend, self.twisting(), g)
+    }
+}
+
+/// The body of [`Stencil::gradient`], for one stencil (`T = f64`) or two at once
+/// (`T = F2`): returns the energy and writes the gradient into `g`. `twist` is false when
+/// `GJ = 0`.
+#[inline(always)]
+fn stencil_gradient<T: Lane>(s: &StencilLanes<T>, bend: bool, twist: bool, g: &mut [T; 8]) -> T {
+    let [zero, half, one, two] = [0.0, 0.5, 1.0, 2.0].map(T::splat);
+    let (fa, fb, lbar) = (&s.fa, &s.fb, s.lbar);
+    let ([theta_a, theta_b], mu) = (s.theta, s.mu);
+    let (ta, tb) = (&fa.t, &fb.t);
+    let chi = one + ta.dot(tb);
+    let kb = ta.cross(tb) * (two / chi);
+    let (ia, ib) = (one / fa.len, one / fb.len);
+    let mut e = zero;
+    *g = [zero; 8];
+    if bend {
+        let tt = (ta + tb) / chi;
+        let m1s = fa.m1 + fb.m1;
+        let m2s = fa.m2 + fb.m2;
+        let k1 = half * kb.dot(&m2s);
+        let k2 = -half * kb.dot(&m1s);
+        let c1 = s.ei[0] / lbar * (k1 - s.kappa_bar[0]);
+        let c2 = s.ei[1] / lbar * (k2 - s.kappa_bar[1]);
+        e += half * (c1 * (k1 - s.kappa_bar[0]) + c2 * (k2 - s.kappa_bar[1]));
+        // Σ_k c_k ∇κ_k, combined: -(c1 κ1 + c2 κ2) t̃ plus the cross terms with
+        // w = (c1 m2s - c2 m1s) / χ.
+        let ck = c1 * k1 + c2 * k2;
+        let w = (m2s * c1 - m1s * c2) / chi;
+        let ga = (tb.cross(&w) - tt * ck) * ia;
+        let gb = (-ta.cross(&w) - tt * ck) * ib;
+        for r in 0..3 {
+            g[r] = ga[r];
+            g[3 + r] = gb[r];
+        }
+        g[6] = -half * (c1 * kb.dot(&fa.m1) + c2 * kb.dot(&fa.m2));
+        g[7] = -half * (c1 * kb.dot(&fb.m1) + c2 * kb.dot(&fb.m2));
+    }
+    if twist {
+        let m = theta_b - theta_a + mu - s.twist_bar;
+        let kt = s.gj / lbar;
+        e += half * kt * m * m;
+        let c = kt * m * T::splat(HOLONOMY_SIGN) * half;
+        for r in 0..3 {
+            g[r] += c * kb[r] * ia;
+            g[3 + r] += c * kb[r] * ib;
+        }
+        g[6] -= kt * m;
+        g[7] += kt * m;
+    }
+    e
 }
 
 /// Adds the local `[a, b, θa, θb]` gradient of the stencil at node `i` to the global
@@ -1056,10 +1074,19 @@ pub(crate) fn assemble(
                 }
             }
         } else {
-            for i in 1..ne {
-                let (e, g8) = stencil(i).gradient();
-                e_total += e;
-                scatter_gradient(i, &g8, 0, grad);
+            let mut g8 = [F2::default(); 8];
+            for i in (1..ne).step_by(2) {
+                if i + 1 < ne {
+                    let e = stencil(i).gradient_pair(&stencil(i + 1), &mut g8);
+                    e_total += e.lane(0);
+                    scatter_gradient(i, &g8, 0, grad);
+                    e_total += e.lane(1);
+                    scatter_gradient(i + 1, &g8, 1, grad);
+                } else {
+                    let (e, g8) = stencil(i).gradient();
+                    e_total += e;
+                    scatter_gradient(i, &g8, 0, grad);
+                }
             }
         }
     }

@@ -345,7 +345,7 @@ fn stencil_at(s: &Setup, bend: bool, twist: bool, i: usize) -> Stencil<'_> {
 }
 
 #[test]
-fn paired_stencil_hessians_are_bit_identical_to_single_ones() {
+fn paired_stencil_hessians_and_gradients_are_bit_identical_to_single_ones() {
     for seed in 30..34 {
         let s = random_setup(seed, 24);
         for (bend, twist) in [(true, false), (false, true), (true, true)] {
@@ -356,8 +356,24 @@ fn paired_stencil_hessians_are_bit_identical_to_single_ones() {
                     stencil_at(&s, bend, twist, i + 1),
                 ];
                 let e2 = pair[0].hessian_pair(&pair[1], &mut g2, &mut h2);
+                let mut g2g = [F2::default(); 8];
+                let e2g = pair[0].gradient_pair(&pair[1], &mut g2g);
                 for (k, stencil) in pair.iter().enumerate() {
                     let (e, g, h) = stencil.hessian();
+                    let (eg, gg) = stencil.gradient();
+                    let at_g = format!("seed {seed} ({bend}, {twist}) stencil {} lane {k}", i + k);
+                    assert_eq!(
+                        e2g.lane(k).to_bits(),
+                        eg.to_bits(),
+                        "{at_g}: gradient's energy"
+                    );
+                    for r in 0..8 {
+                        assert_eq!(
+                            g2g[r].lane(k).to_bits(),
+                            gg[r].to_bits(),
+                            "{at_g}: gradient {r}"
+                        );
+                    }
                     let at = format!("seed {seed} ({bend}, {twist}) stencil {} lane {k}", i + k);
                     assert!(e != 0.0, "{at}: trivial energy");
                     assert_eq!(e2.lane(k).to_bits(), e.to_bits(), "{at}: energy");
@@ -407,6 +423,23 @@ fn assembly_with_paired_stencils_is_bit_identical_to_single_stencils() {
             }
             let at = format!("n {n} ({bend}, {twist})");
             assert_eq!(e.to_bits(), e1.to_bits(), "{at}: energy");
+            // The gradient-only assembly (paired gradients) against single ones.
+            let (mut grad2, mut grad3) = (vec![0.0; nd], vec![0.0; nd]);
+            let e2 = assemble(&s.model, parts, &s.base, &s.frames, &mut grad2, None);
+            let mut e3 = 0.0;
+            for i in 1..n - 1 {
+                let (e, g8) = stencil_at(&s, bend, twist, i).gradient();
+                e3 += e;
+                scatter_gradient(i, &g8, 0, &mut grad3);
+            }
+            assert_eq!(e2.to_bits(), e3.to_bits(), "{at}: gradient-only energy");
+            for r in 0..nd {
+                assert_eq!(
+                    grad2[r].to_bits(),
+                    grad3[r].to_bits(),
+                    "{at}: gradient-only {r}"
+                );
+            }
             for r in 0..nd {
                 assert_eq!(grad[r].to_bits(), grad1[r].to_bits(), "{at}: gradient {r}");
                 for c in r.saturating_sub(10)..=r {
