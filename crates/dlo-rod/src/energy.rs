@@ -83,7 +83,7 @@ impl Parts {
 }
 
 /// Frame of one edge.
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub(crate) struct Frame {
     pub t: V3,
     pub len: f64,
@@ -91,6 +91,25 @@ pub(crate) struct Frame {
     pub d2: V3,
     pub m1: V3,
     pub m2: V3,
+    /// The twist angle `θ` of the material directors and its `(sin θ, cos θ)`.
+    pub theta: f64,
+    pub sin_cos: (f64, f64),
+}
+
+impl Default for Frame {
+    /// Zeros, with the `(sin, cos)` of the zero angle.
+    fn default() -> Self {
+        Frame {
+            t: V3::zeros(),
+            len: 0.0,
+            d1: V3::zeros(),
+            d2: V3::zeros(),
+            m1: V3::zeros(),
+            m2: V3::zeros(),
+            theta: 0.0,
+            sin_cos: (0.0, 1.0),
+        }
+    }
 }
 
 impl Frame {
@@ -104,8 +123,14 @@ impl Frame {
     /// already at hand.
     #[inline]
     pub(crate) fn with_tangent(t: V3, len: f64, d1: &V3, theta: f64) -> Frame {
+        Frame::with_sin_cos(t, len, d1, theta, theta.sin_cos())
+    }
+
+    /// [`Frame::with_tangent`] with `theta.sin_cos()` already at hand.
+    #[inline]
+    fn with_sin_cos(t: V3, len: f64, d1: &V3, theta: f64, sin_cos: (f64, f64)) -> Frame {
         let d2 = t.cross(d1);
-        let (s, c) = theta.sin_cos();
+        let (s, c) = sin_cos;
         Frame {
             t,
             len,
@@ -113,6 +138,8 @@ impl Frame {
             d2,
             m1: d1 * c + d2 * s,
             m2: d2 * c - d1 * s,
+            theta,
+            sin_cos,
         }
     }
 }
@@ -164,9 +191,27 @@ pub(crate) fn default_director(t: &V3) -> V3 {
 
 /// Frames of every edge of `state` (its own reference directors, no transport).
 pub(crate) fn base_frames(state: &State, out: &mut [Frame]) {
+    base_frames_hinted(state, out, &[]);
+}
+
+/// [`base_frames`], taking `(sin θ, cos θ)` from the frame `out` holds, or from `hint`
+/// (e.g. the frames of the trial that became `state`), where it has the same angle
+/// (bitwise): the same frames, without the `sin_cos`.
+pub(crate) fn base_frames_hinted(state: &State, out: &mut [Frame], hint: &[Frame]) {
     for j in 0..state.theta.len() {
         let e = state.x[j + 1] - state.x[j];
-        out[j] = Frame::new(&e, &state.d1[j], state.theta[j]);
+        let theta = state.theta[j];
+        let same = |f: &Frame| f.theta.to_bits() == theta.to_bits();
+        let sin_cos = if same(&out[j]) {
+            out[j].sin_cos
+        } else {
+            match hint.get(j) {
+                Some(h) if same(h) => h.sin_cos,
+                _ => theta.sin_cos(),
+            }
+        };
+        let len = e.norm();
+        out[j] = Frame::with_sin_cos(e / len, len, &state.d1[j], theta, sin_cos);
     }
 }
 

@@ -450,3 +450,39 @@ fn assembly_with_paired_stencils_is_bit_identical_to_single_stencils() {
         }
     }
 }
+
+#[test]
+fn hinted_base_frames_equal_the_plain_ones_bitwise() {
+    let s = random_setup(50, 12);
+    let ne = s.base.theta.len();
+    let mut plain = vec![Frame::default(); ne];
+    base_frames(&s.base, &mut plain);
+    // A hint with every other angle changed (its sines and cosines must not be taken),
+    // and an output holding stale frames of other angles.
+    let mut other = s.base.clone();
+    for (j, t) in other.theta.iter_mut().enumerate() {
+        if j % 2 == 1 {
+            *t += 0.3;
+        }
+    }
+    let mut hint = vec![Frame::default(); ne];
+    base_frames(&other, &mut hint);
+    let mut out = vec![Frame::default(); ne];
+    let mut stale = s.base.clone();
+    stale.theta.iter_mut().for_each(|t| *t -= 0.7);
+    base_frames(&stale, &mut out);
+    base_frames_hinted(&s.base, &mut out, &hint);
+    let hits = (0..ne).filter(|j| j % 2 == 0).count();
+    assert!(hits > 0 && hits < ne);
+    for j in 0..ne {
+        assert_eq!(out[j], plain[j], "edge {j}");
+        let (a, b) = (out[j].m1, plain[j].m1);
+        assert!(
+            (0..3).all(|k| a[k].to_bits() == b[k].to_bits()),
+            "edge {j}: m1 bits"
+        );
+    }
+    // And from the output's own frames, with no hint.
+    base_frames_hinted(&s.base, &mut out, &[]);
+    assert_eq!(out, plain);
+}

@@ -7,8 +7,8 @@ use tracing::{debug, trace};
 
 use crate::band::BandMatrix;
 use crate::energy::{
-    self, Frame, Model, Parts, State, V3, assemble, base_frames, default_director, energy_trial,
-    gravity_energy_abs, raw_twist, transport, wrap_pi,
+    self, Frame, Model, Parts, State, V3, assemble, base_frames, base_frames_hinted,
+    default_director, energy_trial, gravity_energy_abs, raw_twist, transport, wrap_pi,
 };
 use crate::error::{FailureReason, RodError, SolveError};
 use crate::params::{RodParams, SolverSettings};
@@ -987,7 +987,7 @@ impl Rod {
                     )
                 })
             });
-        base_frames(&self.state, &mut self.ws.frames);
+        base_frames_hinted(&self.state, &mut self.ws.frames, &self.ws.trial_frames);
         // With extra terms (contacts) the uncorrected tangent prediction comes first: it is
         // taken if it is admissible and within every term's `max_jump`. Otherwise every term
         // corrects it for what is not linear in it (`PositionTerm::correct_prediction`: a
@@ -1301,7 +1301,7 @@ impl Rod {
     /// [`SolverSettings::hessian_reuse_drift`] since it was assembled (`ws.hess_reused`).
     fn assemble_all(&mut self, want_hess: bool) -> (f64, f64) {
         let ws = &mut self.ws;
-        base_frames(&self.state, &mut ws.frames);
+        base_frames_hinted(&self.state, &mut ws.frames, &ws.trial_frames);
         ws.grad.iter_mut().for_each(|g| *g = 0.0);
         // Without terms the chord steps reuse the whole factor instead.
         let reuse_limit = if self.terms.is_empty() {
@@ -1850,7 +1850,7 @@ impl Rod {
     /// assembling it again. Returns its residual `res`.
     fn take_trial_gradient(&mut self, res: (f64, f64)) -> (f64, f64) {
         let ws = &mut self.ws;
-        base_frames(&self.state, &mut ws.frames);
+        base_frames_hinted(&self.state, &mut ws.frames, &ws.trial_frames);
         for ((g, g2), f) in ws.grad.iter_mut().zip(ws.grad2.iter()).zip(ws.fixed.iter()) {
             *g = if *f { 0.0 } else { *g2 };
         }
