@@ -510,6 +510,37 @@ mod tests {
     }
 
     #[test]
+    fn factorising_with_fixed_dofs_equals_factorising_the_pinned_matrix() {
+        // The factorisations pin the fixed DOFs in their own copy: bit for bit the factor of
+        // the matrix pinned beforehand, and `src` is left as it was.
+        let mut rng = ChaCha8Rng::seed_from_u64(17);
+        let (n, kd) = (45, 10);
+        let mut a = BandMatrix::new(n, kd);
+        for i in 0..n {
+            for j in i.saturating_sub(kd)..i {
+                a.add_lower(i, j, rng.random_range(-1.0..1.0));
+            }
+            a.add_lower(i, i, 25.0 + rng.random_range(0.0..1.0));
+        }
+        let fixed: Vec<bool> = (0..n).map(|i| i < 3 || i % 7 == 5 || i > n - 4).collect();
+        let shift: Vec<f64> = (0..n).map(|i| if fixed[i] { 0.0 } else { 0.1 }).collect();
+        let mut pinned = a.clone();
+        for i in (0..n).filter(|&i| fixed[i]) {
+            pinned.pin(i);
+        }
+        let before = a.clone();
+        let (mut f, mut g) = (BandMatrix::new(n, kd), BandMatrix::new(n, kd));
+        assert!(f.cholesky_from(&a, &shift, &fixed));
+        assert!(g.cholesky_from(&pinned, &shift, &[]));
+        assert_eq!(f, g);
+        assert_eq!(f.modified_cholesky_from(&a, 0.1, &fixed), Some(0));
+        assert_eq!(g.modified_cholesky_from(&pinned, 0.1, &[]), Some(0));
+        assert_eq!(f, g);
+        assert_eq!(a, before);
+        assert_ne!(a, pinned);
+    }
+
+    #[test]
     fn modified_cholesky_is_exact_on_a_decoupled_definite_block() {
         // DOFs 0, 2, 4, ... form a definite chain, DOFs 1, 3, 5, ... an indefinite one; the
         // two chains do not couple (like the in-plane and lateral modes of a planar cable).

@@ -1318,8 +1318,6 @@ impl Rod {
         let reuse = drift.is_finite() && drift <= reuse_limit;
         if want_hess {
             trace!(drift, reuse, "elastic Hessian");
-        }
-        if want_hess {
             ws.hess_reused = reuse;
             if reuse {
                 ws.reused_count += 1;

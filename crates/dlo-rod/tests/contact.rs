@@ -479,7 +479,7 @@ fn random_walk_of_the_gripper_among_the_task_c_pegs_never_penetrates_or_crosses_
         "{failed} solves did not converge"
     );
     // Contacts that take up load get the secant stiffness in the Newton step
-    // (`PositionTerm::stiffen_step`): 14 589 iterations for this walk (14 166 without the
+    // (`PositionTerm::stiffen_step`): 14 618 iterations for this walk (14 166 without the
     // reuse of the elastic Hessian, `SolverSettings::hessian_reuse_drift`), 24 971 without it.
     const MAX_ITERATIONS: usize = 17_000;
     assert!(
