@@ -115,12 +115,11 @@ fn base_q(s: &Setup) -> Vec<f64> {
     q
 }
 
-fn check_part(seed: u64, parts: Parts, name: &str) {
-    let s = random_setup(seed, 7);
+/// Energy, gradient and band Hessian of `parts` assembled at the base of `s`.
+fn assembled(s: &Setup, parts: Parts) -> (f64, Vec<f64>, BandMatrix) {
     let nd = 4 * s.base.x.len() - 1;
-    let mut grad = vec![0.0; nd];
-    let mut hess = BandMatrix::new(nd, 10);
-    assemble(
+    let (mut grad, mut hess) = (vec![0.0; nd], BandMatrix::new(nd, 10));
+    let e = assemble(
         &s.model,
         parts,
         &s.base,
@@ -128,6 +127,13 @@ fn check_part(seed: u64, parts: Parts, name: &str) {
         &mut grad,
         Some(&mut hess),
     );
+    (e, grad, hess)
+}
+
+fn check_part(seed: u64, parts: Parts, name: &str) {
+    let s = random_setup(seed, 7);
+    let nd = 4 * s.base.x.len() - 1;
+    let (_, grad, hess) = assembled(&s, parts);
     let q0 = base_q(&s);
     // Energy consistency at the base point (gravity is relative, so zero there).
     let e_base = energy_at(&s, parts, &q0);
@@ -403,15 +409,7 @@ fn assembly_with_paired_stencils_is_bit_identical_to_single_stencils() {
                 twist,
                 gravity: false,
             };
-            let (mut grad, mut hess) = (vec![0.0; nd], BandMatrix::new(nd, 10));
-            let e = assemble(
-                &s.model,
-                parts,
-                &s.base,
-                &s.frames,
-                &mut grad,
-                Some(&mut hess),
-            );
+            let (e, grad, hess) = assembled(&s, parts);
             // One stencil at a time, in order.
             let (mut grad1, mut hess1) = (vec![0.0; nd], BandMatrix::new(nd, 10));
             let mut e1 = 0.0;
