@@ -10,6 +10,7 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::{Parser, Subcommand};
+use dlo_scenario::spec::{EstimatorSpec, NoiseSpec};
 use dlo_scenario::{LoadedScenario, Progress, RunOptions, ScenarioError};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
@@ -45,6 +46,24 @@ enum Command {
         /// Do not show the progress bar.
         #[arg(long)]
         quiet: bool,
+        /// The estimator by name (inverse-ls, forward-ls, rls, broyden, robust-ls), with
+        /// its default settings, in place of the scenario's.
+        #[arg(long, value_name = "NAME")]
+        estimator: Option<String>,
+        /// Seed of the run's random sources, in place of the scenario's.
+        #[arg(long)]
+        seed: Option<u64>,
+        /// Tracker noise: standard deviation per coordinate (scene units), in place
+        /// of the scenario's `noise` (with the flags below).
+        #[arg(long, value_name = "STD")]
+        noise: Option<f64>,
+        /// Outliers: `FRACTION,MAGNITUDE` (e.g. `0.02,10`), with --noise.
+        #[arg(long, value_name = "FRACTION,MAGNITUDE", requires = "noise")]
+        outliers: Option<String>,
+        /// Hidden points: the fraction of the cable occluded in each observation, with
+        /// --noise.
+        #[arg(long, value_name = "FRACTION", requires = "noise")]
+        missing: Option<f64>,
     },
     /// Validate a scenario without running it.
     Check {
@@ -124,7 +143,29 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
             scenario,
             out,
             quiet,
+            estimator,
+            seed,
+            noise,
+            outliers,
+            missing,
         } => {
+            let estimator = estimator
+                .map(|name| {
+                    EstimatorSpec::from_name(&name).ok_or_else(|| ScenarioError::Invalid {
+                        field: "--estimator".into(),
+                        value: name,
+                        rule: "must be inverse-ls, forward-ls, rls, broyden or robust-ls".into(),
+                    })
+                })
+                .transpose()?;
+            let opts = RunOptions {
+                estimator,
+                seed,
+                noise: noise
+                    .map(|std_dev| noise_spec(std_dev, outliers.as_deref(), missing))
+                    .transpose()?,
+                ..RunOptions::default()
+            };
             let loaded = dlo_scenario::load(&scenario)?;
             let dir = out_dir(&loaded, out);
             let show = !quiet && std::io::stderr().is_terminal();
@@ -137,7 +178,7 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
                     p.phase, p.goal, p.goals, p.mse
                 ));
             };
-            let record = dlo_scenario::run(&loaded, &RunOptions::default(), &mut on_progress)?;
+            let record = dlo_scenario::run(&loaded, &opts, &mut on_progress)?;
             bar.finish_and_clear();
             record.write(&dir)?;
             println!("{}", record.report());
@@ -149,6 +190,34 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
             })
         }
     }
+}
+
+/// The tracker noise of `dlo run --noise STD [--outliers F,A] [--missing Q]`.
+fn noise_spec(
+    std_dev: f64,
+    outliers: Option<&str>,
+    missing: Option<f64>,
+) -> Result<NoiseSpec, ScenarioError> {
+    let (outlier_fraction, outlier_magnitude) = match outliers {
+        None => (0.0, 0.0),
+        Some(text) => {
+            let parsed: Option<(f64, f64)> = text
+                .split_once(',')
+                .and_then(|(f, a)| Some((f.trim().parse().ok()?, a.trim().parse().ok()?)));
+            parsed.ok_or_else(|| ScenarioError::Invalid {
+                field: "--outliers".into(),
+                value: text.into(),
+                rule: "must be FRACTION,MAGNITUDE, e.g. 0.02,10".into(),
+            })?
+        }
+    };
+    Ok(NoiseSpec {
+        std_dev,
+        outlier_fraction,
+        outlier_magnitude,
+        missing_fraction: missing.unwrap_or(0.0),
+        gripper_std_dev: 0.0,
+    })
 }
 
 fn out_dir(loaded: &LoadedScenario, out: Option<PathBuf>) -> PathBuf {

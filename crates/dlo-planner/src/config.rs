@@ -3,6 +3,8 @@
 use dlo_jacobian::DofScales;
 use serde::{Deserialize, Serialize};
 
+use crate::shape::ShapeFilterConfig;
+
 /// Identifier of an obstacle, as the caller numbers them.
 ///
 /// The planner attaches no meaning to it: it only compares the ids an
@@ -349,6 +351,12 @@ pub struct PlannerConfig {
     /// the wait. `false` fails at the first zero step. Default `true`.
     #[serde(default = "refit_on_zero_step_default")]
     pub refit_on_zero_step: bool,
+    /// The shape estimate from noisy, partial observations ([`ShapeFilterConfig`]).
+    /// The default is a perfect tracker: visible points are used as observed, so a
+    /// noise-free run is the thesis's algorithm bit for bit. Set
+    /// [`ShapeFilterConfig::measurement_std`] to the tracker's error to filter.
+    #[serde(default)]
+    pub shape_filter: ShapeFilterConfig,
 }
 
 fn refit_on_zero_step_default() -> bool {
@@ -375,6 +383,7 @@ impl PlannerConfig {
             stall: Some(StallConfig::default()),
             excitation: None,
             refit_on_zero_step: refit_on_zero_step_default(),
+            shape_filter: ShapeFilterConfig::default(),
         }
     }
 
@@ -475,6 +484,7 @@ impl PlannerConfig {
         if let Some(excitation) = &self.excitation {
             excitation.validate(m)?;
         }
+        self.shape_filter.validate()?;
         if let Some(stall) = &self.stall {
             if stall.window == 0 {
                 return Err(invalid("stall.window", 0, "must be at least 1"));

@@ -99,6 +99,14 @@ pub enum Failure {
         /// Samples spent on the goal.
         samples_in_goal: usize,
     },
+    /// The observation showed no tracking point at all (every point hidden).
+    #[error("observation after {samples} samples shows none of the {points} tracking points")]
+    NothingVisible {
+        /// Tracking points expected.
+        points: usize,
+        /// Samples so far.
+        samples: usize,
+    },
     /// An observation held NaN or an infinity.
     #[error("non-finite observation: `{field}`[{index}] = {value}")]
     NonFiniteObservation {

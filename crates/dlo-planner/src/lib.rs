@@ -172,6 +172,7 @@ mod failure;
 mod observation;
 mod planner;
 mod plant;
+mod shape;
 mod trace;
 
 pub use config::{
@@ -182,4 +183,5 @@ pub use failure::{EstimatorStage, Failure, PlantOperation};
 pub use observation::{Observation, mse};
 pub use planner::{Command, Phase, Planner, ZERO_STEP_RELATIVE};
 pub use plant::{Outcome, Plant};
+pub use shape::ShapeFilterConfig;
 pub use trace::{Event, GoalRow, SampleRecord, Stage, Trace};

@@ -20,6 +20,11 @@ pub struct Observation {
     /// The obstacles the cable touches now, if the plant senses contacts; `None`
     /// means "not sensed" and disables the forbidden-contact test for this step.
     pub contacts: Option<Vec<ObstacleId>>,
+    /// Which tracking points the tracker saw (one flag per point, `N_t = d / 3`);
+    /// `None` means all of them. The coordinates of a hidden point are ignored (they
+    /// may be NaN); the planner's shape estimate predicts it from the local model.
+    #[serde(default)]
+    pub visible: Option<Vec<bool>>,
 }
 
 impl Observation {
@@ -29,6 +34,7 @@ impl Observation {
             points: DVector::from_column_slice(points),
             gripper: DVector::from_column_slice(gripper),
             contacts: None,
+            visible: None,
         }
     }
 
@@ -41,6 +47,7 @@ impl Observation {
             ),
             gripper: DVector::from_column_slice(gripper),
             contacts: None,
+            visible: None,
         }
     }
 
@@ -51,7 +58,30 @@ impl Observation {
             points: DVector::from_column_slice(points.as_slice()),
             gripper: gripper.clone(),
             contacts: None,
+            visible: None,
         }
+    }
+
+    /// The same observation with `visible` as the flags of the points the tracker saw
+    /// (one per tracking point; `false` for a hidden one).
+    #[must_use]
+    pub fn with_visible(mut self, visible: impl Into<Vec<bool>>) -> Self {
+        self.visible = Some(visible.into());
+        self
+    }
+
+    /// Number of hidden points (0 without a mask).
+    pub fn hidden(&self) -> usize {
+        self.visible
+            .as_ref()
+            .map_or(0, |v| v.iter().filter(|seen| !**seen).count())
+    }
+
+    /// Whether tracking point `i` was seen (true without a mask).
+    pub fn is_visible(&self, i: usize) -> bool {
+        self.visible
+            .as_ref()
+            .is_none_or(|v| v.get(i).copied().unwrap_or(false))
     }
 
     /// The same observation with `contacts` as the touched obstacles.

@@ -10,6 +10,7 @@ use crate::excitation::{Dither, project};
 use crate::failure::{EstimatorStage, Failure, PlantOperation};
 use crate::observation::{Observation, mse};
 use crate::plant::{Outcome, Plant};
+use crate::shape::{ShapeEstimate, UpdateStats};
 use crate::trace::{Event, SampleRecord, Stage, Trace};
 
 /// A proposal whose (scaled) norm is at most this fraction of the step bound is a
@@ -82,6 +83,19 @@ struct Decision {
     remaining: usize,
 }
 
+/// `mse` of the observation's visible points to `goal` (the mean over those points).
+fn observed_mse(obs: &Observation, goal: &[f64]) -> f64 {
+    let (sum, count) = (0..obs.points.len() / 3)
+        .filter(|&i| obs.is_visible(i))
+        .fold((0.0, 0usize), |(sum, count), i| {
+            let d: f64 = (0..3)
+                .map(|k| (obs.points[3 * i + k] - goal[3 * i + k]).powi(2))
+                .sum();
+            (sum + d, count + 1)
+        });
+    sum / count.max(1) as f64
+}
+
 /// The sans-IO planner: Algorithm 2 of the thesis as a state machine.
 ///
 /// Call [`step`](Self::step) with every new [`Observation`] and execute the
@@ -100,7 +114,11 @@ pub struct Planner {
     segment: Option<Segment>,
     decision: Option<Decision>,
     issued: Option<Issued>,
+    /// The last observed configuration and the shape estimate at that time.
     last: Option<(DVector<f64>, DVector<f64>)>,
+    shape: Option<ShapeEstimate>,
+    /// MSE of the last raw observation (visible points) to the current goal.
+    observed_mse: Option<f64>,
     current_mse: Option<f64>,
     samples_total: usize,
     samples_in_goal: usize,
@@ -170,6 +188,8 @@ impl Planner {
             decision: None,
             issued: None,
             last: None,
+            shape: None,
+            observed_mse: None,
             current_mse: None,
             samples_total: 0,
             samples_in_goal: 0,
@@ -211,6 +231,19 @@ impl Planner {
     /// motions); `None` before the first observation.
     pub fn current_mse(&self) -> Option<f64> {
         self.current_mse
+    }
+
+    /// The MSE of the last raw observation (its visible points) to the current goal;
+    /// equal to [`current_mse`](Self::current_mse) without a shape filter and hidden
+    /// points.
+    pub fn observed_mse(&self) -> Option<f64> {
+        self.observed_mse
+    }
+
+    /// The planner's estimate of the tracking points (flattened like
+    /// [`Observation::points`]), from the last observation; `None` before the first.
+    pub fn shape_estimate(&self) -> Option<&DVector<f64>> {
+        self.shape.as_ref().map(ShapeEstimate::points)
     }
 
     /// Samples executed so far.
@@ -277,25 +310,27 @@ impl Planner {
         if let Err(f) = self.validate(obs) {
             return self.fail(f);
         }
+        let (estimate, stats) = self.update_shape(obs);
         let goal = self.mse_goal();
-        let current = mse(obs.points.as_slice(), &self.config.goals[goal].points);
+        let current = mse(estimate.as_slice(), &self.config.goals[goal].points);
         self.current_mse = Some(current);
+        self.observed_mse = Some(observed_mse(obs, &self.config.goals[goal].points));
         if let Some(issued) = self.issued.take()
-            && let Err(f) = self.record_sample(obs, issued, goal, current)
+            && let Err(f) = self.record_sample(obs, &estimate, issued, goal, current, stats)
         {
             return self.fail(f);
         }
         match &mut self.last {
             Some((r, c)) => {
                 r.copy_from(&obs.gripper);
-                c.copy_from(&obs.points);
+                c.copy_from(&estimate);
             }
-            None => self.last = Some((obs.gripper.clone(), obs.points.clone())),
+            None => self.last = Some((obs.gripper.clone(), estimate.clone())),
         }
         if let Some(f) = self.forbidden_contact(obs, current) {
             return self.fail(f);
         }
-        self.advance(obs, current)
+        self.advance(obs, &estimate, current)
     }
 
     /// Drives `plant` until every goal is reached or the run fails, and returns the
@@ -382,18 +417,29 @@ impl Planner {
     }
 
     fn validate(&self, obs: &Observation) -> Result<(), Failure> {
-        for (field, values, expected) in [
-            ("points", &obs.points, self.d),
-            ("gripper", &obs.gripper, self.m),
+        let n_t = self.d / 3;
+        for (field, expected, got) in [
+            ("points", self.d, obs.points.len()),
+            ("gripper", self.m, obs.gripper.len()),
+            ("visible", n_t, obs.visible.as_ref().map_or(n_t, Vec::len)),
         ] {
-            if values.len() != expected {
+            if got != expected {
                 return Err(Failure::ObservationShape {
                     field: field.into(),
                     expected,
-                    got: values.len(),
+                    got,
                 });
             }
-            if let Some((index, &value)) = values.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+        }
+        let hidden_point = |index: usize| !obs.is_visible(index / 3);
+        let bad_point = obs
+            .points
+            .iter()
+            .enumerate()
+            .find(|(i, v)| !v.is_finite() && !hidden_point(*i));
+        let bad_gripper = obs.gripper.iter().enumerate().find(|(_, v)| !v.is_finite());
+        for (field, bad) in [("points", bad_point), ("gripper", bad_gripper)] {
+            if let Some((index, &value)) = bad {
                 return Err(Failure::NonFiniteObservation {
                     field: field.into(),
                     index,
@@ -401,7 +447,34 @@ impl Planner {
                 });
             }
         }
+        if obs.hidden() == n_t {
+            return Err(Failure::NothingVisible {
+                points: n_t,
+                samples: self.samples_total,
+            });
+        }
         Ok(())
+    }
+
+    /// Takes the (validated) observation into the shape estimate and returns the
+    /// estimate with what the update saw.
+    fn update_shape(&mut self, obs: &Observation) -> (DVector<f64>, UpdateStats) {
+        let n_t = self.d / 3;
+        let all = vec![true; n_t];
+        let visible = obs.visible.as_deref().unwrap_or(&all);
+        if let (Some(shape), Some((last_r, _))) = (&mut self.shape, &self.last) {
+            let dr = &obs.gripper - last_r;
+            let stats = shape.step(&dr, &obs.points, visible);
+            return (shape.points().clone(), stats);
+        }
+        let shape = ShapeEstimate::new(self.config.shape_filter, &obs.points, visible);
+        let estimate = shape.points().clone();
+        self.shape = Some(shape);
+        let stats = UpdateStats {
+            missing: obs.hidden(),
+            rejected: 0,
+        };
+        (estimate, stats)
     }
 
     fn forbidden_contact(&self, obs: &Observation, current: f64) -> Option<Failure> {
@@ -422,13 +495,19 @@ impl Planner {
     fn record_sample(
         &mut self,
         obs: &Observation,
+        estimate: &DVector<f64>,
         issued: Issued,
         goal: usize,
         current: f64,
+        stats: UpdateStats,
     ) -> Result<(), Failure> {
-        let (last_r, last_c) = self.last.as_ref().expect("a move follows an observation");
+        // A move is issued only after an observation, so `last` is set; the sample of
+        // a move without one is skipped rather than invented.
+        let Some((last_r, last_c)) = self.last.as_ref() else {
+            return Ok(());
+        };
         let dr = &obs.gripper - last_r;
-        let dc = &obs.points - last_c;
+        let dc = estimate - last_c;
         let pushed = record(
             &mut self.window,
             self.estimator.as_mut(),
@@ -452,6 +531,9 @@ impl Planner {
             stage: self.stage(),
             goal,
             mse: current,
+            observed_mse: self.observed_mse.unwrap_or(current),
+            hidden: stats.missing,
+            rejected: stats.rejected,
             commanded: issued.commanded,
             dr: dr.as_slice().to_vec(),
             r: obs.gripper.as_slice().to_vec(),
@@ -486,6 +568,7 @@ impl Planner {
     fn refit(&mut self, goal: Option<usize>, current: f64) -> Result<(), JacobianError> {
         match self.estimator.refit(&self.window) {
             Ok(report) => {
+                self.update_prediction_model();
                 info!(
                     sample = self.samples_total,
                     goal = ?goal,
@@ -522,6 +605,25 @@ impl Planner {
                 });
                 if kept_previous { Ok(()) } else { Err(e) }
             }
+        }
+    }
+
+    /// Gives the shape estimate the new model's forward Jacobian to predict with:
+    /// the estimator's own, or the pseudo-inverse of its `G`.
+    fn update_prediction_model(&mut self) {
+        let Some(shape) = self.shape.as_mut() else {
+            return;
+        };
+        if !self.config.shape_filter.is_active() {
+            return;
+        }
+        let forward = match (self.estimator.forward(), self.estimator.inverse()) {
+            (Some(a), _) => Some(a.clone()),
+            (None, Some(g)) => g.clone().pseudo_inverse(1e-12).ok(),
+            (None, None) => None,
+        };
+        if let Some(a) = forward.filter(|a| a.iter().all(|v| v.is_finite())) {
+            shape.set_forward(a);
         }
     }
 
@@ -614,7 +716,7 @@ impl Planner {
         Command::Move { dr: increment }
     }
 
-    fn advance(&mut self, obs: &Observation, current: f64) -> Command {
+    fn advance(&mut self, obs: &Observation, estimate: &DVector<f64>, current: f64) -> Command {
         let r = &obs.gripper;
         loop {
             match self.phase {
@@ -699,7 +801,7 @@ impl Planner {
                     if let Some(f) = self.budget_failure(current) {
                         return self.fail(f);
                     }
-                    if let Err(f) = self.decide(goal, obs, current) {
+                    if let Err(f) = self.decide(goal, estimate, current) {
                         return self.fail(f);
                     }
                 }
@@ -838,9 +940,14 @@ impl Planner {
     }
 
     /// Computes the next control decision (eq. 2.11 and 2.12) and queues its increments.
-    fn decide(&mut self, goal: usize, obs: &Observation, current: f64) -> Result<(), Failure> {
+    fn decide(
+        &mut self,
+        goal: usize,
+        estimate: &DVector<f64>,
+        current: f64,
+    ) -> Result<(), Failure> {
         let target = DVector::from_column_slice(&self.config.goals[goal].points);
-        let dc = target - &obs.points;
+        let dc = target - estimate;
         let mut proposal = self
             .estimator
             .propose(dc.as_slice())

@@ -32,8 +32,18 @@ pub struct SampleRecord {
     pub stage: Stage,
     /// The goal its MSE refers to (goal 0 during the initial motions).
     pub goal: usize,
-    /// `mse(c, c_D,goal)` after the sample (eq. 2.13).
+    /// `mse(c, c_D,goal)` after the sample (eq. 2.13), `c` the planner's shape
+    /// estimate (the observation itself without a shape filter).
     pub mse: f64,
+    /// The same MSE of the raw observation, over its visible points.
+    #[serde(default)]
+    pub observed_mse: f64,
+    /// Tracking points the observation did not have.
+    #[serde(default)]
+    pub hidden: usize,
+    /// Visible points the shape estimate rejected as outliers.
+    #[serde(default)]
+    pub rejected: usize,
     /// The increment the planner commanded (after limit clamping).
     pub commanded: Vec<f64>,
     /// The increment actually observed, `r_new - r_old`: this is what was recorded.

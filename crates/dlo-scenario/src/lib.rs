@@ -25,6 +25,7 @@
 
 mod error;
 mod load;
+pub mod noise;
 pub mod output;
 pub mod plot;
 mod record;

@@ -5,8 +5,8 @@ use std::path::{Path, PathBuf};
 
 use crate::error::ScenarioError;
 use crate::spec::{
-    CableSpec, Dof, GoalsSpec, GripperSpec, MassSpec, ObstacleSpec, PlannerSpec, PoseSpec,
-    Scenario, ShapeSpec, ShearSpec,
+    CableSpec, Dof, GoalsSpec, GripperSpec, MassSpec, NoiseSpec, ObstacleSpec, PlannerSpec,
+    PoseSpec, Scenario, ShapeSpec, ShearSpec,
 };
 
 /// The scenarios shipped with dlo, embedded in the binary: `(name, file name, text)`.
@@ -196,14 +196,8 @@ pub fn validate(s: &Scenario) -> Result<(), ScenarioError> {
     }
     validate_goals(&s.goals, m)?;
     validate_planner(&s.planner, m)?;
-    if let Some(n) = &s.noise
-        && !(n.std_dev.is_finite() && n.std_dev >= 0.0)
-    {
-        return Err(invalid(
-            "noise.std_dev",
-            n.std_dev,
-            "must be finite and >= 0",
-        ));
+    if let Some(n) = &s.noise {
+        validate_noise(n)?;
     }
     if let Some(c) = s.simulator.gripper_clearance
         && !(c.is_finite() && c >= 0.0)
@@ -212,6 +206,34 @@ pub fn validate(s: &Scenario) -> Result<(), ScenarioError> {
             "simulator.gripper_clearance",
             c,
             "must be finite and >= 0",
+        ));
+    }
+    Ok(())
+}
+
+/// Checks a tracker noise (also one given in place of the scenario's).
+pub(crate) fn validate_noise(n: &NoiseSpec) -> Result<(), ScenarioError> {
+    for (field, value) in [
+        ("noise.std_dev", n.std_dev),
+        ("noise.outlier_magnitude", n.outlier_magnitude),
+        ("noise.gripper_std_dev", n.gripper_std_dev),
+    ] {
+        if !(value.is_finite() && value >= 0.0) {
+            return Err(invalid(field, value, "must be finite and >= 0"));
+        }
+    }
+    if !(0.0..=1.0).contains(&n.outlier_fraction) {
+        return Err(invalid(
+            "noise.outlier_fraction",
+            n.outlier_fraction,
+            "must lie in [0, 1]",
+        ));
+    }
+    if !(0.0..1.0).contains(&n.missing_fraction) {
+        return Err(invalid(
+            "noise.missing_fraction",
+            n.missing_fraction,
+            "must lie in [0, 1) (some point must stay visible)",
         ));
     }
     Ok(())

@@ -26,6 +26,8 @@ pub struct SimSample {
     pub min_gap: f64,
     /// Names of the obstacles the cable touches.
     pub contacts: Vec<String>,
+    /// The simulator's noise-free MSE to the sample's goal (eq. 2.13).
+    pub true_mse: f64,
 }
 
 /// One goal's line of the summary.
@@ -39,10 +41,17 @@ pub struct GoalSummary {
     pub initial_mse: Option<f64>,
     /// MSE at one third and two thirds of the goal's samples ("intermediate stage").
     pub intermediate_mse: Vec<f64>,
-    /// MSE when reached, or the last one seen.
+    /// MSE when reached, or the last one seen: what the planner saw (its shape
+    /// estimate).
     pub final_mse: Option<f64>,
-    /// Whether the goal was reached.
+    /// The simulator's noise-free MSE when the planner declared the goal reached
+    /// (`None` if it never did).
+    pub final_true_mse: Option<f64>,
+    /// Whether the goal was reached: the planner declared it and its true MSE is at
+    /// most the threshold.
     pub reached: bool,
+    /// Whether the planner declared it reached (on what it saw).
+    pub declared: bool,
     /// Samples spent on the goal.
     pub samples: usize,
     /// Periodic re-fits while tracking the goal.
@@ -66,6 +75,15 @@ pub struct Summary {
     pub total_samples: usize,
     /// Samples of the initial motions.
     pub initial_samples: usize,
+    /// Observations the planner was given (at most samples + decisions + goals).
+    pub observations: usize,
+    /// Tracking points hidden, summed over the observations.
+    pub hidden_points: usize,
+    /// Visible points the planner's shape estimate rejected as outliers, summed over
+    /// the samples.
+    pub rejected_points: usize,
+    /// The tracker's errors of the run (`null` for a perfect tracker).
+    pub noise: Option<crate::spec::NoiseSpec>,
     /// MSE to goal 1 after the initial motions.
     pub mse_after_initial_motions: Option<f64>,
     /// Successful fits in the run, the initial one included.
@@ -118,7 +136,8 @@ pub struct RunRecord {
 
 impl RunRecord {
     /// Builds the summary fields that come from the trace.
-    pub(crate) fn goal_summaries(trace: &Trace) -> Vec<GoalSummary> {
+    /// `true_mse[g]` is the simulator's MSE when goal `g` was declared reached.
+    pub(crate) fn goal_summaries(trace: &Trace, true_mse: &[Option<f64>]) -> Vec<GoalSummary> {
         let rows = trace.goal_rows();
         let mut out = Vec::new();
         for (goal, &eps) in trace.eps.iter().enumerate() {
@@ -159,7 +178,14 @@ impl RunRecord {
                     })
                     .unwrap_or_default(),
                 final_mse: end_mse,
-                reached: row.is_some_and(|r| r.reached),
+                final_true_mse: true_mse.get(goal).copied().flatten(),
+                reached: row.is_some_and(|r| r.reached)
+                    && true_mse
+                        .get(goal)
+                        .copied()
+                        .flatten()
+                        .is_some_and(|t| t <= eps),
+                declared: row.is_some_and(|r| r.reached),
                 samples: row.map_or(0, |r| r.samples),
                 refits: row.map_or(0, |r| r.refit_mse.len()),
                 decisions: decisions.len(),
@@ -172,10 +198,21 @@ impl RunRecord {
     /// `trace.csv`: one row per sample.
     pub fn trace_csv(&self) -> String {
         let m = self.trace.m;
-        let mut header: Vec<String> = ["sample", "stage", "path", "waypoint", "goal", "mse"]
-            .iter()
-            .map(|s| s.to_string())
-            .collect();
+        let mut header: Vec<String> = [
+            "sample",
+            "stage",
+            "path",
+            "waypoint",
+            "goal",
+            "mse",
+            "observed_mse",
+            "true_mse",
+            "hidden",
+            "rejected",
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
         header.extend(self.dof_names.iter().map(|n| format!("dr.{n}")));
         header.extend(self.dof_names.iter().map(|n| format!("r.{n}")));
         header.extend(
@@ -206,6 +243,12 @@ impl RunRecord {
                 waypoint,
                 (s.goal + 1).to_string(),
                 num(s.mse),
+                num(s.observed_mse),
+                self.sim
+                    .get(k)
+                    .map_or_else(String::new, |x| num(x.true_mse)),
+                s.hidden.to_string(),
+                s.rejected.to_string(),
             ];
             row.extend((0..m).map(|i| num(s.dr.get(i).copied().unwrap_or(0.0))));
             row.extend((0..m).map(|i| num(s.r.get(i).copied().unwrap_or(0.0))));
@@ -276,17 +319,34 @@ impl RunRecord {
                 third(g.final_mse)
             ));
         }
-        out.push_str("\n| goal | eps | samples | decisions | refits | inaccurate actions | reached |\n|---|---|---|---|---|---|---|\n");
+        out.push_str("\n| goal | eps | true final MSE | samples | decisions | refits | inaccurate actions | reached |\n|---|---|---|---|---|---|---|---|\n");
         for g in &s.goals {
             out.push_str(&format!(
-                "| {} | {} | {} | {} | {} | {} | {} |\n",
+                "| {} | {} | {} | {} | {} | {} | {} | {} |\n",
                 g.index,
                 g.threshold,
+                fmt(g.final_true_mse),
                 g.samples,
                 g.decisions,
                 g.refits,
                 g.inaccurate_actions,
-                if g.reached { "yes" } else { "no" }
+                match (g.reached, g.declared) {
+                    (true, _) => "yes",
+                    (false, true) => "no (declared on the estimate)",
+                    (false, false) => "no",
+                }
+            ));
+        }
+        if let Some(n) = &s.noise {
+            out.push_str(&format!(
+                "\ntracker noise: std {} , outliers {} of {}, hidden {}; observations {}, hidden points {}, rejected points {}\n",
+                n.std_dev,
+                n.outlier_fraction,
+                n.outlier_magnitude,
+                n.missing_fraction,
+                s.observations,
+                s.hidden_points,
+                s.rejected_points
             ));
         }
         out.push_str(&format!(

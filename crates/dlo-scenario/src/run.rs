@@ -7,7 +7,7 @@ use std::time::Instant;
 use dlo_jacobian::DofScales;
 use dlo_planner::{
     Command, DofLimit, Excitation, Goal, ObstacleId, Phase, Planner, PlannerConfig, Plant,
-    PlantOperation, StallConfig,
+    PlantOperation, ShapeFilterConfig, StallConfig, mse,
 };
 
 use crate::error::ScenarioError;
@@ -15,7 +15,7 @@ use crate::load::LoadedScenario;
 use crate::output::{read_points_csv, write_points_csv};
 use crate::record::{RunRecord, SimSample, Summary};
 use crate::sim::Simulation;
-use crate::spec::{EstimatorSpec, GoalsSpec, Scenario};
+use crate::spec::{EstimatorSpec, GoalsSpec, NoiseSpec, Scenario};
 
 /// Overrides of a scenario's settings for one run (the ablation grid uses them).
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -32,6 +32,8 @@ pub struct RunOptions {
     pub max_samples_total: Option<usize>,
     /// Whether a zero step fits the model again before the run fails.
     pub refit_on_zero_step: Option<bool>,
+    /// The tracker's errors, in place of the scenario's `noise`.
+    pub noise: Option<NoiseSpec>,
 }
 
 /// Where a run is, reported to the caller's progress callback.
@@ -299,6 +301,10 @@ fn planner_for(
     if let Some(b) = opts.max_samples_total.or(p.max_samples_total) {
         config.max_samples_total = b;
     }
+    config.shape_filter = p.shape_filter.unwrap_or_else(|| {
+        let noise = opts.noise.or(s.noise);
+        ShapeFilterConfig::for_tracker(noise.map_or(0.0, |n| n.std_dev))
+    });
     if let Some(w) = p.stall_window {
         config.stall = Some(StallConfig {
             window: w,
@@ -339,7 +345,18 @@ pub fn run(
     opts: &RunOptions,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<RunRecord, ScenarioError> {
-    let s = &loaded.scenario;
+    let with_noise;
+    let s = match opts.noise {
+        Some(noise) => {
+            crate::load::validate_noise(&noise)?;
+            with_noise = Scenario {
+                noise: Some(noise),
+                ..loaded.scenario.clone()
+            };
+            &with_noise
+        }
+        None => &loaded.scenario,
+    };
     let seed = opts.seed.unwrap_or(s.seed);
     let initial = Simulation::new(s, seed)?;
     let n_goals = goal_count(s);
@@ -361,6 +378,17 @@ pub fn run(
     let refit_on_zero_step = planner.config().refit_on_zero_step;
     let mut sims: Vec<SimSample> = Vec::new();
     let mut achieved: Vec<Option<Vec<[f64; 3]>>> = vec![None; goals.len()];
+    let mut achieved_true_mse: Vec<Option<f64>> = vec![None; goals.len()];
+    let flat_goals: Vec<Vec<f64>> = goals
+        .iter()
+        .map(|g| g.iter().flatten().copied().collect())
+        .collect();
+    let true_mse = |sim: &Simulation, goal: usize| {
+        let truth: Vec<f64> = sim.tracking().into_iter().flatten().collect();
+        mse(&truth, &flat_goals[goal])
+    };
+    let mut observations = 0usize;
+    let mut hidden_points = 0usize;
     let mut max_penetration: f64 = 0.0;
     let mut min_gap = sim.min_gap();
     let start = Instant::now();
@@ -373,6 +401,8 @@ pub fn run(
                 break;
             }
         };
+        observations += 1;
+        hidden_points += obs.hidden();
         match planner.step(&obs) {
             Command::Move { dr } => {
                 if let Err(e) = sim.apply(dr.as_slice()) {
@@ -382,14 +412,21 @@ pub fn run(
                 let gap = sim.min_gap();
                 min_gap = min_gap.min(gap);
                 max_penetration = max_penetration.max(-gap);
+                // The sample of this move is recorded at the next step, against the
+                // goal tracked now (goal 0 during the initial motions).
+                let goal = planner.current_goal().unwrap_or(0);
                 sims.push(SimSample {
                     min_gap: gap,
                     contacts: sim.touching(),
+                    true_mse: true_mse(&sim, goal),
                 });
             }
             Command::GoalReached { goal, .. } => {
                 if let Some(slot) = achieved.get_mut(goal) {
                     *slot = Some(sim.tracking());
+                }
+                if let Some(slot) = achieved_true_mse.get_mut(goal) {
+                    *slot = Some(true_mse(&sim, goal));
                 }
             }
             Command::Done | Command::Failed(_) => break,
@@ -427,10 +464,15 @@ pub fn run(
         .iter()
         .filter(|x| matches!(x.stage, dlo_planner::Stage::InitialMotion { .. }))
         .count();
+    let goal_summaries = RunRecord::goal_summaries(&trace, &achieved_true_mse);
     let summary = Summary {
         scenario: s.name.clone(),
-        success: failure.is_none() && trace.is_done(),
-        goals: RunRecord::goal_summaries(&trace),
+        success: failure.is_none() && trace.is_done() && goal_summaries.iter().all(|g| g.reached),
+        goals: goal_summaries,
+        observations,
+        hidden_points,
+        rejected_points: trace.samples.iter().map(|x| x.rejected).sum(),
+        noise: s.noise,
         total_samples: trace.samples.len(),
         initial_samples,
         mse_after_initial_motions: trace.mse_after_initial_motion(),

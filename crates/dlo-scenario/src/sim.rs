@@ -4,16 +4,13 @@
 
 use std::sync::Arc;
 
+use crate::error::ScenarioError;
+use crate::noise::Tracker;
+use crate::spec::{Dof, EndSpec, MassSpec, PoseSpec, Scenario, ShapeSpec, ShearSpec};
 use dlo_planner::{Observation, ObstacleId, Plant};
 use dlo_rod::contact::{BarrierParams, ContactReport, ContactSet, Obstacle, ObstacleShape};
 use dlo_rod::{End, Rod, RodParams};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal};
-
-use crate::error::ScenarioError;
-use crate::spec::{Dof, EndSpec, MassSpec, PoseSpec, Scenario, ShapeSpec, ShearSpec};
 
 /// Default clearance between a gripper's clamp points and an obstacle surface below
 /// which a gripper pose is refused, as a fraction of the cable radius.
@@ -63,7 +60,8 @@ pub struct Simulation {
     n_t: usize,
     radius: f64,
     clearance: f64,
-    noise: Option<(Normal<f64>, ChaCha8Rng)>,
+    /// The simulated tracker, if the scenario has sensor noise.
+    tracker: Option<Tracker>,
     /// Newton iterations of the last solve.
     last_iterations: usize,
     /// The contact report of the current state (kept in step with the rod).
@@ -218,12 +216,10 @@ impl Simulation {
             .simulator
             .gripper_clearance
             .unwrap_or(DEFAULT_CLEARANCE_FRACTION * s.cable.radius);
-        let noise = s.noise.filter(|n| n.std_dev > 0.0).map(|n| {
-            (
-                Normal::new(0.0, n.std_dev).expect("validated std_dev >= 0"),
-                ChaCha8Rng::seed_from_u64(seed),
-            )
-        });
+        let tracker = s
+            .noise
+            .filter(|n| !Tracker::is_perfect(n))
+            .map(|n| Tracker::new(n, seed));
         let mut sim = Self {
             rod,
             contacts,
@@ -231,7 +227,7 @@ impl Simulation {
             n_t: s.tracking_points,
             radius: s.cable.radius,
             clearance,
-            noise,
+            tracker,
             last_iterations: 0,
             report: None,
         };
@@ -494,12 +490,16 @@ impl Plant for Simulation {
     type Error = SimError;
 
     fn observe(&mut self) -> Result<Observation, SimError> {
-        let mut points: Vec<f64> = self.tracking().into_iter().flatten().collect();
-        if let Some((normal, rng)) = &mut self.noise {
-            for v in &mut points {
-                *v += normal.sample(rng);
+        let truth = self.tracking();
+        let r = self.r();
+        let rotation = self.rotation_dofs();
+        let (points, visible, gripper) = match &mut self.tracker {
+            Some(tracker) => {
+                let t = tracker.observe(&truth, &r, &rotation);
+                (t.points, Some(t.visible), t.gripper)
             }
-        }
+            None => (truth.into_iter().flatten().collect(), None, r),
+        };
         let touching: Vec<ObstacleId> = self
             .report
             .as_ref()
@@ -512,7 +512,11 @@ impl Plant for Simulation {
                     .collect()
             })
             .unwrap_or_default();
-        Ok(Observation::from_slices(&points, &self.r()).with_contacts(touching))
+        let obs = Observation::from_slices(&points, &gripper).with_contacts(touching);
+        Ok(match visible {
+            Some(v) if v.contains(&false) => obs.with_visible(v),
+            _ => obs,
+        })
     }
 
     fn apply(&mut self, dr: &[f64]) -> Result<(), SimError> {

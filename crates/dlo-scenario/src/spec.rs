@@ -379,19 +379,51 @@ pub struct PlannerSpec {
     /// Samples without MSE progress before the run fails as stalled.
     #[serde(default)]
     pub stall_window: Option<usize>,
+    /// The planner's shape estimate from noisy observations (`dlo-planner`'s
+    /// `ShapeFilterConfig`, every field optional). When absent, a scenario with
+    /// `noise` tells the planner the tracker's `std_dev` (and a noise-free one uses
+    /// the observations as they are).
+    #[serde(default)]
+    pub shape_filter: Option<dlo_planner::ShapeFilterConfig>,
     /// Whether a zero step fits the model again before the run fails
     /// (`PlannerConfig::refit_on_zero_step`); the planner's default (`true`) when absent.
     #[serde(default)]
     pub refit_on_zero_step: Option<bool>,
 }
 
-/// Gaussian sensor noise on each coordinate of the observed tracking points.
+/// The tracker's errors: what the simulated plant adds to its observations.
+///
+/// Each observation draws, in this order and from the scenario's seed: the occlusion
+/// (a contiguous run of hidden points), then per point an outlier or Gaussian noise,
+/// then the gripper noise. Every field but `std_dev` is optional (default 0).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct NoiseSpec {
-    /// Standard deviation, scene length units.
+    /// Standard deviation of the Gaussian error on each coordinate of a tracking
+    /// point, scene length units.
     pub std_dev: f64,
+    /// Probability that a point is a gross outlier instead: the true point displaced
+    /// by `outlier_magnitude` in a uniformly random direction. In `[0, 1]`.
+    #[serde(default)]
+    pub outlier_fraction: f64,
+    /// Distance of an outlier from the true point, scene length units.
+    #[serde(default)]
+    pub outlier_magnitude: f64,
+    /// Fraction of the points hidden in each observation, as one contiguous run
+    /// along the cable (an occlusion) of `round(missing_fraction N_t)` points. The
+    /// run stays where it is for about [`OCCLUSION_FRAMES`] observations, then moves
+    /// to a new random place. In `[0, 1)`.
+    #[serde(default)]
+    pub missing_fraction: f64,
+    /// Standard deviation of the error on each observed gripper DOF (scene length
+    /// units for translations, degrees for rotations).
+    #[serde(default)]
+    pub gripper_std_dev: f64,
 }
+
+/// Mean number of observations an occlusion stays in place
+/// ([`NoiseSpec::missing_fraction`]).
+pub const OCCLUSION_FRAMES: u32 = 200;
 
 /// Simulator settings.
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
