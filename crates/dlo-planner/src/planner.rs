@@ -792,7 +792,11 @@ impl Planner {
                     }
                     self.decision = None;
                     let eps = self.config.goals[goal].eps;
-                    if current <= eps {
+                    let tested = self
+                        .shape
+                        .as_ref()
+                        .map_or(current, |s| s.goal_test_mse(current));
+                    if tested <= eps {
                         return self.goal_reached(goal, current);
                     }
                     if let Some(f) = self.stall_failure(goal, current) {

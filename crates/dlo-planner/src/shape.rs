@@ -55,6 +55,12 @@ pub struct ShapeFilterConfig {
     /// Rejections in a row after which a point's observation is taken as it is.
     /// Default 8.
     pub max_rejections: u32,
+    /// How many of the estimate's standard errors the goal test allows for: a goal
+    /// counts as reached when `(sqrt(mse(c_est)) + k e)^2 <= eps`, with `e` the
+    /// estimate's RMS point error (`sqrt(3 mean P_i)`), an upper bound of the true
+    /// MSE by the triangle inequality when the error is at most `k e`. Default 1;
+    /// 0 tests the estimate itself. Without filtering `e = 0`.
+    pub goal_confidence: f64,
 }
 
 impl Default for ShapeFilterConfig {
@@ -65,6 +71,7 @@ impl Default for ShapeFilterConfig {
             process_std: None,
             gate: 16.0,
             max_rejections: 8,
+            goal_confidence: 1.0,
         }
     }
 }
@@ -98,6 +105,7 @@ impl ShapeFilterConfig {
             ("measurement_std", self.measurement_std),
             ("model_error", self.model_error),
             ("process_std", self.process_std.unwrap_or(0.0)),
+            ("goal_confidence", self.goal_confidence),
         ] {
             if !(value.is_finite() && value >= 0.0) {
                 return Err(bad(field, value, "must be finite and >= 0"));
@@ -158,6 +166,27 @@ impl ShapeEstimate {
     /// The estimate, flattened `[x0, y0, z0, x1, ...]`.
     pub(crate) fn points(&self) -> &DVector<f64> {
         &self.c
+    }
+
+    /// The RMS point error the estimate believes it has, `sqrt(3 mean P_i)` (0
+    /// without filtering).
+    pub(crate) fn rms_error(&self) -> f64 {
+        if !self.config.is_active() {
+            return 0.0;
+        }
+        let finite: Vec<f64> = self.var.iter().copied().filter(|v| v.is_finite()).collect();
+        let mean = finite.iter().sum::<f64>() / finite.len().max(1) as f64;
+        (3.0 * mean).sqrt()
+    }
+
+    /// The upper bound of the true MSE that the goal test compares with `eps`
+    /// ([`ShapeFilterConfig::goal_confidence`]), for the estimate's MSE `mse`.
+    pub(crate) fn goal_test_mse(&self, mse: f64) -> f64 {
+        let e = self.config.goal_confidence * self.rms_error();
+        if e == 0.0 {
+            return mse;
+        }
+        (mse.sqrt() + e).powi(2)
     }
 
     /// Sets the forward model used to predict (`d x m`).
