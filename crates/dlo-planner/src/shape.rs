@@ -47,7 +47,7 @@ pub struct ShapeFilterConfig {
     /// of one increment.
     pub model_error: f64,
     /// Unexplained motion per increment, standard deviation per coordinate (scene
-    /// length unit). `None` (default): a tenth of `measurement_std`.
+    /// length unit). `None` (default): `measurement_std / 20`.
     pub process_std: Option<f64>,
     /// Outlier gate on `|nu|^2 / S` (a chi-square variable with 3 degrees of freedom
     /// for an inlier). Default 16: an inlier is rejected about once in 1 000.
@@ -92,7 +92,7 @@ impl ShapeFilterConfig {
     }
 
     fn process_std(&self) -> f64 {
-        self.process_std.unwrap_or(0.1 * self.measurement_std)
+        self.process_std.unwrap_or(0.05 * self.measurement_std)
     }
 
     pub(crate) fn validate(&self) -> Result<(), ConfigError> {
@@ -142,6 +142,9 @@ pub(crate) struct ShapeEstimate {
 
 /// The median of a chi-square variable with 3 degrees of freedom.
 const CHI2_3_MEDIAN: f64 = 2.365_973_884_375_338;
+
+/// The density of that variable at its median.
+const CHI2_3_DENSITY_AT_MEDIAN: f64 = 0.2;
 
 /// Variance of a point interpolated from its neighbours, in units of the
 /// measurement variance.
@@ -274,9 +277,12 @@ impl ShapeEstimate {
     /// Inflates the predicted variances when the prediction, not the tracker, is
     /// wrong: an outlier is one point's error, a wrong model moves every point's
     /// innovation. If the median normalised innovation `|nu|^2 / S` of the visible
-    /// points exceeds the median of a chi-square variable with 3 degrees of freedom,
-    /// every `S` is scaled by their ratio (a fading-memory filter), so the gate and
-    /// the gains judge the points against the error the prediction really has.
+    /// points exceeds the median of a chi-square variable with 3 degrees of freedom
+    /// by more than the sample median's own scatter (three standard errors),
+    /// every visible point's `S` is scaled by their ratio (a fading-memory filter),
+    /// so the gate and the gains judge the points against the error the prediction
+    /// really has. Hidden points are left alone: no innovation would shrink their
+    /// variance again.
     fn fade(&mut self, points: &DVector<f64>, visible: &[bool]) {
         let r = self.config.measurement_std.powi(2);
         let mut nis: Vec<f64> = visible
@@ -294,8 +300,17 @@ impl ShapeEstimate {
         let mid = nis.len() / 2;
         let (_, median, _) = nis.select_nth_unstable_by(mid, f64::total_cmp);
         let ratio = *median / CHI2_3_MEDIAN;
-        if ratio > 1.0 {
-            for v in self.var.iter_mut().filter(|v| v.is_finite()) {
+        // The sample median of `n` inliers scatters by about `1 / (2 f sqrt(n))`,
+        // `f = 0.2` the density at the median: fade only beyond three of those.
+        let significant = 1.0
+            + 3.0 / (2.0 * CHI2_3_DENSITY_AT_MEDIAN * (nis.len() as f64).sqrt()) / CHI2_3_MEDIAN;
+        if ratio > significant {
+            for (v, _) in self
+                .var
+                .iter_mut()
+                .zip(visible)
+                .filter(|(v, seen)| **seen && v.is_finite())
+            {
                 *v = (*v + r) * ratio - r;
             }
         }
@@ -328,5 +343,215 @@ impl ShapeEstimate {
             self.c.fixed_rows_mut::<3>(3 * i).copy_from(&value);
             self.var[i] = big;
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand_chacha::ChaCha8Rng;
+    use rand_distr_free::gaussian;
+
+    /// Gaussian draws without another dependency (Box-Muller on the seeded RNG).
+    mod rand_distr_free {
+        use rand::Rng;
+        pub(super) fn gaussian(rng: &mut impl Rng) -> f64 {
+            let u: f64 = rng.random::<f64>().max(1e-300);
+            let v: f64 = rng.random();
+            (-2.0 * u.ln()).sqrt() * (std::f64::consts::TAU * v).cos()
+        }
+    }
+
+    const N: usize = 40;
+
+    /// A cable of `N` points along x, moved by a 2-DOF gripper: point `i` moves by
+    /// `w_i (dr_x, dr_y, 0)`, `w_i = i / N` (the far end with the gripper).
+    fn jacobian() -> DMatrix<f64> {
+        DMatrix::from_fn(3 * N, 2, |row, col| {
+            let w = (row / 3) as f64 / N as f64;
+            if row % 3 == col { w } else { 0.0 }
+        })
+    }
+
+    fn truth_at(r: &DVector<f64>) -> DVector<f64> {
+        let mut c = DVector::from_fn(
+            3 * N,
+            |row, _| if row % 3 == 0 { (row / 3) as f64 } else { 0.0 },
+        );
+        c += jacobian() * r;
+        c
+    }
+
+    fn observe(truth: &DVector<f64>, sigma: f64, rng: &mut ChaCha8Rng) -> DVector<f64> {
+        truth.map(|v| v + sigma * gaussian(rng))
+    }
+
+    fn rms(a: &DVector<f64>, b: &DVector<f64>) -> f64 {
+        ((a - b).norm_squared() / N as f64).sqrt()
+    }
+
+    /// Drives the gripper around a circle of radius 5 in 400 increments and returns
+    /// the RMS point error of the estimate over the last 200 observations.
+    fn track(
+        config: ShapeFilterConfig,
+        model: Option<DMatrix<f64>>,
+        corrupt: impl Fn(usize, &mut DVector<f64>, &mut Vec<bool>, &mut ChaCha8Rng),
+    ) -> (f64, usize, usize) {
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let mut r = DVector::zeros(2);
+        let all = vec![true; N];
+        let mut est = ShapeEstimate::new(
+            config,
+            &observe(&truth_at(&r), config.measurement_std, &mut rng),
+            &all,
+        );
+        if let Some(a) = model {
+            est.set_forward(a);
+        }
+        let (mut sum, mut count, mut rejected, mut missing) = (0.0, 0, 0, 0);
+        for k in 0..400 {
+            let t = k as f64 / 400.0 * std::f64::consts::TAU;
+            let dr =
+                DVector::from_vec(vec![-t.sin(), t.cos()]) * (5.0 * std::f64::consts::TAU / 400.0);
+            r += &dr;
+            let truth = truth_at(&r);
+            let mut z = observe(&truth, config.measurement_std, &mut rng);
+            let mut visible = all.clone();
+            corrupt(k, &mut z, &mut visible, &mut rng);
+            let stats = est.step(&dr, &z, &visible);
+            rejected += stats.rejected;
+            missing += stats.missing;
+            if k >= 200 {
+                sum += rms(est.points(), &truth).powi(2);
+                count += 1;
+            }
+        }
+        ((sum / count as f64).sqrt(), rejected, missing)
+    }
+
+    fn noisy(sigma: f64) -> ShapeFilterConfig {
+        ShapeFilterConfig::for_tracker(sigma)
+    }
+
+    #[test]
+    fn the_estimate_is_closer_to_the_truth_than_the_observations() {
+        let sigma = 1.0;
+        // Raw observations are off by sqrt(3) sigma per point.
+        let (filtered, rejected, _) = track(noisy(sigma), Some(jacobian()), |_, _, _, _| {});
+        assert!(filtered < 0.35 * 3f64.sqrt() * sigma, "rms {filtered}");
+        // About one inlier in a thousand is gated out.
+        assert!(rejected < 40, "{rejected} rejected");
+    }
+
+    #[test]
+    fn a_wrong_model_is_caught_by_the_fading() {
+        let sigma = 0.5;
+        let wrong = jacobian() * 0.5;
+        let (faded, _, _) = track(noisy(sigma), Some(wrong), |_, _, _, _| {});
+        // Still better than the raw observations, not stuck on the model.
+        assert!(faded < 0.8 * 3f64.sqrt() * sigma, "rms {faded}");
+    }
+
+    #[test]
+    fn outliers_are_gated_out() {
+        let sigma = 0.5;
+        let corrupt = |_: usize, z: &mut DVector<f64>, _: &mut Vec<bool>, rng: &mut ChaCha8Rng| {
+            use rand::Rng;
+            for i in 0..N {
+                if rng.random_bool(0.05) {
+                    z[3 * i] += 10.0;
+                }
+            }
+        };
+        let (with, rejected, _) = track(noisy(sigma), Some(jacobian()), corrupt);
+        let (clean, _, _) = track(noisy(sigma), Some(jacobian()), |_, _, _, _| {});
+        assert!(with < 1.3 * clean, "with outliers {with}, without {clean}");
+        // 5 % of 40 points over 400 observations: about 800 outliers.
+        assert!((650..950).contains(&rejected), "{rejected} rejected");
+    }
+
+    #[test]
+    fn hidden_runs_are_predicted_by_the_model() {
+        let sigma = 0.5;
+        for (lo, hi) in [(0, 6), (17, 23), (34, 40)] {
+            let hide =
+                move |_: usize, z: &mut DVector<f64>, v: &mut Vec<bool>, _: &mut ChaCha8Rng| {
+                    for i in lo..hi {
+                        v[i] = false;
+                        z.fixed_rows_mut::<3>(3 * i).fill(f64::NAN);
+                    }
+                };
+            let (err, _, missing) = track(noisy(sigma), Some(jacobian()), hide);
+            assert_eq!(missing, 400 * (hi - lo));
+            assert!(
+                err.is_finite() && err < 0.6 * 3f64.sqrt() * sigma,
+                "run {lo}..{hi}: rms {err}"
+            );
+        }
+    }
+
+    #[test]
+    fn points_hidden_at_the_start_are_interpolated_then_taken_as_seen() {
+        let truth = truth_at(&DVector::zeros(2));
+        let mut z = truth.clone();
+        let mut visible = vec![true; N];
+        for i in [0, 1, 20, 21, N - 1] {
+            visible[i] = false;
+            z.fixed_rows_mut::<3>(3 * i).fill(f64::NAN);
+        }
+        let mut est = ShapeEstimate::new(noisy(0.5), &z, &visible);
+        let c = est.points().clone();
+        assert!(c.iter().all(|v| v.is_finite()));
+        // Between 19 and 22 linearly; at the ends the nearest visible point.
+        assert!((c[3 * 20] - 20.0).abs() < 1e-12 && (c[3 * 21] - 21.0).abs() < 1e-12);
+        assert_eq!(c[0], 2.0);
+        assert_eq!(c[3 * (N - 1)], (N - 2) as f64);
+        // The next observation that shows them is taken (almost) as it is.
+        est.step(&DVector::zeros(2), &truth, &vec![true; N]);
+        assert!((est.points()[0] - 0.0).abs() < 0.02, "{}", est.points()[0]);
+    }
+
+    #[test]
+    fn a_perfect_tracker_passes_the_observations_through() {
+        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let z0 = observe(&truth_at(&DVector::zeros(2)), 0.3, &mut rng);
+        let mut est = ShapeEstimate::new(ShapeFilterConfig::default(), &z0, &vec![true; N]);
+        est.set_forward(jacobian());
+        let z1 = observe(&truth_at(&DVector::from_vec(vec![1.0, 0.5])), 0.3, &mut rng);
+        est.step(&DVector::from_vec(vec![1.0, 0.5]), &z1, &vec![true; N]);
+        assert_eq!(est.points(), &z1);
+        assert_eq!(est.goal_test_mse(2.0), 2.0);
+    }
+
+    #[test]
+    fn the_goal_test_bounds_the_true_mse_from_above() {
+        let mut est = ShapeEstimate::new(noisy(1.0), &truth_at(&DVector::zeros(2)), &vec![true; N]);
+        let e = est.rms_error();
+        assert!((e - 3f64.sqrt()).abs() < 1e-12, "{e}");
+        assert_eq!(est.goal_test_mse(4.0), (2.0 + e).powi(2));
+        est.config.goal_confidence = 0.0;
+        assert_eq!(est.goal_test_mse(4.0), 4.0);
+    }
+
+    #[test]
+    fn bad_settings_name_their_field() {
+        let bad = ShapeFilterConfig {
+            gate: 0.0,
+            ..ShapeFilterConfig::default()
+        };
+        assert!(
+            bad.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("shape_filter.gate")
+        );
+        let bad = ShapeFilterConfig::for_tracker(f64::NAN);
+        assert!(
+            bad.validate()
+                .unwrap_err()
+                .to_string()
+                .contains("measurement_std")
+        );
     }
 }
