@@ -16,7 +16,7 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use dlo_scenario::output::{CsvTable, write_atomic};
 use dlo_scenario::plot::{self, MseSeries};
-use dlo_scenario::spec::EstimatorSpec;
+use dlo_scenario::spec::{EstimatorSpec, NoiseSpec};
 use dlo_scenario::{RunOptions, Summary};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
@@ -44,15 +44,56 @@ pub(crate) struct Cell {
     pub(crate) n_max: usize,
     /// Re-fit interval.
     pub(crate) t_max: usize,
+    /// The tracker's noise, standard deviation per coordinate (0: none).
+    #[serde(default)]
+    pub(crate) noise: Noise,
+    /// Which of the repeated runs (seeds) of this cell this is, from 0.
+    #[serde(default)]
+    pub(crate) repeat: usize,
+}
+
+/// A noise level, ordered by value (a grid axis).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+#[serde(transparent)]
+pub(crate) struct Noise(pub(crate) f64);
+
+impl Eq for Noise {}
+
+impl PartialOrd for Noise {
+    fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
+        Some(self.cmp(other))
+    }
+}
+
+impl Ord for Noise {
+    fn cmp(&self, other: &Self) -> std::cmp::Ordering {
+        self.0.total_cmp(&other.0)
+    }
+}
+
+/// The tracker's errors of the noisy cells besides their level (`--outliers`,
+/// `--missing`).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub(crate) struct NoiseExtras {
+    /// Outlier fraction and magnitude.
+    pub(crate) outliers: (f64, f64),
+    /// Fraction of hidden points.
+    pub(crate) missing: f64,
 }
 
 impl Cell {
-    /// A stable id, used for file names and seeds.
+    /// A stable id, used for file names and seeds. Noise-free cells of the first
+    /// repeat keep the ids of the plain n_max x t_max grid.
     pub(crate) fn id(&self) -> String {
-        format!(
+        let base = format!(
             "{}__{}__n{}__t{}",
             self.task, self.estimator, self.n_max, self.t_max
-        )
+        );
+        if self.noise.0 == 0.0 && self.repeat == 0 {
+            base
+        } else {
+            format!("{base}__s{}__r{}", self.noise.0, self.repeat)
+        }
     }
 
     /// The cell's seed: FNV-1a of its id mixed with the scenario's seed.
@@ -118,17 +159,35 @@ pub(crate) fn grid(
     n_max: &[usize],
     t_max: &[usize],
 ) -> Vec<Cell> {
+    noisy_grid(tasks, estimators, n_max, t_max, &[0.0], 1)
+}
+
+/// [`grid`] with noise levels and `repeats` seeds per cell as two more axes.
+pub(crate) fn noisy_grid(
+    tasks: &[String],
+    estimators: &[String],
+    n_max: &[usize],
+    t_max: &[usize],
+    noise: &[f64],
+    repeats: usize,
+) -> Vec<Cell> {
     let mut cells = Vec::new();
     for task in tasks {
         for estimator in estimators {
             for &n in n_max {
                 for &t in t_max {
-                    cells.push(Cell {
-                        task: task.clone(),
-                        estimator: estimator.clone(),
-                        n_max: n,
-                        t_max: t,
-                    });
+                    for &sigma in noise {
+                        for repeat in 0..repeats.max(1) {
+                            cells.push(Cell {
+                                task: task.clone(),
+                                estimator: estimator.clone(),
+                                n_max: n,
+                                t_max: t,
+                                noise: Noise(sigma),
+                                repeat,
+                            });
+                        }
+                    }
                 }
             }
         }
@@ -144,9 +203,10 @@ pub(crate) fn run_cell(
     cell: &Cell,
     max_samples_total: Option<usize>,
     refit_on_zero_step: Option<bool>,
+    extras: NoiseExtras,
 ) -> CellResult {
     let start = Instant::now();
-    let mut result = match run_cell_inner(cell, max_samples_total, refit_on_zero_step) {
+    let mut result = match run_cell_inner(cell, max_samples_total, refit_on_zero_step, extras) {
         Ok(r) => r,
         Err(e) => failed(cell, format!("{e:#}")),
     };
@@ -193,6 +253,7 @@ fn run_cell_inner(
     cell: &Cell,
     max_samples_total: Option<usize>,
     refit_on_zero_step: Option<bool>,
+    extras: NoiseExtras,
 ) -> Result<CellResult> {
     let loaded = dlo_scenario::load(&cell.task)?;
     let estimator = EstimatorSpec::from_name(&cell.estimator)
@@ -204,6 +265,13 @@ fn run_cell_inner(
         seed: Some(cell.seed(loaded.scenario.seed)),
         max_samples_total,
         refit_on_zero_step,
+        noise: (cell.noise.0 > 0.0).then_some(NoiseSpec {
+            std_dev: cell.noise.0,
+            outlier_fraction: extras.outliers.0,
+            outlier_magnitude: extras.outliers.1,
+            missing_fraction: extras.missing,
+            gripper_std_dev: 0.0,
+        }),
     };
     let record = dlo_scenario::run(&loaded, &opts, &mut |_| {})?;
     let s: &Summary = &record.summary;
@@ -329,10 +397,19 @@ pub(crate) fn read_results(dirs: &[PathBuf]) -> Result<Vec<CellResult>> {
 /// `cells.csv`: one row per cell, sorted.
 pub(crate) fn cells_csv(results: &[CellResult]) -> String {
     let goals = results.iter().map(|r| r.final_mse.len()).max().unwrap_or(0);
-    let mut header: Vec<String> = ["task", "estimator", "n_max", "t_max", "success", "failure"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
+    let mut header: Vec<String> = [
+        "task",
+        "estimator",
+        "n_max",
+        "t_max",
+        "noise",
+        "repeat",
+        "success",
+        "failure",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
     header.extend((1..=goals).map(|g| format!("final_mse_cfg{g}")));
     header.extend(
         ["samples", "refits", "max_penetration", "wall_seconds"]
@@ -346,6 +423,8 @@ pub(crate) fn cells_csv(results: &[CellResult]) -> String {
             r.cell.estimator.clone(),
             r.cell.n_max.to_string(),
             r.cell.t_max.to_string(),
+            r.cell.noise.0.to_string(),
+            r.cell.repeat.to_string(),
             r.success.to_string(),
             r.failure.clone().unwrap_or_default(),
         ];
@@ -404,8 +483,11 @@ pub(crate) fn table_md(results: &[CellResult]) -> String {
          decision for that goal raised its MSE by more than 25 % before the next decision\n\
          (`dlo_scenario::INACCURATE_ACTION_RISE`).\n",
     );
+    let (plain, noisy): (Vec<&CellResult>, Vec<&CellResult>) = results
+        .iter()
+        .partition(|r| r.cell.noise.0 == 0.0 && r.cell.repeat == 0);
     let mut groups: BTreeMap<(String, String, usize), Vec<&CellResult>> = BTreeMap::new();
-    for r in results {
+    for r in plain {
         groups
             .entry((r.cell.task.clone(), r.cell.estimator.clone(), r.cell.t_max))
             .or_default()
@@ -437,7 +519,100 @@ pub(crate) fn table_md(results: &[CellResult]) -> String {
             ));
         }
     }
+    if !noisy.is_empty() {
+        // Every cell, the noise-free ones too, so that sigma = 0 is a column.
+        out.push_str(&success_rates_md(&results.iter().collect::<Vec<_>>()));
+    }
     out
+}
+
+/// Success over seeds per task, estimator, n_max and t_max, for each noise level.
+type RateKey = (String, String, usize, usize);
+
+/// Successes and runs per grid cell (over its repeats) and noise level.
+fn success_rates(results: &[&CellResult]) -> BTreeMap<RateKey, BTreeMap<Noise, (usize, usize)>> {
+    let mut rates: BTreeMap<RateKey, BTreeMap<Noise, (usize, usize)>> = BTreeMap::new();
+    for r in results {
+        let key = (
+            r.cell.task.clone(),
+            r.cell.estimator.clone(),
+            r.cell.n_max,
+            r.cell.t_max,
+        );
+        let entry = rates
+            .entry(key)
+            .or_default()
+            .entry(r.cell.noise)
+            .or_default();
+        entry.0 += usize::from(r.success);
+        entry.1 += 1;
+    }
+    rates
+}
+
+/// The success-rate section of `table.md`: one row per cell, one column per noise
+/// level, `successes/runs` over the seeds.
+fn success_rates_md(results: &[&CellResult]) -> String {
+    let rates = success_rates(results);
+    let mut levels: Vec<Noise> = rates.values().flat_map(|m| m.keys().copied()).collect();
+    levels.sort();
+    levels.dedup();
+    let mut out = String::from(
+        "\n# Success over seeds against the tracker's noise\n\n\
+         Each entry is successes / runs over the seeds of that cell, a success judged on the\n\
+         simulator's true MSE (every goal's true MSE at most its threshold).\n\n\
+         | task | estimator | n_max | t_max |",
+    );
+    for l in &levels {
+        out.push_str(&format!(" sigma = {} |", l.0));
+    }
+    out.push_str("\n|---|---|---|---|");
+    out.push_str(&"---|".repeat(levels.len()));
+    out.push('\n');
+    for ((task, est, n, t), by_level) in &rates {
+        out.push_str(&format!("| {task} | {est} | {n} | {t} |"));
+        for l in &levels {
+            match by_level.get(l) {
+                Some((ok, all)) => out.push_str(&format!(" {ok}/{all} |")),
+                None => out.push_str(" — |"),
+            }
+        }
+        out.push('\n');
+    }
+    out
+}
+
+/// `success_noise.svg`: success rate against sigma, one line per task and estimator
+/// (over all their n_max, t_max and seeds).
+fn success_plot(out: &Path, results: &[CellResult]) -> Result<()> {
+    let mut by: BTreeMap<(String, String), BTreeMap<Noise, (usize, usize)>> = BTreeMap::new();
+    for r in results {
+        let e = by
+            .entry((r.cell.task.clone(), r.cell.estimator.clone()))
+            .or_default()
+            .entry(r.cell.noise)
+            .or_default();
+        e.0 += usize::from(r.success);
+        e.1 += 1;
+    }
+    let series: Vec<MseSeries> = by
+        .into_iter()
+        .map(|((task, est), levels)| MseSeries {
+            label: format!("{task}, {est}"),
+            points: levels
+                .into_iter()
+                .map(|(l, (ok, all))| (l.0, ok as f64 / all.max(1) as f64))
+                .collect(),
+        })
+        .collect();
+    plot::rate_plot(
+        &out.join("success_noise.svg"),
+        "Success rate against the tracker's noise",
+        "sigma (mm per coordinate)",
+        "success rate over seeds",
+        &series,
+    )
+    .map_err(|e| anyhow::anyhow!("{e}"))
 }
 
 fn write_md(path: &Path, text: &str) -> Result<()> {
@@ -449,8 +624,17 @@ fn write_md(path: &Path, text: &str) -> Result<()> {
 pub(crate) fn write_outputs(out: &Path, results: &[CellResult]) -> Result<()> {
     write_md(&out.join("cells.csv"), &cells_csv(results))?;
     write_md(&out.join("table.md"), &table_md(results))?;
+    if results
+        .iter()
+        .any(|r| r.cell.noise.0 > 0.0 || r.cell.repeat > 0)
+    {
+        success_plot(out, results)?;
+    }
     // Figure 3.19: Task A's MSE trend for each t_max (at n_max = 2000 when present).
-    let task_a: Vec<&CellResult> = results.iter().filter(|r| r.cell.task == "task-a").collect();
+    let task_a: Vec<&CellResult> = results
+        .iter()
+        .filter(|r| r.cell.task == "task-a" && r.cell.noise.0 == 0.0 && r.cell.repeat == 0)
+        .collect();
     if !task_a.is_empty() {
         let n_pick = if task_a.iter().any(|r| r.cell.n_max == 2000) {
             2000
@@ -476,7 +660,10 @@ pub(crate) fn write_outputs(out: &Path, results: &[CellResult]) -> Result<()> {
     }
     // Heat maps: samples to success over n_max x t_max, per task and estimator.
     let mut groups: BTreeMap<(String, String), Vec<&CellResult>> = BTreeMap::new();
-    for r in results {
+    for r in results
+        .iter()
+        .filter(|r| r.cell.noise.0 == 0.0 && r.cell.repeat == 0)
+    {
         groups
             .entry((r.cell.task.clone(), r.cell.estimator.clone()))
             .or_default()
@@ -576,7 +763,7 @@ mod tests {
     fn thread_count_does_not_change_results() {
         let cells = small_grid();
         let (a, b) = (tmp("t1"), tmp("t2"));
-        let runner = |c: &Cell| run_cell(c, Some(900), None);
+        let runner = |c: &Cell| run_cell(c, Some(900), None, NoiseExtras::default());
         run_grid(&cells, &opts(a.clone(), 1), &runner).unwrap();
         run_grid(&cells, &opts(b.clone(), 2), &runner).unwrap();
         let (ca, cb) = (csv_without_wall(&a), csv_without_wall(&b));
@@ -605,7 +792,7 @@ mod tests {
     fn merged_shards_equal_the_unsharded_run() {
         let cells = small_grid();
         let (whole, s1, s2, merged) = (tmp("whole"), tmp("s1"), tmp("s2"), tmp("merged"));
-        let runner = |c: &Cell| run_cell(c, Some(900), None);
+        let runner = |c: &Cell| run_cell(c, Some(900), None, NoiseExtras::default());
         run_grid(&cells, &opts(whole.clone(), 2), &runner).unwrap();
         for (k, dir) in [(1, &s1), (2, &s2)] {
             let mut o = opts(dir.clone(), 1);
@@ -629,6 +816,8 @@ mod tests {
             estimator: "no-such-estimator".into(),
             n_max: 300,
             t_max: 200,
+            noise: Noise(0.0),
+            repeat: 0,
         });
         cells.sort();
         let out = tmp("fail");
@@ -636,7 +825,7 @@ mod tests {
             if c.n_max == 2000 && c.estimator == "inverse-ls" {
                 panic!("injected failure");
             }
-            run_cell(c, Some(900), None)
+            run_cell(c, Some(900), None, NoiseExtras::default())
         };
         let results = run_grid(&cells, &opts(out.clone(), 2), &runner).unwrap();
         assert_eq!(results.len(), cells.len());
@@ -676,19 +865,78 @@ mod tests {
                 estimator: "forward-ls".into(),
                 n_max: 10,
                 t_max: 10,
+                noise: Noise(0.0),
+                repeat: 0,
             },
             Some(10),
             None,
+            NoiseExtras::default(),
         );
         assert!(!r.success);
         assert!(r.failure.unwrap().contains("no-such-task"));
     }
 
     #[test]
+    fn noise_and_seeds_are_grid_axes_with_their_own_ids_and_seeds() {
+        let one = |noise: &[f64], seeds| {
+            noisy_grid(
+                &["task-a".into()],
+                &["forward-ls".into()],
+                &[2000],
+                &[1000],
+                noise,
+                seeds,
+            )
+        };
+        // The noise-free grid keeps its ids (and so its seeds and results).
+        assert_eq!(
+            one(&[0.0], 1),
+            grid(&["task-a".into()], &["forward-ls".into()], &[2000], &[1000])
+        );
+        assert_eq!(one(&[0.0], 1)[0].id(), "task-a__forward-ls__n2000__t1000");
+        let cells = one(&[0.0, 0.5], 3);
+        assert_eq!(cells.len(), 6);
+        let ids: std::collections::BTreeSet<String> = cells.iter().map(Cell::id).collect();
+        assert_eq!(ids.len(), 6);
+        let seeds: std::collections::BTreeSet<u64> = cells.iter().map(|c| c.seed(42)).collect();
+        assert_eq!(seeds.len(), 6);
+        assert!(ids.contains("task-a__forward-ls__n2000__t1000__s0.5__r2"));
+    }
+
+    #[test]
+    fn the_table_gives_success_over_seeds_per_noise_level() {
+        let cells = noisy_grid(
+            &["task-a".into()],
+            &["forward-ls".into()],
+            &[2000],
+            &[1000],
+            &[0.0, 1.0],
+            2,
+        );
+        let results: Vec<CellResult> = cells
+            .iter()
+            .map(|c| CellResult {
+                success: !(c.noise.0 > 0.0 && c.repeat == 1),
+                ..failed(c, String::new())
+            })
+            .collect();
+        let md = table_md(&results);
+        assert!(
+            md.contains("| task-a | forward-ls | 2000 | 1000 | 2/2 | 1/2 |"),
+            "{md}"
+        );
+        let out = tmp("noise-plot");
+        write_outputs(&out, &results).unwrap();
+        let svg = std::fs::read_to_string(out.join("success_noise.svg")).unwrap();
+        assert!(svg.contains("task-a, forward-ls"));
+        std::fs::remove_dir_all(&out).ok();
+    }
+
+    #[test]
     fn resume_skips_finished_cells() {
         let cells = small_grid();
         let out = tmp("resume");
-        let runner = |c: &Cell| run_cell(c, Some(900), None);
+        let runner = |c: &Cell| run_cell(c, Some(900), None, NoiseExtras::default());
         run_grid(&cells, &opts(out.clone(), 2), &runner).unwrap();
         let mut o = opts(out.clone(), 2);
         o.resume = true;

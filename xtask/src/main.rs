@@ -66,6 +66,19 @@ struct AblationArgs {
     /// (`PlannerConfig::refit_on_zero_step = false`).
     #[arg(long = "no-zero-step-refit")]
     no_zero_step_refit: bool,
+    /// Tracker noise levels (standard deviation per coordinate) as a grid axis
+    /// [default: 0, the noise-free grid].
+    #[arg(long, value_delimiter = ',')]
+    noise: Vec<f64>,
+    /// Seeds per cell (a grid axis) [default: 1].
+    #[arg(long, default_value_t = 1)]
+    seeds: usize,
+    /// Outliers of the noisy cells: `FRACTION,MAGNITUDE`, e.g. `0.02,10`.
+    #[arg(long, value_delimiter = ',', num_args = 2)]
+    outliers: Vec<f64>,
+    /// Fraction of the points hidden in each observation of the noisy cells.
+    #[arg(long, default_value_t = 0.0)]
+    missing: f64,
 }
 
 #[derive(Subcommand)]
@@ -155,7 +168,22 @@ fn run_ablation(args: AblationArgs) -> Result<()> {
     );
     let n_max = or_default(args.n_max, ablation::DEFAULT_N_MAX.iter().copied());
     let t_max = or_default(args.t_max, ablation::DEFAULT_T_MAX.iter().copied());
-    let cells = ablation::grid(&tasks, &estimators, &n_max, &t_max);
+    let noise = or_default(args.noise, [0.0]);
+    if let Some(bad) = noise.iter().find(|s| !(s.is_finite() && **s >= 0.0)) {
+        bail!("--noise {bad}: every level must be finite and >= 0");
+    }
+    if args.seeds == 0 || args.seeds > 1000 {
+        bail!("--seeds {}: must be in 1..=1000", args.seeds);
+    }
+    let extras = ablation::NoiseExtras {
+        outliers: match args.outliers[..] {
+            [] => (0.0, 0.0),
+            [f, a] => (f, a),
+            _ => bail!("--outliers: expected FRACTION,MAGNITUDE"),
+        },
+        missing: args.missing,
+    };
+    let cells = ablation::noisy_grid(&tasks, &estimators, &n_max, &t_max, &noise, args.seeds);
     let threads = args.threads.unwrap_or_else(|| {
         std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
     });
@@ -174,7 +202,7 @@ fn run_ablation(args: AblationArgs) -> Result<()> {
     let budget = args.max_samples;
     let refit = args.no_zero_step_refit.then_some(false);
     let results = ablation::run_grid(&cells, &opts, &|c: &ablation::Cell| {
-        ablation::run_cell(c, budget, refit)
+        ablation::run_cell(c, budget, refit, extras)
     })?;
     let ok = results.iter().filter(|r| r.success).count();
     println!(

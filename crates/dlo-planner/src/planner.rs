@@ -10,7 +10,7 @@ use crate::excitation::{Dither, project};
 use crate::failure::{EstimatorStage, Failure, PlantOperation};
 use crate::observation::{Observation, mse};
 use crate::plant::{Outcome, Plant};
-use crate::shape::{ShapeEstimate, UpdateStats};
+use crate::shape::{SampleSource, ShapeEstimate, UpdateStats};
 use crate::trace::{Event, SampleRecord, Stage, Trace};
 
 /// A proposal whose (scaled) norm is at most this fraction of the step bound is a
@@ -116,6 +116,8 @@ pub struct Planner {
     issued: Option<Issued>,
     /// The last observed configuration and the shape estimate at that time.
     last: Option<(DVector<f64>, DVector<f64>)>,
+    /// The last observation's points and visibility (for samples from observations).
+    last_observed: Option<(DVector<f64>, Vec<bool>)>,
     shape: Option<ShapeEstimate>,
     /// MSE of the last raw observation (visible points) to the current goal.
     observed_mse: Option<f64>,
@@ -188,6 +190,7 @@ impl Planner {
             decision: None,
             issued: None,
             last: None,
+            last_observed: None,
             shape: None,
             observed_mse: None,
             current_mse: None,
@@ -326,6 +329,10 @@ impl Planner {
                 c.copy_from(&estimate);
             }
             None => self.last = Some((obs.gripper.clone(), estimate.clone())),
+        }
+        if self.config.shape_filter.samples == SampleSource::Observations {
+            let seen = (0..self.d / 3).map(|i| obs.is_visible(i)).collect();
+            self.last_observed = Some((obs.points.clone(), seen));
         }
         if let Some(f) = self.forbidden_contact(obs, current) {
             return self.fail(f);
@@ -507,7 +514,20 @@ impl Planner {
             return Ok(());
         };
         let dr = &obs.gripper - last_r;
-        let dc = estimate - last_c;
+        let dc = match (&self.last_observed, self.config.shape_filter.samples) {
+            (Some((last_z, last_seen)), SampleSource::Observations) => {
+                let mut dc = estimate - last_c;
+                for i in 0..self.d / 3 {
+                    if last_seen[i] && obs.is_visible(i) {
+                        for k in 3 * i..3 * i + 3 {
+                            dc[k] = obs.points[k] - last_z[k];
+                        }
+                    }
+                }
+                dc
+            }
+            _ => estimate - last_c,
+        };
         let pushed = record(
             &mut self.window,
             self.estimator.as_mut(),

@@ -61,6 +61,21 @@ pub struct ShapeFilterConfig {
     /// MSE by the triangle inequality when the error is at most `k e`. Default 1;
     /// 0 tests the estimate itself. Without filtering `e = 0`.
     pub goal_confidence: f64,
+    /// What a sample's `dc` is formed from ([`SampleSource`]). Default
+    /// [`SampleSource::Estimate`].
+    pub samples: SampleSource,
+}
+
+/// What the planner forms a sample's cable increment `dc` from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum SampleSource {
+    /// Consecutive shape estimates (hidden points included).
+    #[default]
+    Estimate,
+    /// Consecutive raw observations where a point was seen in both (the estimate
+    /// elsewhere): the tracker's noise stays in `dc`, unbiased, and no model
+    /// prediction enters it.
+    Observations,
 }
 
 impl Default for ShapeFilterConfig {
@@ -72,6 +87,7 @@ impl Default for ShapeFilterConfig {
             gate: 16.0,
             max_rejections: 8,
             goal_confidence: 1.0,
+            samples: SampleSource::Estimate,
         }
     }
 }

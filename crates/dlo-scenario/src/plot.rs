@@ -168,6 +168,68 @@ pub fn mse_plot(
     write_atomic(path, svg.as_bytes())
 }
 
+/// Writes lines of a rate in `[0, 1]` against `x` (e.g. success rate against the
+/// tracker's noise), one line per series, with points marked.
+///
+/// # Errors
+/// [`ScenarioError::Output`] if drawing or writing fails.
+pub fn rate_plot(
+    path: &Path,
+    title: &str,
+    x_desc: &str,
+    y_desc: &str,
+    series: &[MseSeries],
+) -> Result<(), ScenarioError> {
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (720, 440)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        let xs = series.iter().flat_map(|s| s.points.iter().map(|p| p.0));
+        let x_max = xs
+            .filter(|x| x.is_finite())
+            .fold(0.0f64, f64::max)
+            .max(1e-9);
+        let mut chart = ChartBuilder::on(&root)
+            .caption(title, ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(40)
+            .y_label_area_size(50)
+            .build_cartesian_2d(-0.02 * x_max..x_max * 1.05, -0.02f64..1.05)
+            .map_err(plot_err)?;
+        chart
+            .configure_mesh()
+            .x_desc(x_desc)
+            .y_desc(y_desc)
+            .draw()
+            .map_err(plot_err)?;
+        for (k, s) in series.iter().enumerate() {
+            let color = PALETTE[k % PALETTE.len()];
+            let pts: Vec<(f64, f64)> = s
+                .points
+                .iter()
+                .copied()
+                .filter(|(x, y)| x.is_finite() && y.is_finite())
+                .collect();
+            chart
+                .draw_series(LineSeries::new(pts.clone(), color.stroke_width(2)))
+                .map_err(plot_err)?
+                .label(s.label.clone())
+                .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 18, y)], color));
+            chart
+                .draw_series(pts.into_iter().map(|p| Circle::new(p, 4, color.filled())))
+                .map_err(plot_err)?;
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(plot_err)?;
+        root.present().map_err(plot_err)?;
+    }
+    write_atomic(path, svg.as_bytes())
+}
+
 /// Writes a grid of top views, one panel per goal, with obstacles as grey discs:
 /// start (green), goal (blue), achieved (red), as in the thesis's Figure 3.17.
 ///
