@@ -183,5 +183,5 @@ pub use failure::{EstimatorStage, Failure, PlantOperation};
 pub use observation::{Observation, mse};
 pub use planner::{Command, Phase, Planner, ZERO_STEP_RELATIVE};
 pub use plant::{Outcome, Plant};
-pub use shape::{SampleSource, ShapeFilterConfig};
+pub use shape::{SampleSource, ShapeEstimate, ShapeFilterConfig, UpdateStats};
 pub use trace::{Event, GoalRow, SampleRecord, Stage, Trace};

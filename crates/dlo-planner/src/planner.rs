@@ -471,10 +471,10 @@ impl Planner {
         let visible = obs.visible.as_deref().unwrap_or(&all);
         if let (Some(shape), Some((last_r, _))) = (&mut self.shape, &self.last) {
             let dr = &obs.gripper - last_r;
-            let stats = shape.step(&dr, &obs.points, visible);
+            let stats = shape.step_unchecked(&dr, &obs.points, visible);
             return (shape.points().clone(), stats);
         }
-        let shape = ShapeEstimate::new(self.config.shape_filter, &obs.points, visible);
+        let shape = ShapeEstimate::new_unchecked(self.config.shape_filter, &obs.points, visible);
         let estimate = shape.points().clone();
         self.shape = Some(shape);
         let stats = UpdateStats {
@@ -642,8 +642,9 @@ impl Planner {
             (None, Some(g)) => g.clone().pseudo_inverse(1e-12).ok(),
             (None, None) => None,
         };
-        if let Some(a) = forward.filter(|a| a.iter().all(|v| v.is_finite())) {
-            shape.set_forward(a);
+        if let Some(a) = forward {
+            // A model with a non-finite entry is refused; the last one stays.
+            shape.set_forward(a).ok();
         }
     }
 

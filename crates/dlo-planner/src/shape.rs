@@ -136,16 +136,34 @@ impl ShapeFilterConfig {
 
 /// What one update did.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
-pub(crate) struct UpdateStats {
+pub struct UpdateStats {
     /// Points the observation did not have.
     pub missing: usize,
     /// Visible points rejected as outliers.
     pub rejected: usize,
 }
 
-/// The running estimate of the tracking points.
+/// The running estimate of the tracking points (the planner keeps one; it is public
+/// so that a robot's own code can filter a tracker the same way).
+///
+/// ```
+/// use dlo_planner::{ShapeEstimate, ShapeFilterConfig};
+/// use nalgebra::{DMatrix, DVector};
+///
+/// // Two points; the gripper (1 DOF) moves both along x, the second twice as far.
+/// let first = DVector::from_vec(vec![0.0, 0.0, 0.0, 1.0, 0.0, 0.0]);
+/// let mut est = ShapeEstimate::new(ShapeFilterConfig::for_tracker(0.1), &first, &[true; 2])?;
+/// est.set_forward(DMatrix::from_column_slice(6, 1, &[1.0, 0.0, 0.0, 2.0, 0.0, 0.0]))?;
+/// // The gripper moved by 0.5; the tracker lost the second point.
+/// let seen = DVector::from_vec(vec![0.52, 0.01, -0.02, f64::NAN, f64::NAN, f64::NAN]);
+/// let stats = est.step(&DVector::from_vec(vec![0.5]), &seen, &[true, false])?;
+/// assert_eq!(stats.missing, 1);
+/// // The hidden point is where the model says: 1 + 2 * 0.5.
+/// assert!((est.points()[3] - 2.0).abs() < 1e-12);
+/// # Ok::<(), dlo_planner::ConfigError>(())
+/// ```
 #[derive(Debug, Clone)]
-pub(crate) struct ShapeEstimate {
+pub struct ShapeEstimate {
     config: ShapeFilterConfig,
     /// The estimate, flattened like an observation.
     c: DVector<f64>,
@@ -154,6 +172,26 @@ pub(crate) struct ShapeEstimate {
     rejections: Vec<u32>,
     /// The forward model used to predict (`d x m`), once the estimator has one.
     forward: Option<DMatrix<f64>>,
+}
+
+/// Lengths agree (`3 N_t` coordinates, `N_t` flags) and visible points are finite.
+fn check_observation(points: &DVector<f64>, visible: &[bool]) -> Result<(), ConfigError> {
+    if points.len() != 3 * visible.len() {
+        return Err(ConfigError::DimensionMismatch {
+            field: "visible".into(),
+            expected: points.len() / 3,
+            got: visible.len(),
+        });
+    }
+    let bad = (0..points.len()).find(|&k| visible[k / 3] && !points[k].is_finite());
+    match bad {
+        Some(k) => Err(ConfigError::InvalidParameter {
+            field: format!("points[{k}]"),
+            value: points[k].to_string(),
+            rule: "a visible point must be finite",
+        }),
+        None => Ok(()),
+    }
 }
 
 /// The median of a chi-square variable with 3 degrees of freedom.
@@ -167,8 +205,35 @@ const CHI2_3_DENSITY_AT_MEDIAN: f64 = 0.2;
 const INTERPOLATED_VARIANCE: f64 = 100.0;
 
 impl ShapeEstimate {
-    /// The estimate after the first observation (`visible` has one flag per point).
-    pub(crate) fn new(config: ShapeFilterConfig, points: &DVector<f64>, visible: &[bool]) -> Self {
+    /// The estimate after the first observation `points` (flattened, `3 N_t`), with
+    /// `visible` one flag per point (hidden points may hold NaN).
+    ///
+    /// # Errors
+    /// [`ConfigError`] for a bad setting, mismatched lengths, no visible point or a
+    /// non-finite visible coordinate.
+    pub fn new(
+        config: ShapeFilterConfig,
+        points: &DVector<f64>,
+        visible: &[bool],
+    ) -> Result<Self, ConfigError> {
+        config.validate()?;
+        check_observation(points, visible)?;
+        if !visible.contains(&true) {
+            return Err(ConfigError::InvalidParameter {
+                field: "visible".into(),
+                value: "all false".into(),
+                rule: "the first observation must show at least one point",
+            });
+        }
+        Ok(Self::new_unchecked(config, points, visible))
+    }
+
+    /// [`new`](Self::new) for inputs the planner has validated.
+    pub(crate) fn new_unchecked(
+        config: ShapeFilterConfig,
+        points: &DVector<f64>,
+        visible: &[bool],
+    ) -> Self {
         let n = visible.len();
         let r = config.measurement_std.powi(2);
         let mut est = Self {
@@ -183,13 +248,13 @@ impl ShapeEstimate {
     }
 
     /// The estimate, flattened `[x0, y0, z0, x1, ...]`.
-    pub(crate) fn points(&self) -> &DVector<f64> {
+    pub fn points(&self) -> &DVector<f64> {
         &self.c
     }
 
     /// The RMS point error the estimate believes it has, `sqrt(3 mean P_i)` (0
     /// without filtering).
-    pub(crate) fn rms_error(&self) -> f64 {
+    pub fn rms_error(&self) -> f64 {
         if !self.config.is_active() {
             return 0.0;
         }
@@ -200,7 +265,7 @@ impl ShapeEstimate {
 
     /// The upper bound of the true MSE that the goal test compares with `eps`
     /// ([`ShapeFilterConfig::goal_confidence`]), for the estimate's MSE `mse`.
-    pub(crate) fn goal_test_mse(&self, mse: f64) -> f64 {
+    pub fn goal_test_mse(&self, mse: f64) -> f64 {
         let e = self.config.goal_confidence * self.rms_error();
         if e == 0.0 {
             return mse;
@@ -208,13 +273,69 @@ impl ShapeEstimate {
         (mse.sqrt() + e).powi(2)
     }
 
-    /// Sets the forward model used to predict (`d x m`).
-    pub(crate) fn set_forward(&mut self, a: DMatrix<f64>) {
+    /// Sets the forward model `A` (`d x m`, `dc = A dr`) used to predict.
+    ///
+    /// # Errors
+    /// [`ConfigError`] if `A` has not `3 N_t` rows or holds a non-finite entry.
+    pub fn set_forward(&mut self, a: DMatrix<f64>) -> Result<(), ConfigError> {
+        if a.nrows() != self.c.len() {
+            return Err(ConfigError::DimensionMismatch {
+                field: "forward.rows".into(),
+                expected: self.c.len(),
+                got: a.nrows(),
+            });
+        }
+        if a.iter().any(|v| !v.is_finite()) {
+            return Err(ConfigError::InvalidParameter {
+                field: "forward".into(),
+                value: "a non-finite entry".into(),
+                rule: "must be finite",
+            });
+        }
         self.forward = Some(a);
+        Ok(())
     }
 
     /// Predicts the effect of the gripper increment `dr` and takes in the observation.
-    pub(crate) fn step(
+    ///
+    /// # Errors
+    /// [`ConfigError`] for mismatched lengths (`dr` against the forward model's
+    /// columns) or a non-finite visible coordinate; the estimate is then unchanged.
+    pub fn step(
+        &mut self,
+        dr: &DVector<f64>,
+        points: &DVector<f64>,
+        visible: &[bool],
+    ) -> Result<UpdateStats, ConfigError> {
+        check_observation(points, visible)?;
+        if points.len() != self.c.len() {
+            return Err(ConfigError::DimensionMismatch {
+                field: "points".into(),
+                expected: self.c.len(),
+                got: points.len(),
+            });
+        }
+        if let Some(a) = &self.forward
+            && a.ncols() != dr.len()
+        {
+            return Err(ConfigError::DimensionMismatch {
+                field: "dr".into(),
+                expected: a.ncols(),
+                got: dr.len(),
+            });
+        }
+        if dr.iter().any(|v| !v.is_finite()) {
+            return Err(ConfigError::InvalidParameter {
+                field: "dr".into(),
+                value: "a non-finite entry".into(),
+                rule: "must be finite",
+            });
+        }
+        Ok(self.step_unchecked(dr, points, visible))
+    }
+
+    /// [`step`](Self::step) for inputs the planner has validated.
+    pub(crate) fn step_unchecked(
         &mut self,
         dr: &DVector<f64>,
         points: &DVector<f64>,
@@ -417,13 +538,13 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(5);
         let mut r = DVector::zeros(2);
         let all = vec![true; N];
-        let mut est = ShapeEstimate::new(
+        let mut est = ShapeEstimate::new_unchecked(
             config,
             &observe(&truth_at(&r), config.measurement_std, &mut rng),
             &all,
         );
         if let Some(a) = model {
-            est.set_forward(a);
+            est.set_forward(a).unwrap();
         }
         let (mut sum, mut count, mut rejected, mut missing) = (0.0, 0, 0, 0);
         for k in 0..400 {
@@ -435,7 +556,7 @@ mod tests {
             let mut z = observe(&truth, config.measurement_std, &mut rng);
             let mut visible = all.clone();
             corrupt(k, &mut z, &mut visible, &mut rng);
-            let stats = est.step(&dr, &z, &visible);
+            let stats = est.step_unchecked(&dr, &z, &visible);
             rejected += stats.rejected;
             missing += stats.missing;
             if k >= 200 {
@@ -516,7 +637,7 @@ mod tests {
             visible[i] = false;
             z.fixed_rows_mut::<3>(3 * i).fill(f64::NAN);
         }
-        let mut est = ShapeEstimate::new(noisy(0.5), &z, &visible);
+        let mut est = ShapeEstimate::new_unchecked(noisy(0.5), &z, &visible);
         let c = est.points().clone();
         assert!(c.iter().all(|v| v.is_finite()));
         // Between 19 and 22 linearly; at the ends the nearest visible point.
@@ -524,7 +645,7 @@ mod tests {
         assert_eq!(c[0], 2.0);
         assert_eq!(c[3 * (N - 1)], (N - 2) as f64);
         // The next observation that shows them is taken (almost) as it is.
-        est.step(&DVector::zeros(2), &truth, &vec![true; N]);
+        est.step_unchecked(&DVector::zeros(2), &truth, &vec![true; N]);
         assert!((est.points()[0] - 0.0).abs() < 0.02, "{}", est.points()[0]);
     }
 
@@ -532,17 +653,19 @@ mod tests {
     fn a_perfect_tracker_passes_the_observations_through() {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let z0 = observe(&truth_at(&DVector::zeros(2)), 0.3, &mut rng);
-        let mut est = ShapeEstimate::new(ShapeFilterConfig::default(), &z0, &vec![true; N]);
-        est.set_forward(jacobian());
+        let mut est =
+            ShapeEstimate::new_unchecked(ShapeFilterConfig::default(), &z0, &vec![true; N]);
+        est.set_forward(jacobian()).unwrap();
         let z1 = observe(&truth_at(&DVector::from_vec(vec![1.0, 0.5])), 0.3, &mut rng);
-        est.step(&DVector::from_vec(vec![1.0, 0.5]), &z1, &vec![true; N]);
+        est.step_unchecked(&DVector::from_vec(vec![1.0, 0.5]), &z1, &vec![true; N]);
         assert_eq!(est.points(), &z1);
         assert_eq!(est.goal_test_mse(2.0), 2.0);
     }
 
     #[test]
     fn the_goal_test_bounds_the_true_mse_from_above() {
-        let mut est = ShapeEstimate::new(noisy(1.0), &truth_at(&DVector::zeros(2)), &vec![true; N]);
+        let mut est =
+            ShapeEstimate::new_unchecked(noisy(1.0), &truth_at(&DVector::zeros(2)), &vec![true; N]);
         let e = est.rms_error();
         assert!((e - 3f64.sqrt()).abs() < 1e-12, "{e}");
         assert_eq!(est.goal_test_mse(4.0), (2.0 + e).powi(2));
