@@ -189,6 +189,42 @@ const CASES: &[Case] = &[
         expect: "noise.std_dev",
     },
     Case {
+        name: "outlier fraction above 1",
+        from: "seed: 42,",
+        to: "seed: 42, noise: NoiseSpec(std_dev: 0.5, outlier_fraction: 1.5, outlier_magnitude: 10.0),",
+        expect: "noise.outlier_fraction",
+    },
+    Case {
+        name: "infinite outlier magnitude",
+        from: "seed: 42,",
+        to: "seed: 42, noise: NoiseSpec(std_dev: 0.5, outlier_fraction: 0.1, outlier_magnitude: inf),",
+        expect: "noise.outlier_magnitude",
+    },
+    Case {
+        name: "every point missing",
+        from: "seed: 42,",
+        to: "seed: 42, noise: NoiseSpec(std_dev: 0.5, missing_fraction: 1.0),",
+        expect: "noise.missing_fraction",
+    },
+    Case {
+        name: "negative gripper noise",
+        from: "seed: 42,",
+        to: "seed: 42, noise: NoiseSpec(std_dev: 0.5, gripper_std_dev: -0.1),",
+        expect: "noise.gripper_std_dev",
+    },
+    Case {
+        name: "unknown noise field",
+        from: "seed: 42,",
+        to: "seed: 42, noise: NoiseSpec(std_dev: 0.5, outliers: 0.1),",
+        expect: "outliers",
+    },
+    Case {
+        name: "zero outlier gate",
+        from: "step_bound: 5.0,",
+        to: "step_bound: 5.0, shape_filter: ShapeFilterConfig(measurement_std: 0.5, gate: 0.0),",
+        expect: "shape_filter.gate",
+    },
+    Case {
         name: "degenerate convex mesh",
         from: "obstacles: [],",
         to: "obstacles: [ObstacleSpec(name: \"m\", shape: ConvexMesh(points: [(0.0, 0.0, 0.0)]), pose: PoseSpec(x: 0.0, y: 0.0, z: 0.0))],",
@@ -310,4 +346,26 @@ fn help_on_every_command() {
         assert!(out.status.success(), "{args:?}");
         assert!(String::from_utf8_lossy(&out.stdout).contains("Usage"));
     }
+}
+
+#[test]
+fn bad_noise_flags_exit_2_naming_the_flag() {
+    let dir = scratch_dir().join("flags");
+    for (args, expect) in [
+        (&["--noise=-1"][..], "noise.std_dev"),
+        (&["--noise", "0.5", "--outliers", "0.1"][..], "--outliers"),
+        (&["--noise", "0.5", "--missing", "1.0"][..], "noise.missing_fraction"),
+        (&["--estimator", "magic"][..], "--estimator"),
+    ] {
+        let out = dlo()
+            .args(["run", "task-a", "--quiet", "--out"])
+            .arg(&dir)
+            .args(args)
+            .output()
+            .unwrap();
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(stderr.contains(expect), "{args:?}: {stderr}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
 }
