@@ -3,6 +3,8 @@
 use dlo_jacobian::DofScales;
 use serde::{Deserialize, Serialize};
 
+use crate::decision::DecisionRule;
+
 /// Identifier of an obstacle, as the caller numbers them.
 ///
 /// The planner attaches no meaning to it: it only compares the ids an
@@ -349,6 +351,12 @@ pub struct PlannerConfig {
     /// the wait. `false` fails at the first zero step. Default `true`.
     #[serde(default = "refit_on_zero_step_default")]
     pub refit_on_zero_step: bool,
+    /// How a control decision is bounded: the thesis's law
+    /// ([`DecisionRule::Unconstrained`], the default) or the constrained decision that
+    /// also keeps the obstacle constraints an [`Observation`](crate::Observation)
+    /// carries ([`DecisionRule::Constrained`]).
+    #[serde(default)]
+    pub decision: DecisionRule,
 }
 
 fn refit_on_zero_step_default() -> bool {
@@ -375,6 +383,7 @@ impl PlannerConfig {
             stall: Some(StallConfig::default()),
             excitation: None,
             refit_on_zero_step: refit_on_zero_step_default(),
+            decision: DecisionRule::Unconstrained,
         }
     }
 
@@ -474,6 +483,11 @@ impl PlannerConfig {
         }
         if let Some(excitation) = &self.excitation {
             excitation.validate(m)?;
+        }
+        if let DecisionRule::Constrained(c) = &self.decision
+            && c.max_iterations == 0
+        {
+            return Err(invalid("decision.max_iterations", 0, "must be at least 1"));
         }
         if let Some(stall) = &self.stall {
             if stall.window == 0 {

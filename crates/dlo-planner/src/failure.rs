@@ -3,6 +3,13 @@
 use serde::{Deserialize, Serialize};
 
 use crate::config::ObstacleId;
+use crate::constraint::ConstraintKind;
+
+/// `a, b, c` for a failure message.
+fn list(kinds: &[ConstraintKind]) -> String {
+    let names: Vec<String> = kinds.iter().map(ToString::to_string).collect();
+    names.join(", ")
+}
 
 /// Where an estimator call failed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -174,5 +181,60 @@ pub enum Failure {
         mse: f64,
         /// The goal's threshold.
         eps: f64,
+    },
+    /// No increment keeps every constraint of the constrained decision.
+    #[error(
+        "goal index {goal}: no increment keeps every constraint (MSE {mse:.6}); binding: {}",
+        list(.binding)
+    )]
+    Infeasible {
+        /// Goal index.
+        goal: usize,
+        /// The constraints of the solver's certificate of infeasibility.
+        binding: Vec<ConstraintKind>,
+        /// MSE now.
+        mse: f64,
+    },
+    /// The constraints leave no motion towards the goal: the constrained decision is
+    /// (nearly) zero although the model's proposal is not.
+    #[error(
+        "goal index {goal}: the constraints block every move towards the goal (proposal norm {proposed_norm:.3e}, allowed {norm:.3e}, MSE {mse:.6}); active: {}",
+        list(.active)
+    )]
+    Blocked {
+        /// Goal index.
+        goal: usize,
+        /// Norm (scaled) of the model's proposal.
+        proposed_norm: f64,
+        /// Norm (scaled) of the constrained decision.
+        norm: f64,
+        /// The constraints active at it.
+        active: Vec<ConstraintKind>,
+        /// MSE now.
+        mse: f64,
+    },
+    /// The solver of the constrained decision stopped without an answer.
+    #[error(
+        "goal index {goal}: the constrained decision's solver stopped with {status} after {iterations} iterations (MSE {mse:.6})"
+    )]
+    DecisionSolver {
+        /// Goal index.
+        goal: usize,
+        /// The solver's status.
+        status: String,
+        /// Iterations done.
+        iterations: u32,
+        /// MSE now.
+        mse: f64,
+    },
+    /// An observation's obstacle constraints were malformed.
+    #[error("observation `{field}` = {value}: {rule}")]
+    InvalidConstraints {
+        /// The field, e.g. `constraints.rows[3].a`.
+        field: String,
+        /// The value, formatted.
+        value: String,
+        /// The rule it broke.
+        rule: String,
     },
 }

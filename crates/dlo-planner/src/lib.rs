@@ -96,6 +96,28 @@
 //! - [`Failure::ZeroStep`]: the model proposes no motion at all, also after it was
 //!   fitted again on the samples since its last fit
 //!   ([`PlannerConfig::refit_on_zero_step`]).
+//! - [`Failure::Infeasible`], [`Failure::Blocked`], [`Failure::DecisionSolver`]: the
+//!   constrained decision has no admissible increment, none towards the goal, or its
+//!   solver stopped; [`Failure::InvalidConstraints`]: malformed constraints.
+//!
+//! # Obstacle constraints and the constrained decision
+//!
+//! The planner knows no geometry, but an [`Observation`] may carry
+//! [`Constraints`]: linear rows `a · dr <= b` on the gripper increment
+//! ([`LinearConstraint`], e.g. a gripper's linearised clearance from an obstacle)
+//! and tracking points' gaps to obstacles with their normals ([`PointClearance`]),
+//! which the planner turns into rows through its local model so that the
+//! *predicted* points stay outside. With [`PlannerConfig::decision`] set to
+//! [`DecisionRule::Constrained`] a decision is the increment nearest (in scaled
+//! units) to `G (c_D - c_C)` that keeps the step bound (a second-order cone), the
+//! limits and every row: a small convex programme solved with clarabel,
+//! deterministically. With nothing in the way that is the thesis's step, bit for
+//! bit, and no solver runs. [`DecisionRule::Unconstrained`] (the default) is the
+//! thesis's law and ignores the constraints. The constrained decision can end the
+//! run with [`Failure::Infeasible`] (naming an irreducible set of contradictory
+//! constraints), [`Failure::Blocked`] (the constraints leave no motion towards the
+//! goal, naming the active ones) or [`Failure::DecisionSolver`]; the trace records
+//! the active constraints of every decision ([`Event::ConstrainedDecision`]).
 //!
 //! # Trace
 //!
@@ -113,9 +135,9 @@
 //!
 //! # Invariant
 //!
-//! This crate depends on `dlo-jacobian`, `nalgebra`, `serde`, `thiserror` and
-//! `tracing` only; never on the simulator (`dlo-rod`) or on a geometry crate
-//! (`parry`). A test (`tests/dependencies.rs`) checks the resolved dependency graph.
+//! This crate depends on `dlo-jacobian`, `nalgebra`, `clarabel` (the constrained
+//! decision's solver), `serde`, `thiserror` and `tracing` only; never on the
+//! simulator (`dlo-rod`) or on a geometry crate (`parry`). A test (`tests/dependencies.rs`) checks the resolved dependency graph.
 //!
 //! # Example: a user's own plant
 //!
@@ -167,17 +189,22 @@
 //! ```
 
 mod config;
+mod constraint;
+mod decision;
 mod excitation;
 mod failure;
 mod observation;
 mod planner;
 mod plant;
+mod qp;
 mod trace;
 
 pub use config::{
     ConfigError, DEFAULT_HALF_CYCLES, DofLimit, Excitation, Goal, ObstacleId, PlannerConfig,
     StallConfig,
 };
+pub use constraint::{ConstraintKind, Constraints, LinearConstraint, PointClearance};
+pub use decision::{BLOCKED_RELATIVE, ConstrainedDecision, DecisionRule};
 pub use failure::{EstimatorStage, Failure, PlantOperation};
 pub use observation::{Observation, mse};
 pub use planner::{Command, Phase, Planner, ZERO_STEP_RELATIVE};

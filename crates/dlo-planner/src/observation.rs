@@ -4,6 +4,7 @@ use nalgebra::{DVector, Matrix3xX, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::config::ObstacleId;
+use crate::constraint::Constraints;
 
 /// One observation of the plant: the cable, the grippers and, optionally, contacts.
 ///
@@ -20,6 +21,11 @@ pub struct Observation {
     /// The obstacles the cable touches now, if the plant senses contacts; `None`
     /// means "not sensed" and disables the forbidden-contact test for this step.
     pub contacts: Option<Vec<ObstacleId>>,
+    /// The obstacles as constraints on the next decision, linearised at this
+    /// observation ([`Constraints`]); `None` when the plant supplies none. Only the
+    /// constrained decision ([`DecisionRule::Constrained`](crate::DecisionRule)) uses them.
+    #[serde(default)]
+    pub constraints: Option<Constraints>,
 }
 
 impl Observation {
@@ -29,6 +35,7 @@ impl Observation {
             points: DVector::from_column_slice(points),
             gripper: DVector::from_column_slice(gripper),
             contacts: None,
+            constraints: None,
         }
     }
 
@@ -41,6 +48,7 @@ impl Observation {
             ),
             gripper: DVector::from_column_slice(gripper),
             contacts: None,
+            constraints: None,
         }
     }
 
@@ -51,7 +59,15 @@ impl Observation {
             points: DVector::from_column_slice(points.as_slice()),
             gripper: gripper.clone(),
             contacts: None,
+            constraints: None,
         }
+    }
+
+    /// The same observation with `constraints` for the next decision.
+    #[must_use]
+    pub fn with_constraints(mut self, constraints: Constraints) -> Self {
+        self.constraints = Some(constraints);
+        self
     }
 
     /// The same observation with `contacts` as the touched obstacles.

@@ -6,6 +6,9 @@ use serde::{Deserialize, Serialize};
 use tracing::{debug, info, trace, warn};
 
 use crate::config::{ConfigError, PlannerConfig};
+use crate::decision::{
+    BLOCKED_RELATIVE, ConstrainedDecision, DecisionRule, Problem, Unbounded, constrained,
+};
 use crate::excitation::{Dither, project};
 use crate::failure::{EstimatorStage, Failure, PlantOperation};
 use crate::observation::{Observation, mse};
@@ -400,6 +403,14 @@ impl Planner {
                     value,
                 });
             }
+        }
+        if let Some(c) = &obs.constraints {
+            c.validate(self.m, self.d / 3)
+                .map_err(|(field, value, rule)| Failure::InvalidConstraints {
+                    field,
+                    value,
+                    rule: rule.into(),
+                })?;
         }
         Ok(())
     }
@@ -839,8 +850,10 @@ impl Planner {
 
     /// Computes the next control decision (eq. 2.11 and 2.12) and queues its increments.
     fn decide(&mut self, goal: usize, obs: &Observation, current: f64) -> Result<(), Failure> {
+        // The cable state the decision is planned from.
+        let state = &obs.points;
         let target = DVector::from_column_slice(&self.config.goals[goal].points);
-        let dc = target - &obs.points;
+        let dc = target - state;
         let mut proposal = self
             .estimator
             .propose(dc.as_slice())
@@ -865,7 +878,7 @@ impl Planner {
                 .propose(dc.as_slice())
                 .map_err(|e| self.estimator_failure(EstimatorStage::Propose, &e))?;
         }
-        let Some(mut dr) = proposal else {
+        let Some(dr) = proposal else {
             return Err(
                 self.estimator_failure(EstimatorStage::Propose, &"no model has been fitted")
             );
@@ -886,16 +899,13 @@ impl Planner {
                 eps: self.config.goals[goal].eps,
             });
         }
-        let mut norm = proposed_norm;
-        if norm > u {
-            dr *= u / norm;
-            norm = u;
-        } else if let Some(min) = self.config.min_step
-            && norm < min
-        {
-            dr *= min / norm;
-            norm = min;
-        }
+        let (mut dr, norm) = match &self.config.decision {
+            DecisionRule::Unconstrained => self.bound_unconstrained(dr, proposed_norm),
+            DecisionRule::Constrained(settings) => {
+                let settings = *settings;
+                self.bound_constrained(&settings, goal, obs, &dr, proposed_norm, current)?
+            }
+        };
         let increments = ((norm / self.config.sample_increment).ceil() as usize).max(1);
         dr /= increments as f64;
         self.decisions_in_goal += 1;
@@ -921,5 +931,79 @@ impl Planner {
             remaining: increments,
         });
         Ok(())
+    }
+
+    /// The thesis's bound (eq. 2.12): scaled down to norm `u`, or up to the minimum
+    /// step if one is set. Returns the decision and its (scaled) norm.
+    fn bound_unconstrained(&self, mut dr: DVector<f64>, proposed_norm: f64) -> (DVector<f64>, f64) {
+        let u = self.config.step_bound;
+        let mut norm = proposed_norm;
+        if norm > u {
+            dr *= u / norm;
+            norm = u;
+        } else if let Some(min) = self.config.min_step
+            && norm < min
+        {
+            dr *= min / norm;
+            norm = min;
+        }
+        (dr, norm)
+    }
+
+    /// The constrained decision ([`DecisionRule::Constrained`]); records the active
+    /// constraints in the trace.
+    fn bound_constrained(
+        &mut self,
+        settings: &ConstrainedDecision,
+        goal: usize,
+        obs: &Observation,
+        proposal: &DVector<f64>,
+        proposed_norm: f64,
+        current: f64,
+    ) -> Result<(DVector<f64>, f64), Failure> {
+        let problem = Problem {
+            proposal,
+            r: &obs.gripper,
+            scales: &self.scales,
+            step_bound: self.config.step_bound,
+            min_step: self.config.min_step,
+            limits: &self.config.limits,
+            constraints: obs.constraints.as_ref(),
+            estimator: self.estimator.as_ref(),
+        };
+        let bounded = constrained(settings, &problem).map_err(|e| match e {
+            Unbounded::Infeasible(binding) => Failure::Infeasible {
+                goal,
+                binding,
+                mse: current,
+            },
+            Unbounded::Solver { status, iterations } => Failure::DecisionSolver {
+                goal,
+                status,
+                iterations,
+                mse: current,
+            },
+        })?;
+        let norm = self.scaled_norm(&bounded.dr);
+        if !(norm > BLOCKED_RELATIVE * self.config.step_bound) {
+            return Err(Failure::Blocked {
+                goal,
+                proposed_norm,
+                norm,
+                active: bounded.active,
+                mse: current,
+            });
+        }
+        if !bounded.active.is_empty() {
+            debug!(goal, sample = self.samples_total, active = ?bounded.active, "constrained decision");
+        }
+        self.trace.events.push(Event::ConstrainedDecision {
+            sample: self.samples_total,
+            goal,
+            rows: bounded.rows,
+            active: bounded.active,
+            iterations: bounded.iterations,
+        });
+        Ok((bounded.dr, norm))
     }
 }

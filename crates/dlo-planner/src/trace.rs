@@ -4,6 +4,7 @@ use dlo_jacobian::FitReport;
 use serde::{Deserialize, Serialize};
 
 use crate::config::Excitation;
+use crate::constraint::ConstraintKind;
 use crate::failure::Failure;
 
 /// The part of the run a sample belongs to.
@@ -134,6 +135,19 @@ pub enum Event {
         norm: f64,
         /// Number of increments (samples) it is executed as.
         increments: usize,
+    },
+    /// The constrained decision that bounds the [`Event::Decision`] right after it.
+    ConstrainedDecision {
+        /// Samples so far.
+        sample: usize,
+        /// Goal index.
+        goal: usize,
+        /// Rows of the programme (limits and obstacle rows; the step bound aside).
+        rows: usize,
+        /// The constraints active at the decision (the step bound included).
+        active: Vec<ConstraintKind>,
+        /// Solver iterations (0: the model's step, scaled to the bound, kept every row).
+        iterations: u32,
     },
     /// A goal was reached.
     GoalReached {

@@ -56,7 +56,14 @@ fn no_simulator_or_parry_in_the_dependency_closure() {
     let direct: BTreeSet<&str> = normal_deps(root).iter().map(|id| names[id]).collect();
     assert_eq!(
         direct,
-        BTreeSet::from(["dlo-jacobian", "nalgebra", "serde", "thiserror", "tracing"])
+        BTreeSet::from([
+            "clarabel",
+            "dlo-jacobian",
+            "nalgebra",
+            "serde",
+            "thiserror",
+            "tracing"
+        ])
     );
 
     let mut closure = BTreeSet::new();

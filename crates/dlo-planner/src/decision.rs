@@ -1,0 +1,291 @@
+//! How a control decision is bounded: the thesis's law (scale `G (c_D - c_C)` down to
+//! the step bound, clamp at the limits) or the constrained decision, the nearest
+//! increment to it that keeps the step bound, the limits and every obstacle row.
+//!
+//! The constrained decision solves, in scaled units `x = dr / s`,
+//!
+//! `minimise |x - x*|^2  subject to  |x| <= u,  lo <= s x <= hi,  a_i · (s x) <= b_i`,
+//!
+//! with `x* = G (c_D - c_C) / s` the model's unbounded proposal, the limits' rows
+//! around the observed configuration, the plant's [`LinearConstraint`]s and one row per
+//! [`PointClearance`] through the model's forward Jacobian `A` (or `G`'s
+//! pseudo-inverse): `-(n^T A_j) dr <= max(gap, 0)`, the predicted point staying
+//! outside. With nothing in the way the answer is the thesis's `x*` scaled to `u`,
+//! bit for bit, found without a solve; otherwise clarabel solves the programme
+//! (a second-order cone and a nonnegative orthant, see [`crate::qp`]).
+
+use dlo_jacobian::Estimator;
+use nalgebra::{DMatrix, DVector};
+use serde::{Deserialize, Serialize};
+
+use crate::config::DofLimit;
+use crate::constraint::{ConstraintKind, Constraints};
+use crate::qp::{Qp, QpOutcome};
+
+/// A constrained decision whose (scaled) norm is at most this fraction of the step
+/// bound, while the model's proposal is not, is blocked
+/// ([`Failure::Blocked`](crate::Failure::Blocked)).
+pub const BLOCKED_RELATIVE: f64 = 1e-6;
+
+/// Which rule bounds a control decision ([`PlannerConfig::decision`](crate::PlannerConfig::decision)).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub enum DecisionRule {
+    /// The thesis's law (eq. 2.11, 2.12): `G (c_D - c_C)` scaled down to norm `u`,
+    /// then clamped at the limits. Obstacle constraints in observations are ignored.
+    #[default]
+    Unconstrained,
+    /// The nearest increment to `G (c_D - c_C)` that keeps the step bound, the limits
+    /// and the observation's obstacle constraints (a small convex programme).
+    Constrained(ConstrainedDecision),
+}
+
+/// Settings of [`DecisionRule::Constrained`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct ConstrainedDecision {
+    /// Whether the tracking points' clearances ([`PointClearance`]) become rows
+    /// through the model. Default `true`.
+    #[serde(default = "default_true")]
+    pub tracking_points: bool,
+    /// Interior-point iteration cap of the solver. Default 50.
+    #[serde(default = "default_iterations")]
+    pub max_iterations: u32,
+}
+
+fn default_true() -> bool {
+    true
+}
+
+fn default_iterations() -> u32 {
+    50
+}
+
+impl Default for ConstrainedDecision {
+    fn default() -> Self {
+        Self {
+            tracking_points: true,
+            max_iterations: default_iterations(),
+        }
+    }
+}
+
+/// A bounded decision.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) struct Bounded {
+    /// The increment of the whole decision (unscaled).
+    pub(crate) dr: DVector<f64>,
+    /// Constraints active at it.
+    pub(crate) active: Vec<ConstraintKind>,
+    /// Rows in the programme (limits and obstacles, not the step bound).
+    pub(crate) rows: usize,
+    /// Solver iterations (0 without a solve).
+    pub(crate) iterations: u32,
+}
+
+/// Why a constrained decision has no answer.
+#[derive(Debug, Clone, PartialEq)]
+pub(crate) enum Unbounded {
+    /// No increment keeps every constraint; the certificate's constraints.
+    Infeasible(Vec<ConstraintKind>),
+    /// The solver stopped without an answer.
+    Solver {
+        /// Its status.
+        status: String,
+        /// Iterations done.
+        iterations: u32,
+    },
+}
+
+/// What the constrained decision needs to know.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Problem<'a> {
+    /// The model's unbounded proposal `G (c_D - c_C)` (unscaled).
+    pub(crate) proposal: &'a DVector<f64>,
+    /// The observed configuration `r`.
+    pub(crate) r: &'a DVector<f64>,
+    /// Per-DOF scales.
+    pub(crate) scales: &'a [f64],
+    /// Step bound `u` (scaled).
+    pub(crate) step_bound: f64,
+    /// Optional minimum step (scaled): a shorter answer is lengthened towards it as
+    /// far as every row allows.
+    pub(crate) min_step: Option<f64>,
+    /// Per-DOF limits (empty or length `m`).
+    pub(crate) limits: &'a [Option<DofLimit>],
+    /// The observation's constraints.
+    pub(crate) constraints: Option<&'a Constraints>,
+    /// The model.
+    pub(crate) estimator: &'a dyn Estimator,
+}
+
+/// The constrained decision (see the module's doc).
+pub(crate) fn constrained(
+    settings: &ConstrainedDecision,
+    p: &Problem<'_>,
+) -> Result<Bounded, Unbounded> {
+    let m = p.r.len();
+    let mut a: Vec<f64> = Vec::new();
+    let mut b: Vec<f64> = Vec::new();
+    let mut kinds: Vec<ConstraintKind> = Vec::new();
+    let mut push = |kind: ConstraintKind, row: &mut dyn Iterator<Item = f64>, bound: f64| {
+        a.extend(row);
+        b.push(bound);
+        kinds.push(kind);
+    };
+    for (dof, limit) in p.limits.iter().enumerate() {
+        if let Some(l) = limit {
+            let s = p.scales[dof];
+            let hi = (l.max - p.r[dof]).max(0.0);
+            let lo = (l.min - p.r[dof]).min(0.0);
+            let unit = |sign: f64| (0..m).map(move |j| if j == dof { sign * s } else { 0.0 });
+            push(
+                ConstraintKind::DofLimit { dof, upper: true },
+                &mut unit(1.0),
+                hi,
+            );
+            push(
+                ConstraintKind::DofLimit { dof, upper: false },
+                &mut unit(-1.0),
+                -lo,
+            );
+        }
+    }
+    if let Some(c) = p.constraints {
+        for row in &c.rows {
+            push(
+                row.kind,
+                &mut row.a.iter().zip(p.scales).map(|(a, s)| a * s),
+                row.b,
+            );
+        }
+        if settings.tracking_points && !c.points.is_empty() {
+            let model = PointModel::new(p.estimator);
+            for pc in &c.points {
+                let Some(row) = model.as_ref().map(|m| m.inward(pc.point, &pc.normal)) else {
+                    break;
+                };
+                // A row the model says no DOF moves is kept by any increment.
+                if row.iter().all(|v| *v == 0.0) {
+                    continue;
+                }
+                push(
+                    ConstraintKind::TrackingPoint {
+                        point: pc.point,
+                        obstacle: pc.obstacle,
+                    },
+                    &mut row.iter().zip(p.scales).map(|(a, s)| a * s),
+                    pc.gap.max(0.0),
+                );
+            }
+        }
+    }
+    let target: Vec<f64> = p
+        .proposal
+        .iter()
+        .zip(p.scales)
+        .map(|(v, s)| v / s)
+        .collect();
+    let qp = Qp {
+        target: &target,
+        a: &a,
+        b: &b,
+        radius: p.step_bound,
+        max_iterations: settings.max_iterations,
+    };
+    match qp.solve() {
+        QpOutcome::Solved {
+            x,
+            active,
+            ball_active,
+            iterations,
+        } => {
+            let x = lengthen(x, p.min_step, &a, &b);
+            let mut active: Vec<ConstraintKind> = active.into_iter().map(|i| kinds[i]).collect();
+            if ball_active {
+                active.push(ConstraintKind::StepBound);
+            }
+            Ok(Bounded {
+                dr: DVector::from_iterator(m, x.iter().zip(p.scales).map(|(x, s)| x * s)),
+                active,
+                rows: kinds.len(),
+                iterations,
+            })
+        }
+        QpOutcome::Infeasible { rows, ball } => {
+            let mut binding: Vec<ConstraintKind> = rows.into_iter().map(|i| kinds[i]).collect();
+            if ball {
+                binding.push(ConstraintKind::StepBound);
+            }
+            Err(Unbounded::Infeasible(binding))
+        }
+        QpOutcome::Failed { status, iterations } => Err(Unbounded::Solver { status, iterations }),
+    }
+}
+
+/// `x` lengthened towards norm `min_step` along itself, as far as every row
+/// `a_i · x <= b_i` allows (never shortened).
+fn lengthen(mut x: Vec<f64>, min_step: Option<f64>, a: &[f64], b: &[f64]) -> Vec<f64> {
+    let norm = x.iter().map(|v| v * v).sum::<f64>().sqrt();
+    let Some(min) = min_step else { return x };
+    if !(norm > 0.0 && norm < min) {
+        return x;
+    }
+    let m = x.len();
+    let mut t = min / norm;
+    for (row, &bound) in a.chunks_exact(m).zip(b) {
+        let ax: f64 = row.iter().zip(&x).map(|(a, x)| a * x).sum();
+        if ax > 0.0 {
+            t = t.min(bound / ax);
+        }
+    }
+    if t > 1.0 {
+        x.iter_mut().for_each(|v| *v *= t);
+    }
+    x
+}
+
+/// The model's prediction of the tracking points' motion, `dc = A dr`: the forward
+/// Jacobian where the estimator has one, else `G`'s pseudo-inverse
+/// `G^T (G G^T)^-1` (applied row by row, without forming it).
+enum PointModel<'a> {
+    Forward(&'a DMatrix<f64>),
+    Inverse {
+        g: &'a DMatrix<f64>,
+        /// `(G G^T)^-1` (`m x m`).
+        gram_inv: DMatrix<f64>,
+    },
+}
+
+impl<'a> PointModel<'a> {
+    fn new(estimator: &'a dyn Estimator) -> Option<Self> {
+        if let Some(a) = estimator.forward() {
+            return Some(Self::Forward(a));
+        }
+        let g = estimator.inverse()?;
+        let gram = g * g.transpose();
+        // A tiny ridge keeps a rank-deficient G from failing; it only matters where
+        // G's rows are (nearly) dependent.
+        let ridge = 1e-12 * gram.trace().max(f64::MIN_POSITIVE);
+        let gram = gram + DMatrix::identity(g.nrows(), g.nrows()) * ridge;
+        let gram_inv = gram.cholesky()?.inverse();
+        Some(Self::Inverse { g, gram_inv })
+    }
+
+    /// `-(n^T A_j)`: the row whose product with `dr` is the predicted motion of
+    /// point `j` into the obstacle (along `-n`).
+    fn inward(&self, j: usize, n: &[f64; 3]) -> Vec<f64> {
+        match self {
+            Self::Forward(a) => (0..a.ncols())
+                .map(|k| -(0..3).map(|i| n[i] * a[(3 * j + i, k)]).sum::<f64>())
+                .collect(),
+            Self::Inverse { g, gram_inv } => {
+                // n^T A_j = (G_j n)^T (G G^T)^-1, with G_j the point's three columns.
+                let m = g.nrows();
+                let gn = DVector::from_iterator(
+                    m,
+                    (0..m).map(|k| (0..3).map(|i| g[(k, 3 * j + i)] * n[i]).sum::<f64>()),
+                );
+                (gram_inv * gn).iter().map(|v| -v).collect()
+            }
+        }
+    }
+}
