@@ -45,6 +45,14 @@ enum Command {
         /// Do not show the progress bar.
         #[arg(long)]
         quiet: bool,
+        /// Override the scenario's decision rule: `constrained` (obstacle-aware) or
+        /// `unconstrained` (the thesis's law).
+        #[arg(long)]
+        decision: Option<DecisionArg>,
+        /// Let the simulated gripper slide along an obstacle it is driven into,
+        /// instead of refusing the move (`simulator.slide_along_obstacles`).
+        #[arg(long)]
+        slide: bool,
     },
     /// Validate a scenario without running it.
     Check {
@@ -124,8 +132,15 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
             scenario,
             out,
             quiet,
+            decision,
+            slide,
         } => {
-            let loaded = dlo_scenario::load(&scenario)?;
+            let mut loaded = dlo_scenario::load(&scenario)?;
+            loaded.scenario.simulator.slide_along_obstacles |= slide;
+            let opts = RunOptions {
+                decision: decision.map(DecisionArg::rule),
+                ..RunOptions::default()
+            };
             let dir = out_dir(&loaded, out);
             let show = !quiet && std::io::stderr().is_terminal();
             let bar = progress_bar(show);
@@ -137,7 +152,7 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
                     p.phase, p.goal, p.goals, p.mse
                 ));
             };
-            let record = dlo_scenario::run(&loaded, &RunOptions::default(), &mut on_progress)?;
+            let record = dlo_scenario::run(&loaded, &opts, &mut on_progress)?;
             bar.finish_and_clear();
             record.write(&dir)?;
             println!("{}", record.report());
@@ -147,6 +162,24 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
             } else {
                 ExitCode::from(1)
             })
+        }
+    }
+}
+
+/// `--decision`.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum DecisionArg {
+    Constrained,
+    Unconstrained,
+}
+
+impl DecisionArg {
+    fn rule(self) -> dlo_planner::DecisionRule {
+        match self {
+            Self::Constrained => {
+                dlo_planner::DecisionRule::Constrained(dlo_planner::ConstrainedDecision::default())
+            }
+            Self::Unconstrained => dlo_planner::DecisionRule::Unconstrained,
         }
     }
 }

@@ -22,8 +22,8 @@ use crate::config::DofLimit;
 use crate::constraint::{ConstraintKind, Constraints};
 use crate::qp::{Qp, QpOutcome};
 
-/// A constrained decision whose (scaled) norm is at most this fraction of the step
-/// bound, while the model's proposal is not, is blocked
+/// A constrained decision whose (scaled) norm is at most this fraction of the
+/// thesis's step (the proposal's norm, at most the step bound) is blocked
 /// ([`Failure::Blocked`](crate::Failure::Blocked)).
 pub const BLOCKED_RELATIVE: f64 = 1e-6;
 
@@ -41,29 +41,20 @@ pub enum DecisionRule {
 
 /// Settings of [`DecisionRule::Constrained`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
 pub struct ConstrainedDecision {
     /// Whether the tracking points' clearances ([`PointClearance`]) become rows
     /// through the model. Default `true`.
-    #[serde(default = "default_true")]
     pub tracking_points: bool,
     /// Interior-point iteration cap of the solver. Default 50.
-    #[serde(default = "default_iterations")]
     pub max_iterations: u32,
-}
-
-fn default_true() -> bool {
-    true
-}
-
-fn default_iterations() -> u32 {
-    50
 }
 
 impl Default for ConstrainedDecision {
     fn default() -> Self {
         Self {
             tracking_points: true,
-            max_iterations: default_iterations(),
+            max_iterations: 50,
         }
     }
 }

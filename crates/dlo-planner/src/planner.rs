@@ -241,6 +241,21 @@ impl Planner {
         &self.window
     }
 
+    /// Whether the next [`step`](Self::step) may make a control decision that uses
+    /// the observation's [`Constraints`](crate::Constraints) (the constrained rule,
+    /// and no decision or initial segment with increments left). A plant whose
+    /// constraints are costly may supply them only then; when in doubt this says yes.
+    pub fn wants_constraints(&self) -> bool {
+        if !matches!(self.config.decision, DecisionRule::Constrained(_)) {
+            return false;
+        }
+        match self.phase {
+            Phase::Tracking { .. } => self.decision.as_ref().is_none_or(|d| d.remaining == 0),
+            Phase::InitialMotion { .. } => self.segment.as_ref().is_none_or(|s| s.remaining == 0),
+            Phase::Done | Phase::Failed => false,
+        }
+    }
+
     /// The failure, once the planner has failed.
     pub fn failure(&self) -> Option<&Failure> {
         self.failure.as_ref()
@@ -985,7 +1000,8 @@ impl Planner {
             },
         })?;
         let norm = self.scaled_norm(&bounded.dr);
-        if !(norm > BLOCKED_RELATIVE * self.config.step_bound) {
+        // Blocked: the constraints cut the step to a sliver of the thesis's step.
+        if !(norm > BLOCKED_RELATIVE * proposed_norm.min(self.config.step_bound)) {
             return Err(Failure::Blocked {
                 goal,
                 proposed_norm,

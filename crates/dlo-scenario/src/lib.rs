@@ -37,5 +37,6 @@ pub use load::{BUILTIN, LoadedScenario, load, load_file, parse, validate};
 pub use record::{GoalSummary, INACCURATE_ACTION_RISE, RunRecord, SimSample, Summary};
 pub use run::{Equilibrium, Progress, RunOptions, check, equilibrium, run, teach};
 pub use sim::{
-    DEFAULT_CLEARANCE_FRACTION, MAX_BISECTIONS, SimError, Simulation, isometry, rod_params,
+    DEFAULT_CLEARANCE_FRACTION, DEFAULT_CONSTRAINT_RADII, DEFAULT_SEPARATION_RADII,
+    MAX_BISECTIONS, SimError, Simulation, isometry, rod_params,
 };

@@ -205,14 +205,16 @@ pub fn validate(s: &Scenario) -> Result<(), ScenarioError> {
             "must be finite and >= 0",
         ));
     }
-    if let Some(c) = s.simulator.gripper_clearance
-        && !(c.is_finite() && c >= 0.0)
-    {
-        return Err(invalid(
-            "simulator.gripper_clearance",
-            c,
-            "must be finite and >= 0",
-        ));
+    for (field, value) in [
+        ("simulator.gripper_clearance", s.simulator.gripper_clearance),
+        ("simulator.gripper_separation", s.simulator.gripper_separation),
+        ("simulator.constraint_distance", s.simulator.constraint_distance),
+    ] {
+        if let Some(c) = value
+            && !(c.is_finite() && c >= 0.0)
+        {
+            return Err(invalid(field, c, "must be finite and >= 0"));
+        }
     }
     Ok(())
 }

@@ -92,6 +92,13 @@ pub struct Summary {
     /// (`PlannerConfig::refit_on_zero_step`).
     #[serde(default)]
     pub refit_on_zero_step: bool,
+    /// Executed moves the simulator altered (slid along an obstacle) or refused
+    /// (`SimulatorSpec::slide_along_obstacles`); 0 when the controller kept clear.
+    #[serde(default)]
+    pub gripper_corrections: usize,
+    /// The decision rule: `constrained` or `unconstrained` (`PlannerSpec::decision`).
+    #[serde(default)]
+    pub decision: String,
 }
 
 /// Everything a run produced.
@@ -290,10 +297,12 @@ impl RunRecord {
             ));
         }
         out.push_str(&format!(
-            "\ntotal samples {} (initial motions {}), fits {}, max penetration {:.2e}, min gap {}, wall {:.2} s (teaching {:.2} s)\n",
+            "\ntotal samples {} (initial motions {}), fits {}, {} decisions, gripper corrections {}, max penetration {:.2e}, min gap {}, wall {:.2} s (teaching {:.2} s)\n",
             s.total_samples,
             s.initial_samples,
             s.refits,
+            s.decision,
+            s.gripper_corrections,
             s.max_penetration,
             if s.min_gap.is_finite() {
                 format!("{:.4}", s.min_gap)

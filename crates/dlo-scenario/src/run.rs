@@ -32,6 +32,8 @@ pub struct RunOptions {
     pub max_samples_total: Option<usize>,
     /// Whether a zero step fits the model again before the run fails.
     pub refit_on_zero_step: Option<bool>,
+    /// How decisions are bounded (`PlannerSpec::decision`).
+    pub decision: Option<dlo_planner::DecisionRule>,
 }
 
 /// Where a run is, reported to the caller's progress callback.
@@ -242,6 +244,7 @@ fn planner_for(
     if let Some(b) = opts.refit_on_zero_step.or(p.refit_on_zero_step) {
         config.refit_on_zero_step = b;
     }
+    config.decision = opts.decision.clone().unwrap_or_else(|| p.decision_rule());
     config.step_bound = p.step_bound;
     config.min_step = p.min_step;
     config.sample_increment = p.sample_increment;
@@ -359,6 +362,10 @@ pub fn run(
     let mut planner = planner_for(s, &sim, &goals, opts)?;
     let budget = planner.config().max_samples_total;
     let refit_on_zero_step = planner.config().refit_on_zero_step;
+    let decision_name = match planner.config().decision {
+        dlo_planner::DecisionRule::Unconstrained => "unconstrained",
+        dlo_planner::DecisionRule::Constrained(_) => "constrained",
+    };
     let mut sims: Vec<SimSample> = Vec::new();
     let mut achieved: Vec<Option<Vec<[f64; 3]>>> = vec![None; goals.len()];
     let mut max_penetration: f64 = 0.0;
@@ -366,13 +373,7 @@ pub fn run(
     let start = Instant::now();
     let mut last_progress = 0;
     loop {
-        let obs = match sim.observe() {
-            Ok(o) => o,
-            Err(e) => {
-                planner.report_plant_error(PlantOperation::Observe, &e);
-                break;
-            }
-        };
+        let obs = sim.observe_with(planner.wants_constraints());
         match planner.step(&obs) {
             Command::Move { dr } => {
                 if let Err(e) = sim.apply(dr.as_slice()) {
@@ -445,6 +446,8 @@ pub fn run(
         t_max: trace.t_max,
         seed,
         refit_on_zero_step,
+        gripper_corrections: sim.gripper_corrections(),
+        decision: decision_name.into(),
     };
     Ok(RunRecord {
         summary,

@@ -12,12 +12,22 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
+mod constraints;
+
 use crate::error::ScenarioError;
 use crate::spec::{Dof, EndSpec, MassSpec, PoseSpec, Scenario, ShapeSpec, ShearSpec};
 
 /// Default clearance between a gripper's clamp points and an obstacle surface below
 /// which a gripper pose is refused, as a fraction of the cable radius.
 pub const DEFAULT_CLEARANCE_FRACTION: f64 = 0.0;
+
+/// Default smallest distance between two grippers, in cable radii
+/// (`SimulatorSpec::gripper_separation`).
+pub const DEFAULT_SEPARATION_RADII: f64 = 4.0;
+
+/// Default distance, in cable radii, below which a tracking point's gap to an
+/// obstacle is reported to the planner (`SimulatorSpec::constraint_distance`).
+pub const DEFAULT_CONSTRAINT_RADII: f64 = 2.0;
 
 /// One gripper of the simulation: the end it holds and its pose as
 /// `[x, y, z, roll, pitch, yaw]` (angles in radians).
@@ -68,6 +78,14 @@ pub struct Simulation {
     last_iterations: usize,
     /// The contact report of the current state (kept in step with the rod).
     report: Option<ContactReport>,
+    /// Whether a refused gripper move slides along the obstacle instead.
+    slide: bool,
+    /// Smallest distance between two grippers.
+    separation: f64,
+    /// Tracking points closer than this to an obstacle are reported as constraints.
+    influence: f64,
+    /// Executed moves the simulator altered (slid) or refused.
+    corrections: usize,
 }
 
 /// A pose spec (degrees) as `[x, y, z, roll, pitch, yaw]` in radians.
@@ -234,10 +252,21 @@ impl Simulation {
             noise,
             last_iterations: 0,
             report: None,
+            slide: s.simulator.slide_along_obstacles,
+            separation: s
+                .simulator
+                .gripper_separation
+                .unwrap_or(DEFAULT_SEPARATION_RADII * s.cable.radius),
+            influence: s
+                .simulator
+                .constraint_distance
+                .unwrap_or(DEFAULT_CONSTRAINT_RADII * s.cable.radius),
+            corrections: 0,
         };
         for g in &sim.grippers {
             sim.check_gripper(g).map_err(|e| scene(&e))?;
         }
+        sim.check_separation(&sim.grippers).map_err(|e| scene(&e))?;
         // Clamp the first gripper where the cable is; clamp the other where the straight
         // cable ends, then move it to its pose (the solver splits the move).
         sim.rod.clamp(first_end, iso).map_err(|e| scene(&e))?;
@@ -385,6 +414,12 @@ impl Simulation {
             .collect()
     }
 
+    /// Executed moves the simulator altered (slid along an obstacle) or refused so
+    /// far (`summary.json`'s `gripper_corrections`).
+    pub fn gripper_corrections(&self) -> usize {
+        self.corrections
+    }
+
     /// Newton iterations of the last solve.
     pub fn last_iterations(&self) -> usize {
         self.last_iterations
@@ -413,6 +448,7 @@ impl Simulation {
         for g in &target {
             self.check_gripper(g)?;
         }
+        self.check_separation(&target)?;
         let from = self.r();
         let mut iterations = 0;
         // The rod restores itself when a solve fails, so the state is saved only when a
@@ -494,6 +530,20 @@ impl Plant for Simulation {
     type Error = SimError;
 
     fn observe(&mut self) -> Result<Observation, SimError> {
+        Ok(self.observe_with(true))
+    }
+
+    fn apply(&mut self, dr: &[f64]) -> Result<(), SimError> {
+        self.apply_increment(dr)
+    }
+}
+
+impl Simulation {
+    /// The observation of the current state, with the obstacle constraints
+    /// ([`Simulation::constraints`]) if `constraints` (what
+    /// [`Plant::observe`] always adds; the run adds them only when the planner wants
+    /// them, `Planner::wants_constraints`).
+    pub fn observe_with(&mut self, constraints: bool) -> Observation {
         let mut points: Vec<f64> = self.tracking().into_iter().flatten().collect();
         if let Some((normal, rng)) = &mut self.noise {
             for v in &mut points {
@@ -512,10 +562,15 @@ impl Plant for Simulation {
                     .collect()
             })
             .unwrap_or_default();
-        Ok(Observation::from_slices(&points, &self.r()).with_contacts(touching))
+        let obs = Observation::from_slices(&points, &self.r()).with_contacts(touching);
+        if constraints {
+            obs.with_constraints(self.constraints())
+        } else {
+            obs
+        }
     }
 
-    fn apply(&mut self, dr: &[f64]) -> Result<(), SimError> {
+    fn apply_increment(&mut self, dr: &[f64]) -> Result<(), SimError> {
         let mut r = self.r();
         if dr.len() != r.len() {
             return Err(SimError::BadIncrement(format!(
@@ -528,7 +583,14 @@ impl Plant for Simulation {
             *x += d;
         }
         match self.move_to(&r) {
-            Err(refused @ SimError::GripperRefused { .. }) => self.slide(dr).map_err(|_| refused),
+            Err(refused @ SimError::GripperRefused { .. }) => {
+                self.corrections += 1;
+                if self.slide {
+                    self.slide(dr).map_err(|_| refused)
+                } else {
+                    Err(refused)
+                }
+            }
             other => other,
         }
     }

@@ -383,6 +383,21 @@ pub struct PlannerSpec {
     /// (`PlannerConfig::refit_on_zero_step`); the planner's default (`true`) when absent.
     #[serde(default)]
     pub refit_on_zero_step: Option<bool>,
+    /// How a decision is bounded (`PlannerConfig::decision`): `Unconstrained` (the
+    /// thesis's law) or `Constrained(..)` (the obstacle-aware programme, with
+    /// `dlo_planner::ConstrainedDecision`'s fields, all optional). Absent:
+    /// `Constrained()`, unlike the planner library's default.
+    #[serde(default)]
+    pub decision: Option<dlo_planner::DecisionRule>,
+}
+
+impl PlannerSpec {
+    /// The decision rule: the given one, else the constrained decision.
+    pub fn decision_rule(&self) -> dlo_planner::DecisionRule {
+        self.decision.clone().unwrap_or_else(|| {
+            dlo_planner::DecisionRule::Constrained(dlo_planner::ConstrainedDecision::default())
+        })
+    }
 }
 
 /// Gaussian sensor noise on each coordinate of the observed tracking points.
@@ -400,4 +415,20 @@ pub struct SimulatorSpec {
     /// Gripper-to-obstacle clearance below which a gripper pose is refused.
     #[serde(default)]
     pub gripper_clearance: Option<f64>,
+    /// What happens to a commanded move that would put a gripper (or the cable end it
+    /// clamps) into an obstacle: `false` (the default) refuses it and the run fails
+    /// with the collision, as a robot's controller would; `true` drops the part of the
+    /// motion into the obstacle (the gripper slides along it) and executes the rest.
+    /// Either way the move counts in `summary.json`'s `gripper_corrections`.
+    #[serde(default)]
+    pub slide_along_obstacles: bool,
+    /// Smallest distance between two grippers' clamp points; a pose closer than this
+    /// is refused, and the obstacle constraints keep it. Default: 4 cable radii.
+    #[serde(default)]
+    pub gripper_separation: Option<f64>,
+    /// Tracking points whose gap to an obstacle (not the table or another half-space)
+    /// is below this are reported to the planner with their gap and normal, for the
+    /// constrained decision. Default: 2 cable radii.
+    #[serde(default)]
+    pub constraint_distance: Option<f64>,
 }

@@ -369,6 +369,22 @@ impl Obstacle {
         self.closest_feature(p).eval(p, false).phi
     }
 
+    /// Signed distance from a world point to the obstacle and its gradient there,
+    /// the outward unit normal of the nearest surface point (for a point inside, of
+    /// the surface feature that realises the distance).
+    ///
+    /// ```
+    /// # use dlo_rod::contact::Obstacle;
+    /// # use nalgebra::{Point3, Vector3};
+    /// let table = Obstacle::table("board", 0.0).unwrap();
+    /// let (d, n) = table.distance_and_normal(&Point3::new(1.0, 2.0, 3.0));
+    /// assert_eq!((d, n), (3.0, Vector3::z()));
+    /// ```
+    pub fn distance_and_normal(&self, p: &Point3<f64>) -> (f64, Vector3<f64>) {
+        let d = self.closest_feature(p).eval(p, false);
+        (d.phi, d.normal)
+    }
+
     /// The world boundary plane `(n, d)` of a half-space (signed distance `n·p - d`).
     pub(crate) fn plane(&self) -> Option<(Vector3<f64>, f64)> {
         match self.world_plane {
