@@ -64,6 +64,14 @@ enum Command {
         /// --noise.
         #[arg(long, value_name = "FRACTION", requires = "noise")]
         missing: Option<f64>,
+        /// Override the scenario's decision rule: `constrained` (obstacle-aware) or
+        /// `unconstrained` (the thesis's law).
+        #[arg(long)]
+        decision: Option<DecisionArg>,
+        /// Let the simulated gripper slide along an obstacle it is driven into,
+        /// instead of refusing the move (`simulator.slide_along_obstacles`).
+        #[arg(long)]
+        slide: bool,
     },
     /// Validate a scenario without running it.
     Check {
@@ -148,6 +156,8 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
             noise,
             outliers,
             missing,
+            decision,
+            slide,
         } => {
             let estimator = estimator
                 .map(|name| {
@@ -164,9 +174,11 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
                 noise: noise
                     .map(|std_dev| noise_spec(std_dev, outliers.as_deref(), missing))
                     .transpose()?,
+                decision: decision.map(DecisionArg::rule),
                 ..RunOptions::default()
             };
-            let loaded = dlo_scenario::load(&scenario)?;
+            let mut loaded = dlo_scenario::load(&scenario)?;
+            loaded.scenario.simulator.slide_along_obstacles |= slide;
             let dir = out_dir(&loaded, out);
             let show = !quiet && std::io::stderr().is_terminal();
             let bar = progress_bar(show);
@@ -218,6 +230,24 @@ fn noise_spec(
         missing_fraction: missing.unwrap_or(0.0),
         gripper_std_dev: 0.0,
     })
+}
+
+/// `--decision`.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum DecisionArg {
+    Constrained,
+    Unconstrained,
+}
+
+impl DecisionArg {
+    fn rule(self) -> dlo_planner::DecisionRule {
+        match self {
+            Self::Constrained => {
+                dlo_planner::DecisionRule::Constrained(dlo_planner::ConstrainedDecision::default())
+            }
+            Self::Unconstrained => dlo_planner::DecisionRule::Unconstrained,
+        }
+    }
 }
 
 fn out_dir(loaded: &LoadedScenario, out: Option<PathBuf>) -> PathBuf {

@@ -354,7 +354,10 @@ fn bad_noise_flags_exit_2_naming_the_flag() {
     for (args, expect) in [
         (&["--noise=-1"][..], "noise.std_dev"),
         (&["--noise", "0.5", "--outliers", "0.1"][..], "--outliers"),
-        (&["--noise", "0.5", "--missing", "1.0"][..], "noise.missing_fraction"),
+        (
+            &["--noise", "0.5", "--missing", "1.0"][..],
+            "noise.missing_fraction",
+        ),
         (&["--estimator", "magic"][..], "--estimator"),
     ] {
         let out = dlo()

@@ -3,6 +3,7 @@
 use dlo_jacobian::DofScales;
 use serde::{Deserialize, Serialize};
 
+use crate::decision::DecisionRule;
 use crate::shape::ShapeFilterConfig;
 
 /// Identifier of an obstacle, as the caller numbers them.
@@ -357,6 +358,12 @@ pub struct PlannerConfig {
     /// [`ShapeFilterConfig::measurement_std`] to the tracker's error to filter.
     #[serde(default)]
     pub shape_filter: ShapeFilterConfig,
+    /// How a control decision is bounded: the thesis's law
+    /// ([`DecisionRule::Unconstrained`], the default) or the constrained decision that
+    /// also keeps the obstacle constraints an [`Observation`](crate::Observation)
+    /// carries ([`DecisionRule::Constrained`]).
+    #[serde(default)]
+    pub decision: DecisionRule,
 }
 
 fn refit_on_zero_step_default() -> bool {
@@ -384,6 +391,7 @@ impl PlannerConfig {
             excitation: None,
             refit_on_zero_step: refit_on_zero_step_default(),
             shape_filter: ShapeFilterConfig::default(),
+            decision: DecisionRule::Unconstrained,
         }
     }
 
@@ -485,6 +493,11 @@ impl PlannerConfig {
             excitation.validate(m)?;
         }
         self.shape_filter.validate()?;
+        if let DecisionRule::Constrained(c) = &self.decision
+            && c.max_iterations == 0
+        {
+            return Err(invalid("decision.max_iterations", 0, "must be at least 1"));
+        }
         if let Some(stall) = &self.stall {
             if stall.window == 0 {
                 return Err(invalid("stall.window", 0, "must be at least 1"));

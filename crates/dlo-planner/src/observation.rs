@@ -4,6 +4,7 @@ use nalgebra::{DVector, Matrix3xX, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::config::ObstacleId;
+use crate::constraint::Constraints;
 
 /// One observation of the plant: the cable, the grippers and, optionally, contacts.
 ///
@@ -25,6 +26,11 @@ pub struct Observation {
     /// may be NaN); the planner's shape estimate predicts it from the local model.
     #[serde(default)]
     pub visible: Option<Vec<bool>>,
+    /// The obstacles as constraints on the next decision, linearised at this
+    /// observation ([`Constraints`]); `None` when the plant supplies none. Only the
+    /// constrained decision ([`DecisionRule::Constrained`](crate::DecisionRule)) uses them.
+    #[serde(default)]
+    pub constraints: Option<Constraints>,
 }
 
 impl Observation {
@@ -35,6 +41,7 @@ impl Observation {
             gripper: DVector::from_column_slice(gripper),
             contacts: None,
             visible: None,
+            constraints: None,
         }
     }
 
@@ -48,6 +55,7 @@ impl Observation {
             gripper: DVector::from_column_slice(gripper),
             contacts: None,
             visible: None,
+            constraints: None,
         }
     }
 
@@ -59,6 +67,7 @@ impl Observation {
             gripper: gripper.clone(),
             contacts: None,
             visible: None,
+            constraints: None,
         }
     }
 
@@ -82,6 +91,13 @@ impl Observation {
         self.visible
             .as_ref()
             .is_none_or(|v| v.get(i).copied().unwrap_or(false))
+    }
+
+    /// The same observation with `constraints` for the next decision.
+    #[must_use]
+    pub fn with_constraints(mut self, constraints: Constraints) -> Self {
+        self.constraints = Some(constraints);
+        self
     }
 
     /// The same observation with `contacts` as the touched obstacles.

@@ -12,9 +12,19 @@ use dlo_rod::contact::{BarrierParams, ContactReport, ContactSet, Obstacle, Obsta
 use dlo_rod::{End, Rod, RodParams};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
+mod constraints;
+
 /// Default clearance between a gripper's clamp points and an obstacle surface below
 /// which a gripper pose is refused, as a fraction of the cable radius.
 pub const DEFAULT_CLEARANCE_FRACTION: f64 = 0.0;
+
+/// Default smallest distance between two grippers, in cable radii
+/// (`SimulatorSpec::gripper_separation`).
+pub const DEFAULT_SEPARATION_RADII: f64 = 4.0;
+
+/// Default distance, in cable radii, below which a tracking point's gap to an
+/// obstacle is reported to the planner (`SimulatorSpec::constraint_distance`).
+pub const DEFAULT_CONSTRAINT_RADII: f64 = 2.0;
 
 /// One gripper of the simulation: the end it holds and its pose as
 /// `[x, y, z, roll, pitch, yaw]` (angles in radians).
@@ -66,6 +76,14 @@ pub struct Simulation {
     last_iterations: usize,
     /// The contact report of the current state (kept in step with the rod).
     report: Option<ContactReport>,
+    /// Whether a refused gripper move slides along the obstacle instead.
+    slide: bool,
+    /// Smallest distance between two grippers.
+    separation: f64,
+    /// Tracking points closer than this to an obstacle are reported as constraints.
+    influence: f64,
+    /// Executed moves the simulator altered (slid) or refused.
+    corrections: usize,
 }
 
 /// A pose spec (degrees) as `[x, y, z, roll, pitch, yaw]` in radians.
@@ -230,10 +248,21 @@ impl Simulation {
             tracker,
             last_iterations: 0,
             report: None,
+            slide: s.simulator.slide_along_obstacles,
+            separation: s
+                .simulator
+                .gripper_separation
+                .unwrap_or(DEFAULT_SEPARATION_RADII * s.cable.radius),
+            influence: s
+                .simulator
+                .constraint_distance
+                .unwrap_or(DEFAULT_CONSTRAINT_RADII * s.cable.radius),
+            corrections: 0,
         };
         for g in &sim.grippers {
             sim.check_gripper(g).map_err(|e| scene(&e))?;
         }
+        sim.check_separation(&sim.grippers).map_err(|e| scene(&e))?;
         // Clamp the first gripper where the cable is; clamp the other where the straight
         // cable ends, then move it to its pose (the solver splits the move).
         sim.rod.clamp(first_end, iso).map_err(|e| scene(&e))?;
@@ -381,6 +410,12 @@ impl Simulation {
             .collect()
     }
 
+    /// Executed moves the simulator altered (slid along an obstacle) or refused so
+    /// far (`summary.json`'s `gripper_corrections`).
+    pub fn gripper_corrections(&self) -> usize {
+        self.corrections
+    }
+
     /// Newton iterations of the last solve.
     pub fn last_iterations(&self) -> usize {
         self.last_iterations
@@ -409,6 +444,7 @@ impl Simulation {
         for g in &target {
             self.check_gripper(g)?;
         }
+        self.check_separation(&target)?;
         let from = self.r();
         let mut iterations = 0;
         // The rod restores itself when a solve fails, so the state is saved only when a
@@ -490,6 +526,20 @@ impl Plant for Simulation {
     type Error = SimError;
 
     fn observe(&mut self) -> Result<Observation, SimError> {
+        Ok(self.observe_with(true))
+    }
+
+    fn apply(&mut self, dr: &[f64]) -> Result<(), SimError> {
+        self.apply_increment(dr)
+    }
+}
+
+impl Simulation {
+    /// The observation of the current state as the tracker reports it, with the
+    /// obstacle constraints ([`Simulation::constraints`]) if `constraints` (what
+    /// [`Plant::observe`] always adds; the run adds them only when the planner wants
+    /// them, `Planner::wants_constraints`).
+    pub fn observe_with(&mut self, constraints: bool) -> Observation {
         let truth = self.tracking();
         let r = self.r();
         let rotation = self.rotation_dofs();
@@ -513,13 +563,18 @@ impl Plant for Simulation {
             })
             .unwrap_or_default();
         let obs = Observation::from_slices(&points, &gripper).with_contacts(touching);
-        Ok(match visible {
+        let obs = match visible {
             Some(v) if v.contains(&false) => obs.with_visible(v),
             _ => obs,
-        })
+        };
+        if constraints {
+            obs.with_constraints(self.constraints())
+        } else {
+            obs
+        }
     }
 
-    fn apply(&mut self, dr: &[f64]) -> Result<(), SimError> {
+    fn apply_increment(&mut self, dr: &[f64]) -> Result<(), SimError> {
         let mut r = self.r();
         if dr.len() != r.len() {
             return Err(SimError::BadIncrement(format!(
@@ -532,7 +587,14 @@ impl Plant for Simulation {
             *x += d;
         }
         match self.move_to(&r) {
-            Err(refused @ SimError::GripperRefused { .. }) => self.slide(dr).map_err(|_| refused),
+            Err(refused @ SimError::GripperRefused { .. }) => {
+                self.corrections += 1;
+                if self.slide {
+                    self.slide(dr).map_err(|_| refused)
+                } else {
+                    Err(refused)
+                }
+            }
             other => other,
         }
     }
