@@ -52,9 +52,9 @@ const CASES: &[Case] = &[
     },
     Case {
         name: "unknown estimator field",
-        from: "ForwardLeastSquares()",
-        to: "ForwardLeastSquares(dampin: 0.1)",
-        expect: "dampin",
+        from: "RecursiveLeastSquares()",
+        to: "RecursiveLeastSquares(forgeting: 0.9)",
+        expect: "forgeting",
     },
     Case {
         name: "wrong type",
