@@ -1,0 +1,282 @@
+//! `dlo.PlannerConfig`: the planner's parameters, goals and initial paths from numpy
+//! arrays or nested lists, validated when it is made.
+
+use dlo_jacobian::{DofScales, EstimatorConfig};
+use dlo_planner::{DofLimit, Excitation, Goal, ObstacleId, Planner, PlannerConfig, StallConfig};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+
+use crate::arrays::{self, shape_str};
+use crate::convert;
+use crate::errors::{self, value_error};
+use crate::fit::estimator_config;
+
+/// The planner's configuration: goals, initial motions, window, steps, budgets and
+/// the estimator. See the type stubs (`dlo/__init__.pyi`) for every parameter.
+#[pyclass(name = "PlannerConfig", module = "dlo", frozen)]
+#[derive(Debug, Clone)]
+pub(crate) struct PyPlannerConfig {
+    /// The library's configuration.
+    pub(crate) config: PlannerConfig,
+    /// The estimator to build for the planner.
+    pub(crate) estimator: EstimatorConfig,
+    /// Gripper DOF.
+    pub(crate) m: usize,
+    /// Tracking points.
+    pub(crate) n_t: usize,
+}
+
+/// The goals: a sequence of `(N_t, 3)` arrays (or a `(goals, N_t, 3)` array), every
+/// one with the same `N_t`. Returns the flat goals and `N_t`.
+fn read_goals(goals: &Bound<'_, PyAny>) -> PyResult<(Vec<Vec<f64>>, usize)> {
+    let mut out = Vec::new();
+    let mut n_t = None;
+    for (i, goal) in goals.try_iter()?.enumerate() {
+        let flat = arrays::points(&goal?, n_t, &format!("goals[{i}]"))?;
+        n_t.get_or_insert(flat.len() / 3);
+        out.push(flat);
+    }
+    match n_t {
+        Some(n_t) => Ok((out, n_t)),
+        None => Err(value_error(
+            "invalid parameter `goals` = []: at least one goal is required",
+        )),
+    }
+}
+
+/// The initial paths: a sequence of paths, each a `(waypoints, m)` array or a list
+/// of waypoints.
+fn read_paths(paths: &Bound<'_, PyAny>) -> PyResult<Vec<Vec<Vec<f64>>>> {
+    let mut out = Vec::new();
+    for (p, path) in paths.try_iter()?.enumerate() {
+        let field = format!("initial_paths[{p}]");
+        let flat = arrays::read(&path?, &field)?;
+        let waypoints = match flat.shape.as_slice() {
+            [0] => Vec::new(),
+            [_, cols] if *cols > 0 => flat.data.chunks(*cols).map(<[f64]>::to_vec).collect(),
+            shape => {
+                return Err(value_error(format!(
+                    "`{field}` has shape {}: expected (waypoints, m), one row per waypoint",
+                    shape_str(shape)
+                )));
+            }
+        };
+        out.push(waypoints);
+    }
+    Ok(out)
+}
+
+/// The number of gripper DOF: `dof` if given, else the length of the first thing
+/// that has one.
+fn infer_dof(dof: Option<usize>, hints: &[Option<usize>]) -> PyResult<usize> {
+    dof.or_else(|| hints.iter().flatten().next().copied())
+        .ok_or_else(|| {
+            value_error(
+                "invalid parameter `dof` = None: the number of gripper DOF cannot be inferred \
+                 without an initial waypoint, dof_scales, limits or excitation; give dof=",
+            )
+        })
+}
+
+#[pymethods]
+impl PyPlannerConfig {
+    #[new]
+    #[pyo3(signature = (
+        goals, thresholds, initial_paths, n_max, t_max, sample_increment, *,
+        step_bound=None, estimator="inverse-ls", estimator_options=None, dof=None,
+        dof_scales=None, min_step=None, limits=None, forbidden=None, goal_forbidden=None,
+        max_samples_per_goal=None, max_samples_total=None, stall=true, stall_window=None,
+        stall_min_improvement=None, excitation=None, half_cycles=None,
+        refit_on_zero_step=None
+    ))]
+    fn new(
+        goals: &Bound<'_, PyAny>,
+        thresholds: &Bound<'_, PyAny>,
+        initial_paths: &Bound<'_, PyAny>,
+        n_max: usize,
+        t_max: usize,
+        sample_increment: f64,
+        step_bound: Option<f64>,
+        estimator: &str,
+        estimator_options: Option<&Bound<'_, PyDict>>,
+        dof: Option<usize>,
+        dof_scales: Option<&Bound<'_, PyAny>>,
+        min_step: Option<f64>,
+        limits: Option<Vec<Option<(f64, f64)>>>,
+        forbidden: Option<Vec<usize>>,
+        goal_forbidden: Option<Vec<Vec<usize>>>,
+        max_samples_per_goal: Option<usize>,
+        max_samples_total: Option<usize>,
+        stall: bool,
+        stall_window: Option<usize>,
+        stall_min_improvement: Option<f64>,
+        excitation: Option<&Bound<'_, PyAny>>,
+        half_cycles: Option<Vec<u32>>,
+        refit_on_zero_step: Option<bool>,
+    ) -> PyResult<Self> {
+        let (goal_points, n_t) = read_goals(goals)?;
+        let eps = arrays::vector(thresholds, Some(goal_points.len()), "thresholds")?;
+        let paths = read_paths(initial_paths)?;
+        let dof_scales = dof_scales
+            .map(|s| arrays::vector(s, None, "dof_scales"))
+            .transpose()?;
+        let excitation = excitation
+            .map(|a| arrays::vector(a, None, "excitation"))
+            .transpose()?;
+        let first_waypoint = paths.iter().flatten().next().map(Vec::len);
+        let m = infer_dof(
+            dof,
+            &[
+                first_waypoint,
+                dof_scales.as_ref().map(Vec::len),
+                limits.as_ref().map(Vec::len),
+                excitation.as_ref().map(Vec::len),
+            ],
+        )?;
+        if let Some(per_goal) = &goal_forbidden
+            && per_goal.len() != goal_points.len()
+        {
+            return Err(value_error(format!(
+                "dimension mismatch for `goal_forbidden`: expected {}, got {}",
+                goal_points.len(),
+                per_goal.len()
+            )));
+        }
+        let mut per_goal = goal_forbidden.unwrap_or_default().into_iter();
+        let goals: Vec<Goal> = goal_points
+            .into_iter()
+            .zip(eps)
+            .map(|(points, eps)| {
+                let forbidden = per_goal.next().unwrap_or_default();
+                Goal::new(points, eps)
+                    .with_forbidden(forbidden.into_iter().map(ObstacleId).collect::<Vec<_>>())
+            })
+            .collect();
+
+        let mut config = PlannerConfig::new(goals, paths);
+        config.n_max = n_max;
+        config.t_max = t_max;
+        config.sample_increment = sample_increment;
+        if let Some(u) = step_bound {
+            config.step_bound = u;
+        }
+        config.min_step = min_step;
+        let scales = dof_scales
+            .map(|s| DofScales::new(s).map_err(|e| errors::jacobian(&e)))
+            .transpose()?;
+        config.dof_scales.clone_from(&scales);
+        config.limits = limits
+            .unwrap_or_default()
+            .into_iter()
+            .map(|l| l.map(|(min, max)| DofLimit::new(min, max)))
+            .collect();
+        config.forbidden = forbidden
+            .unwrap_or_default()
+            .into_iter()
+            .map(ObstacleId)
+            .collect();
+        if let Some(n) = max_samples_per_goal {
+            config.max_samples_per_goal = n;
+        }
+        if let Some(n) = max_samples_total {
+            config.max_samples_total = n;
+        }
+        config.stall = stall.then(|| {
+            let default = StallConfig::default();
+            StallConfig {
+                window: stall_window.unwrap_or(default.window),
+                min_relative_improvement: stall_min_improvement
+                    .unwrap_or(default.min_relative_improvement),
+            }
+        });
+        config.excitation = match (excitation, half_cycles) {
+            (Some(a), Some(n)) => Some(Excitation::new(a).with_half_cycles(n)),
+            (Some(a), None) => Some(Excitation::new(a)),
+            (None, Some(_)) => {
+                return Err(value_error(
+                    "invalid parameter `half_cycles`: given without `excitation` amplitudes",
+                ));
+            }
+            (None, None) => None,
+        };
+        if let Some(b) = refit_on_zero_step {
+            config.refit_on_zero_step = b;
+        }
+
+        let mut estimator = estimator_config(estimator, estimator_options)?;
+        // The planner's norms and the estimator's should agree: the scales apply to
+        // both unless the estimator's options set their own.
+        if let Some(scales) = scales {
+            estimator.scales_mut().get_or_insert(scales);
+        }
+        let made = Self {
+            config,
+            estimator,
+            m,
+            n_t,
+        };
+        // Every rule is checked now, not at the first step.
+        made.build()?;
+        Ok(made)
+    }
+
+    /// Gripper DOF `m`.
+    #[getter]
+    fn dof(&self) -> usize {
+        self.m
+    }
+
+    /// Tracking points `N_t` (the cable has `d = 3 N_t` coordinates).
+    #[getter]
+    fn n_tracking(&self) -> usize {
+        self.n_t
+    }
+
+    /// The number of goals.
+    #[getter]
+    fn n_goals(&self) -> usize {
+        self.config.goals.len()
+    }
+
+    /// The estimator's name, e.g. `"inverse-ls"`.
+    #[getter]
+    fn estimator(&self) -> &'static str {
+        self.estimator.kind().name()
+    }
+
+    /// The whole configuration as a dict (the library's serde form): `planner` and
+    /// `estimator`.
+    fn to_dict<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let dict = PyDict::new(py);
+        dict.set_item("planner", convert::to_py(py, &self.config)?)?;
+        dict.set_item("estimator", convert::to_py(py, &self.estimator)?)?;
+        Ok(dict)
+    }
+
+    fn __repr__(&self) -> String {
+        format!(
+            "PlannerConfig(goals={}, n_tracking={}, dof={}, initial_paths={}, n_max={}, \
+             t_max={}, sample_increment={}, step_bound={}, estimator={:?})",
+            self.config.goals.len(),
+            self.n_t,
+            self.m,
+            self.config.initial_paths.len(),
+            self.config.n_max,
+            self.config.t_max,
+            self.config.sample_increment,
+            self.config.step_bound,
+            self.estimator.kind().name()
+        )
+    }
+}
+
+impl PyPlannerConfig {
+    /// A planner for this configuration, with a new estimator.
+    pub(crate) fn build(&self) -> PyResult<Planner> {
+        let estimator = self
+            .estimator
+            .build(self.m, 3 * self.n_t)
+            .map_err(|e| errors::jacobian(&e))?;
+        Planner::new(self.config.clone(), estimator).map_err(|e| errors::config(&e))
+    }
+}
