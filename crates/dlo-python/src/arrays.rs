@@ -41,10 +41,11 @@ pub(crate) fn read(obj: &Bound<'_, PyAny>, field: &str) -> PyResult<Flat> {
         .try_readonly()
         .map_err(|e| value_error(format!("`{field}` cannot be read: {e}")))?;
     let shape = view.shape().to_vec();
+    // `as_slice` also accepts Fortran order, whose memory order is not row-major:
+    // anything but C order (a transpose, a slice) goes through ndarray's logical order.
     let data = match view.as_slice() {
-        Ok(s) => s.to_vec(),
-        // Not C-contiguous (a transpose, a slice): ndarray iterates in logical order.
-        Err(_) => view.as_array().iter().copied().collect(),
+        Ok(s) if view.is_c_contiguous() => s.to_vec(),
+        _ => view.as_array().iter().copied().collect(),
     };
     Ok(Flat { shape, data })
 }
