@@ -91,6 +91,13 @@ struct Rule {
 /// Crates that only binaries may use.
 const BINARY_ONLY: &[&str] = &["anyhow", "clap", "indicatif", "tracing-subscriber"];
 
+/// Crates that only the Python package may use, and the package itself: every other
+/// crate builds, tests and links without a Python interpreter.
+const PYTHON_ONLY: &[&str] = &["dlo-python", "pyo3", "numpy"];
+
+/// The Python package's crate (`crates/dlo-python`).
+const PYTHON_PACKAGE: &str = "dlo-python";
+
 const RULES: &[Rule] = &[
     Rule {
         krate: "dlo-planner",
@@ -227,9 +234,22 @@ fn check_deps() -> Result<()> {
             }
         }
     }
+    for member in graph.workspace_names() {
+        if member == PYTHON_PACKAGE {
+            continue;
+        }
+        let closure = graph.closure_of(&member).unwrap_or_default();
+        for banned in PYTHON_ONLY {
+            if closure.contains(*banned) {
+                failures.push(format!(
+                    "{member} depends on {banned}, which only {PYTHON_PACKAGE} may use"
+                ));
+            }
+        }
+    }
     if failures.is_empty() {
         println!(
-            "check-deps: {} rules and the binary-only list hold",
+            "check-deps: {} rules, the binary-only and the Python-only lists hold",
             RULES.len()
         );
         Ok(())
@@ -260,7 +280,8 @@ impl Graph {
                 ts.iter().any(|t| {
                     t["kind"]
                         .as_array()
-                        .is_some_and(|k| k.iter().any(|k| k == "lib"))
+                        // The Python extension (a cdylib) is a library too.
+                        .is_some_and(|k| k.iter().any(|k| k == "lib" || k == "cdylib"))
                 })
             });
             if is_lib {
@@ -317,6 +338,13 @@ impl Graph {
             }
         }
         Some(names)
+    }
+
+    fn workspace_names(&self) -> Vec<String> {
+        self.workspace
+            .iter()
+            .map(|id| self.names[id].clone())
+            .collect()
     }
 
     fn workspace_libraries(&self) -> Vec<String> {
