@@ -14,6 +14,8 @@ def stub_tree():
 
 
 def test_py_typed_and_stubs_are_installed():
+    # The tests run against the installed package, not the source tree.
+    assert "site-packages" in PACKAGE.parts
     assert (PACKAGE / "py.typed").exists()
     assert (PACKAGE / "__init__.pyi").exists()
 
