@@ -11,8 +11,27 @@ use crate::convert;
 use crate::errors::{self, value_error};
 use crate::fit::estimator_config;
 
-/// The planner's configuration: goals, initial motions, window, steps, budgets and
-/// the estimator. See the type stubs (`dlo/__init__.pyi`) for every parameter.
+/// The planner's configuration; every rule is checked when it is made (`ValueError`
+/// naming the field, the value and the rule).
+///
+/// goals: one `(N_t, 3)` array (or flat `(3 N_t,)`) per desired cable configuration,
+///     in order, or one `(goals, N_t, 3)` array.
+/// thresholds: eps_i per goal, in eq. 2.13 units (mean squared point distance).
+/// initial_paths: paths of absolute gripper waypoints, each a `(waypoints, m)` array
+///     or a list of waypoints, driven in order along straight lines.
+/// n_max: samples kept in the window. t_max: refit every t_max samples.
+/// sample_increment: the largest norm of one executed increment (one sample).
+/// step_bound: u of eq. 2.12 (default 5). estimator, estimator_options: the
+///     estimator's name and its configuration's fields (e.g. `{"rcond": 1e-6}`).
+/// dof: gripper DOF m, inferred from the first waypoint (or dof_scales, limits,
+///     excitation) when not given. dof_scales: per-DOF scales of every norm (also
+///     the estimator's unless its options set `scales`). min_step: an optional
+///     minimum decision norm. limits: per DOF, `(min, max)` or None.
+/// forbidden, goal_forbidden: obstacle ids never to touch, globally and per goal.
+/// max_samples_per_goal, max_samples_total: budgets (default 50 000, 500 000).
+/// stall, stall_window, stall_min_improvement: the stall test (on, 2000, 0.01).
+/// excitation, half_cycles: per-DOF dither amplitudes (and half-cycle counts) of the
+///     initial motions. refit_on_zero_step: fit again before failing on a zero step.
 #[pyclass(name = "PlannerConfig", module = "dlo", frozen)]
 #[derive(Debug, Clone)]
 pub(crate) struct PyPlannerConfig {

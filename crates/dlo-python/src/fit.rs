@@ -112,7 +112,15 @@ fn fit_rows(
 }
 
 /// Fits `estimator` on the samples `dR` (`(n, m)`, gripper increments) and `dC`
-/// (`(n, d)`, tracking-point increments, `d = 3 N_t`): one row per sample.
+/// (`(n, d)`, tracking-point increments, `d = 3 N_t`), one row per sample, and
+/// returns a `Fit`: `G` (`(m, d)`, `dr = G dc`), `A` (`(d, m)`, `dc = A dr`, or None
+/// for the inverse least squares) and `report`.
+///
+/// `options` are the estimator configuration's fields (e.g. `rcond=1e-6`; unknown
+/// ones raise ValueError). The inverse least squares ("inverse-ls", the thesis's
+/// eq. 2.10) is the minimum-norm solution of `dC G^T = dR`, as numpy.linalg.lstsq.
+/// Raises ValueError for bad input and FitError when the samples do not determine a
+/// model.
 #[pyfunction]
 #[pyo3(signature = (dR, dC, estimator="inverse-ls", **options))]
 #[allow(non_snake_case)]

@@ -217,7 +217,13 @@ impl PyPlanner {
         })
     }
 
-    /// Takes in an observation and answers what to do next.
+    /// Takes in an observation and answers what to do next (a `Command`).
+    ///
+    /// points: the tracking points, `(N_t, 3)` (or flat `(3 N_t,)`); r: the gripper
+    /// configuration, `(m,)`; contacts: the obstacle ids touched now, or None if not
+    /// sensed. After a "move", execute `dr` and step with the new observation; the
+    /// difference is recorded as a sample. A wrong shape raises ValueError and leaves
+    /// the planner as it was; a non-finite value fails the run (kind "failed").
     #[pyo3(signature = (points, r, contacts=None))]
     fn step(
         &self,
@@ -230,7 +236,11 @@ impl PyPlanner {
         self.step_obs(py, &obs)
     }
 
-    /// Drives a plant until every goal is reached and returns the trace.
+    /// Drives a plant to the end: `observe() -> (points, r)` or `(points, r,
+    /// contacts)`, `apply(dr)` executes an increment. Returns the trace (a dict) once
+    /// every goal is reached; raises PlannerError (with `failure` and `trace`) if the
+    /// run fails. An exception from `observe` or `apply` fails the run with a plant
+    /// failure and propagates.
     fn run<'py>(
         &self,
         py: Python<'py>,

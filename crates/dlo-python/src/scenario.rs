@@ -31,7 +31,13 @@ fn spec_str(task: &Path) -> String {
 
 /// Runs a scenario end to end (teach the goals, run the planner) and returns its
 /// summary as a dict, the content of `summary.json`; with `out`, writes the results
-/// there as `dlo run --out` does.
+/// there (`trace.csv`, `summary.json`, `mse.svg`, `shapes.svg`) as `dlo run --out`
+/// does.
+///
+/// task: a built-in task ("task-a", "task-b", "task-c") or a scenario file (RON).
+/// The keywords override the scenario's settings. A failed task is not an
+/// exception: `success` is False and `failure` says why; a scenario that cannot be
+/// read or is invalid raises OSError or ValueError.
 #[pyfunction]
 #[pyo3(signature = (
     task, out=None, *, n_max=None, t_max=None, estimator=None, estimator_options=None,
