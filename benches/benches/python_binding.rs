@@ -80,8 +80,10 @@ fn run(a: &DMatrix<f64>) -> (Duration, usize) {
     }
 }
 
-/// `n` samples: closed-form increments of ~0.05 mm / 5e-4 rad, `dc = A dr` plus a
-/// 1e-3 sine pattern (the Python script's `samples()`). Row-major `(n, m)`, `(n, d)`.
+/// `n` samples: closed-form increments of ~0.05 mm / 5e-4 rad, `dc = A dr` plus
+/// noise in `[-5e-4, 5e-4)` from a golden-ratio (Weyl) sequence over the entries,
+/// which keeps `dC` of full rank (the Python script's `samples()`). Row-major
+/// `(n, m)`, `(n, d)`.
 fn samples(a: &DMatrix<f64>, n: usize) -> (Vec<f64>, Vec<f64>) {
     let d = 3 * NT;
     let (mut dr_all, mut dc_all) = (Vec::with_capacity(n * M), Vec::with_capacity(n * d));
@@ -98,10 +100,16 @@ fn samples(a: &DMatrix<f64>, n: usize) -> (Vec<f64>, Vec<f64>) {
         dc_all.extend(
             dc.iter()
                 .enumerate()
-                .map(|(j, v)| v + 1e-3 * (0.11 * kf + 0.5 * j as f64).sin()),
+                .map(|(j, v)| v + 1e-3 * (weyl((k * d + j) as f64) - 0.5)),
         );
     }
     (dr_all, dc_all)
+}
+
+/// The fractional part of `i` times the golden ratio's conjugate.
+fn weyl(i: f64) -> f64 {
+    let x = i * 0.618_033_988_749_894_9;
+    x - x.floor()
 }
 
 /// What `dlo.fit` does after reading its arrays: a window of `n`, every sample

@@ -85,8 +85,10 @@ def samples(a, n):
         0.05 * np.sin(2.9 * k + 0.2),
         5e-4 * np.sin(0.37 * k + 2.0),
     ])
-    j = np.arange(3 * NT, dtype=float)[None, :]
-    dc = dr @ a.T + 1e-3 * np.sin(0.11 * k + 0.5 * j)
+    d = 3 * NT
+    index = np.arange(n * d, dtype=float).reshape(n, d)
+    x = index * 0.6180339887498949  # a golden-ratio (Weyl) sequence: full-rank noise
+    dc = dr @ a.T + 1e-3 * ((x - np.floor(x)) - 0.5)
     return dr, dc
 
 
