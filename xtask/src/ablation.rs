@@ -14,6 +14,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
+use dlo_planner::{ConstrainedDecision, DecisionRule};
 use dlo_scenario::output::{CsvTable, write_atomic};
 use dlo_scenario::plot::{self, MseSeries};
 use dlo_scenario::spec::EstimatorSpec;
@@ -27,9 +28,15 @@ pub(crate) const DEFAULT_N_MAX: &[usize] = &[1000, 2000, 3000, 4000, 5000, 6000]
 /// The thesis's t_max values (Figure 3.19).
 pub(crate) const DEFAULT_T_MAX: &[usize] = &[800, 1000, 2000];
 /// The built-in tasks.
-pub(crate) const DEFAULT_TASKS: &[&str] = &["task-a", "task-b", "task-c"];
+pub(crate) const DEFAULT_TASKS: &[&str] = &["task-a", "task-b", "task-c", "task-d"];
 /// The thesis's inverse formulation and the forward one.
 pub(crate) const DEFAULT_ESTIMATORS: &[&str] = &["inverse-ls", "forward-ls"];
+/// The obstacle-aware decision (the default of the shipped tasks).
+pub(crate) const DEFAULT_DECISIONS: &[&str] = &[CONSTRAINED];
+/// `PlannerSpec::decision`'s names in the grid.
+pub(crate) const CONSTRAINED: &str = "constrained";
+/// The thesis's law.
+pub(crate) const UNCONSTRAINED: &str = "unconstrained";
 /// Most points of a cell's stored MSE trend.
 const TREND_POINTS: usize = 400;
 
@@ -44,21 +51,49 @@ pub(crate) struct Cell {
     pub(crate) n_max: usize,
     /// Re-fit interval.
     pub(crate) t_max: usize,
+    /// The decision rule: `constrained` or `unconstrained`.
+    #[serde(default = "constrained")]
+    pub(crate) decision: String,
+}
+
+fn constrained() -> String {
+    CONSTRAINED.into()
 }
 
 impl Cell {
-    /// A stable id, used for file names and seeds.
+    /// A stable id, used for file names: the decision is named when it is not the
+    /// default (constrained) one.
     pub(crate) fn id(&self) -> String {
+        let base = self.base_id();
+        if self.decision == CONSTRAINED {
+            base
+        } else {
+            format!("{base}__{}", self.decision)
+        }
+    }
+
+    fn base_id(&self) -> String {
         format!(
             "{}__{}__n{}__t{}",
             self.task, self.estimator, self.n_max, self.t_max
         )
     }
 
-    /// The cell's seed: FNV-1a of its id mixed with the scenario's seed.
+    /// The estimator, and the decision rule if it is not the constrained one: the
+    /// label of the cell's table and heat map.
+    pub(crate) fn variant(&self) -> String {
+        if self.decision == CONSTRAINED {
+            self.estimator.clone()
+        } else {
+            format!("{}, {}", self.estimator, self.decision)
+        }
+    }
+
+    /// The cell's seed: FNV-1a of its id without the decision (both rules see the
+    /// same noise) mixed with the scenario's seed.
     pub(crate) fn seed(&self, scenario_seed: u64) -> u64 {
         let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-        for b in self.id().bytes() {
+        for b in self.base_id().bytes() {
             h ^= u64::from(b);
             h = h.wrapping_mul(0x0000_0100_0000_01b3);
         }
@@ -88,6 +123,9 @@ pub(crate) struct CellResult {
     pub(crate) refits: usize,
     /// Largest penetration into an obstacle.
     pub(crate) max_penetration: f64,
+    /// Executed moves the simulator altered or refused.
+    #[serde(default)]
+    pub(crate) gripper_corrections: usize,
     /// Wall time of the cell (the only field that differs between identical runs).
     pub(crate) wall_seconds: f64,
     /// The MSE trend, downsampled: `(sample, mse)`.
@@ -117,18 +155,22 @@ pub(crate) fn grid(
     estimators: &[String],
     n_max: &[usize],
     t_max: &[usize],
+    decisions: &[String],
 ) -> Vec<Cell> {
     let mut cells = Vec::new();
     for task in tasks {
         for estimator in estimators {
             for &n in n_max {
                 for &t in t_max {
-                    cells.push(Cell {
-                        task: task.clone(),
-                        estimator: estimator.clone(),
-                        n_max: n,
-                        t_max: t,
-                    });
+                    for decision in decisions {
+                        cells.push(Cell {
+                            task: task.clone(),
+                            estimator: estimator.clone(),
+                            n_max: n,
+                            t_max: t,
+                            decision: decision.clone(),
+                        });
+                    }
                 }
             }
         }
@@ -183,6 +225,7 @@ fn failed(cell: &Cell, failure: String) -> CellResult {
         samples: 0,
         refits: 0,
         max_penetration: 0.0,
+        gripper_corrections: 0,
         wall_seconds: 0.0,
         trend: Vec::new(),
         goal_starts: Vec::new(),
@@ -197,6 +240,11 @@ fn run_cell_inner(
     let loaded = dlo_scenario::load(&cell.task)?;
     let estimator = EstimatorSpec::from_name(&cell.estimator)
         .with_context(|| format!("unknown estimator `{}`", cell.estimator))?;
+    let decision = match cell.decision.as_str() {
+        CONSTRAINED => DecisionRule::Constrained(ConstrainedDecision::default()),
+        UNCONSTRAINED => DecisionRule::Unconstrained,
+        other => bail!("unknown decision rule `{other}` (constrained or unconstrained)"),
+    };
     let opts = RunOptions {
         n_max: Some(cell.n_max),
         t_max: Some(cell.t_max),
@@ -204,6 +252,7 @@ fn run_cell_inner(
         seed: Some(cell.seed(loaded.scenario.seed)),
         max_samples_total,
         refit_on_zero_step,
+        decision: Some(decision),
     };
     let record = dlo_scenario::run(&loaded, &opts, &mut |_| {})?;
     let s: &Summary = &record.summary;
@@ -228,6 +277,7 @@ fn run_cell_inner(
         samples: s.total_samples,
         refits: s.refits,
         max_penetration: s.max_penetration,
+        gripper_corrections: s.gripper_corrections,
         wall_seconds: 0.0,
         trend,
         goal_starts,
@@ -329,15 +379,29 @@ pub(crate) fn read_results(dirs: &[PathBuf]) -> Result<Vec<CellResult>> {
 /// `cells.csv`: one row per cell, sorted.
 pub(crate) fn cells_csv(results: &[CellResult]) -> String {
     let goals = results.iter().map(|r| r.final_mse.len()).max().unwrap_or(0);
-    let mut header: Vec<String> = ["task", "estimator", "n_max", "t_max", "success", "failure"]
-        .iter()
-        .map(|s| s.to_string())
-        .collect();
+    let mut header: Vec<String> = [
+        "task",
+        "estimator",
+        "n_max",
+        "t_max",
+        "decision",
+        "success",
+        "failure",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
     header.extend((1..=goals).map(|g| format!("final_mse_cfg{g}")));
     header.extend(
-        ["samples", "refits", "max_penetration", "wall_seconds"]
-            .iter()
-            .map(|s| s.to_string()),
+        [
+            "samples",
+            "refits",
+            "max_penetration",
+            "gripper_corrections",
+            "wall_seconds",
+        ]
+        .iter()
+        .map(|s| s.to_string()),
     );
     let mut t = CsvTable::new(header);
     for r in results {
@@ -346,6 +410,7 @@ pub(crate) fn cells_csv(results: &[CellResult]) -> String {
             r.cell.estimator.clone(),
             r.cell.n_max.to_string(),
             r.cell.t_max.to_string(),
+            r.cell.decision.clone(),
             r.success.to_string(),
             r.failure.clone().unwrap_or_default(),
         ];
@@ -360,6 +425,7 @@ pub(crate) fn cells_csv(results: &[CellResult]) -> String {
         row.push(r.samples.to_string());
         row.push(r.refits.to_string());
         row.push(format!("{:?}", r.max_penetration));
+        row.push(r.gripper_corrections.to_string());
         row.push(format!("{:.3}", r.wall_seconds));
         t.push(row);
     }
@@ -407,7 +473,7 @@ pub(crate) fn table_md(results: &[CellResult]) -> String {
     let mut groups: BTreeMap<(String, String, usize), Vec<&CellResult>> = BTreeMap::new();
     for r in results {
         groups
-            .entry((r.cell.task.clone(), r.cell.estimator.clone(), r.cell.t_max))
+            .entry((r.cell.task.clone(), r.cell.variant(), r.cell.t_max))
             .or_default()
             .push(r);
     }
@@ -461,7 +527,7 @@ pub(crate) fn write_outputs(out: &Path, results: &[CellResult]) -> Result<()> {
             .iter()
             .filter(|r| r.cell.n_max == n_pick)
             .map(|r| MseSeries {
-                label: format!("{} t_max = {}", r.cell.estimator, r.cell.t_max),
+                label: format!("{} t_max = {}", r.cell.variant(), r.cell.t_max),
                 points: r.trend.iter().map(|&(s, m)| (s as f64, m)).collect(),
             })
             .collect();
@@ -478,7 +544,7 @@ pub(crate) fn write_outputs(out: &Path, results: &[CellResult]) -> Result<()> {
     let mut groups: BTreeMap<(String, String), Vec<&CellResult>> = BTreeMap::new();
     for r in results {
         groups
-            .entry((r.cell.task.clone(), r.cell.estimator.clone()))
+            .entry((r.cell.task.clone(), r.cell.variant()))
             .or_default()
             .push(r);
     }
@@ -502,7 +568,7 @@ pub(crate) fn write_outputs(out: &Path, results: &[CellResult]) -> Result<()> {
             })
             .collect();
         plot::heat_map(
-            &out.join(format!("heatmap_{task}_{est}.svg")),
+            &out.join(format!("heatmap_{task}_{}.svg", est.replace(", ", "_"))),
             &format!("{task}, {est}: samples to success (grey: failed)"),
             "n_max",
             "t_max",
@@ -550,6 +616,7 @@ mod tests {
             &["forward-ls".into(), "inverse-ls".into()],
             &[300, 2000],
             &[200],
+            &[CONSTRAINED.into()],
         )
     }
 
@@ -629,6 +696,7 @@ mod tests {
             estimator: "no-such-estimator".into(),
             n_max: 300,
             t_max: 200,
+            decision: CONSTRAINED.into(),
         });
         cells.sort();
         let out = tmp("fail");
@@ -676,6 +744,7 @@ mod tests {
                 estimator: "forward-ls".into(),
                 n_max: 10,
                 t_max: 10,
+                decision: CONSTRAINED.into(),
             },
             Some(10),
             None,

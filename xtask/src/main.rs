@@ -35,7 +35,7 @@ enum Cmd {
 struct AblationArgs {
     #[command(subcommand)]
     merge: Option<AblationCmd>,
-    /// Tasks, comma-separated [default: task-a,task-b,task-c].
+    /// Tasks, comma-separated [default: task-a,task-b,task-c,task-d].
     #[arg(long, value_delimiter = ',')]
     tasks: Vec<String>,
     /// n_max values [default: 1000,2000,3000,4000,5000,6000].
@@ -47,6 +47,10 @@ struct AblationArgs {
     /// Estimators [default: inverse-ls,forward-ls].
     #[arg(long, value_delimiter = ',')]
     estimators: Vec<String>,
+    /// Decision rules: `constrained` (obstacle-aware), `unconstrained` (the thesis's
+    /// law) or both, comma-separated [default: constrained].
+    #[arg(long, value_delimiter = ',')]
+    decision: Vec<String>,
     /// Worker threads [default: all cores].
     #[arg(long)]
     threads: Option<usize>,
@@ -155,7 +159,11 @@ fn run_ablation(args: AblationArgs) -> Result<()> {
     );
     let n_max = or_default(args.n_max, ablation::DEFAULT_N_MAX.iter().copied());
     let t_max = or_default(args.t_max, ablation::DEFAULT_T_MAX.iter().copied());
-    let cells = ablation::grid(&tasks, &estimators, &n_max, &t_max);
+    let decisions = or_default(
+        args.decision,
+        ablation::DEFAULT_DECISIONS.iter().map(|s| s.to_string()),
+    );
+    let cells = ablation::grid(&tasks, &estimators, &n_max, &t_max, &decisions);
     let threads = args.threads.unwrap_or_else(|| {
         std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
     });

@@ -20,7 +20,7 @@ use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
     about = "Shape cables with a model-free local linear controller, in the dlo simulator",
     long_about = "Shape cables with a model-free local linear controller (the thesis's \
                   Algorithms 1 and 2) in the dlo cable simulator.\n\n\
-                  Built-in tasks: task-a, task-b, task-c (the thesis's Tasks A, B, C). \
+                  Built-in tasks: task-a, task-b, task-c (the thesis's Tasks A, B, C) and task-d (two grippers). \
                   Any other argument is a path to a scenario file (RON; see \
                   docs/scenario-format.md).\n\n\
                   Exit codes: 0 success, 1 the task failed, 2 bad input."
@@ -37,7 +37,7 @@ struct Cli {
 enum Command {
     /// Run a task end to end: teach the goals, run the planner, write results.
     Run {
-        /// A built-in task (task-a, task-b, task-c) or a scenario file.
+        /// A built-in task (task-a to task-d) or a scenario file.
         scenario: String,
         /// Output folder [default: results/<scenario name>/].
         #[arg(long)]

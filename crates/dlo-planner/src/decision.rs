@@ -13,6 +13,11 @@
 //! outside. With nothing in the way the answer is the thesis's `x*` scaled to `u`,
 //! bit for bit, found without a solve; otherwise clarabel solves the programme
 //! (a second-order cone and a nonnegative orthant, see [`crate::qp`]).
+//!
+//! When the constraints cut that step to a sliver (the model's step points straight
+//! into them), the decision is instead the admissible step that minimises the
+//! model's predicted shape error `|c_D - c_C - A dr|^2`, which may use other DOF
+//! than the blocked direction (smmap's least-squares controller's objective).
 
 use dlo_jacobian::Estimator;
 use nalgebra::{DMatrix, DVector};
@@ -59,25 +64,29 @@ impl Default for ConstrainedDecision {
     }
 }
 
-/// A bounded decision.
+/// A constrained decision ([`ConstrainedDecision::decide`]).
 #[derive(Debug, Clone, PartialEq)]
-pub(crate) struct Bounded {
+pub struct BoundedDecision {
     /// The increment of the whole decision (unscaled).
-    pub(crate) dr: DVector<f64>,
+    pub dr: DVector<f64>,
     /// Constraints active at it.
-    pub(crate) active: Vec<ConstraintKind>,
+    pub active: Vec<ConstraintKind>,
     /// Rows in the programme (limits and obstacles, not the step bound).
-    pub(crate) rows: usize,
+    pub rows: usize,
     /// Solver iterations (0 without a solve).
-    pub(crate) iterations: u32,
+    pub iterations: u32,
+    /// Whether the shape-error objective was used (the thesis's step was blocked).
+    pub shape_objective: bool,
 }
 
 /// Why a constrained decision has no answer.
-#[derive(Debug, Clone, PartialEq)]
-pub(crate) enum Unbounded {
-    /// No increment keeps every constraint; the certificate's constraints.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum DecisionError {
+    /// No increment keeps every constraint: an irreducible set of them.
+    #[error("no increment keeps every constraint; binding: {0:?}")]
     Infeasible(Vec<ConstraintKind>),
     /// The solver stopped without an answer.
+    #[error("the solver stopped with {status} after {iterations} iterations")]
     Solver {
         /// Its status.
         status: String,
@@ -86,33 +95,48 @@ pub(crate) enum Unbounded {
     },
 }
 
-/// What the constrained decision needs to know.
+/// What the constrained decision needs to know (the planner fills it from its
+/// configuration, the observation and its model).
 #[derive(Debug, Clone, Copy)]
-pub(crate) struct Problem<'a> {
+pub struct DecisionProblem<'a> {
     /// The model's unbounded proposal `G (c_D - c_C)` (unscaled).
-    pub(crate) proposal: &'a DVector<f64>,
+    pub proposal: &'a DVector<f64>,
+    /// The shape error `c_D - c_C`.
+    pub error: &'a DVector<f64>,
     /// The observed configuration `r`.
-    pub(crate) r: &'a DVector<f64>,
+    pub r: &'a DVector<f64>,
     /// Per-DOF scales.
-    pub(crate) scales: &'a [f64],
+    pub scales: &'a [f64],
     /// Step bound `u` (scaled).
-    pub(crate) step_bound: f64,
+    pub step_bound: f64,
     /// Optional minimum step (scaled): a shorter answer is lengthened towards it as
     /// far as every row allows.
-    pub(crate) min_step: Option<f64>,
+    pub min_step: Option<f64>,
     /// Per-DOF limits (empty or length `m`).
-    pub(crate) limits: &'a [Option<DofLimit>],
+    pub limits: &'a [Option<DofLimit>],
     /// The observation's constraints.
-    pub(crate) constraints: Option<&'a Constraints>,
+    pub constraints: Option<&'a Constraints>,
     /// The model.
-    pub(crate) estimator: &'a dyn Estimator,
+    pub estimator: &'a dyn Estimator,
 }
 
-/// The constrained decision (see the module's doc).
-pub(crate) fn constrained(
+impl ConstrainedDecision {
+    /// The constrained decision for `p` (see [`DecisionRule::Constrained`] and the
+    /// crate's doc): what [`Planner`](crate::Planner) does at each decision, callable
+    /// on its own. Deterministic; never panics.
+    ///
+    /// # Errors
+    /// [`DecisionError::Infeasible`] naming an irreducible set of contradictory
+    /// constraints, or [`DecisionError::Solver`].
+    pub fn decide(&self, p: &DecisionProblem<'_>) -> Result<BoundedDecision, DecisionError> {
+        constrained(self, p)
+    }
+}
+
+fn constrained(
     settings: &ConstrainedDecision,
-    p: &Problem<'_>,
-) -> Result<Bounded, Unbounded> {
+    p: &DecisionProblem<'_>,
+) -> Result<BoundedDecision, DecisionError> {
     let m = p.r.len();
     let mut a: Vec<f64> = Vec::new();
     let mut b: Vec<f64> = Vec::new();
@@ -177,12 +201,28 @@ pub(crate) fn constrained(
         .collect();
     let qp = Qp {
         target: &target,
+        quadratic: None,
         a: &a,
         b: &b,
         radius: p.step_bound,
         max_iterations: settings.max_iterations,
     };
-    match qp.solve() {
+    let mut shape_objective = false;
+    let mut outcome = qp.solve();
+    if let QpOutcome::Solved { x, .. } = &outcome
+        && blocked(x, &target, p.step_bound)
+        && let Some((pm, q)) = shape_error(p)
+    {
+        // The thesis's step points into the constraints: take the step that, by the
+        // model, reduces the shape error most among the admissible ones instead.
+        shape_objective = true;
+        outcome = Qp {
+            quadratic: Some((&pm, &q)),
+            ..qp
+        }
+        .solve();
+    }
+    match outcome {
         QpOutcome::Solved {
             x,
             active,
@@ -194,11 +234,12 @@ pub(crate) fn constrained(
             if ball_active {
                 active.push(ConstraintKind::StepBound);
             }
-            Ok(Bounded {
+            Ok(BoundedDecision {
                 dr: DVector::from_iterator(m, x.iter().zip(p.scales).map(|(x, s)| x * s)),
                 active,
                 rows: kinds.len(),
                 iterations,
+                shape_objective,
             })
         }
         QpOutcome::Infeasible { rows, ball } => {
@@ -206,10 +247,56 @@ pub(crate) fn constrained(
             if ball {
                 binding.push(ConstraintKind::StepBound);
             }
-            Err(Unbounded::Infeasible(binding))
+            Err(DecisionError::Infeasible(binding))
         }
-        QpOutcome::Failed { status, iterations } => Err(Unbounded::Solver { status, iterations }),
+        QpOutcome::Failed { status, iterations } => {
+            Err(DecisionError::Solver { status, iterations })
+        }
     }
+}
+
+/// Whether the constrained step `x` is a sliver (a thousandth) of the thesis's step
+/// towards `target` (scaled to the bound).
+fn blocked(x: &[f64], target: &[f64], u: f64) -> bool {
+    let norm = |v: &[f64]| v.iter().map(|a| a * a).sum::<f64>().sqrt();
+    norm(x) <= SHAPE_FALLBACK_RELATIVE * norm(target).min(u)
+}
+
+/// The constrained step is replaced by the shape-error step when it is at most this
+/// fraction of the thesis's step.
+const SHAPE_FALLBACK_RELATIVE: f64 = 1e-3;
+
+/// The model's predicted shape error after the step, `|e - A S x|^2 / 2` in scaled
+/// units, as `(P, q)` (row-major `P`, with a tiny ridge): `P = S A^T A S`,
+/// `q = -S A^T e`. Through `G` (no forward model): `A^T A = (G G^T)^-1` and
+/// `A^T e = (G G^T)^-1 G e`.
+fn shape_error(p: &DecisionProblem<'_>) -> Option<(Vec<f64>, Vec<f64>)> {
+    let m = p.r.len();
+    let s = DVector::from_column_slice(p.scales);
+    let (ata, ate) = match p.estimator.forward() {
+        Some(a) => (a.transpose() * a, a.transpose() * p.error),
+        None => {
+            let g = p.estimator.inverse()?;
+            let gram = g * g.transpose();
+            let ridge = 1e-12 * gram.trace().max(f64::MIN_POSITIVE);
+            let inv = (gram + DMatrix::identity(m, m) * ridge)
+                .cholesky()?
+                .inverse();
+            let ate = &inv * p.proposal;
+            (inv, ate)
+        }
+    };
+    let mut pm = DMatrix::from_fn(m, m, |i, j| s[i] * ata[(i, j)] * s[j]);
+    let ridge = 1e-9 * pm.trace().max(f64::MIN_POSITIVE) / m as f64;
+    for i in 0..m {
+        pm[(i, i)] += ridge;
+    }
+    let q: Vec<f64> = (0..m).map(|i| -s[i] * ate[i]).collect();
+    if pm.iter().chain(&q).any(|v| !v.is_finite()) {
+        return None;
+    }
+    // Row-major (P is symmetric, so the transpose's column-major slice).
+    Some((pm.transpose().as_slice().to_vec(), q))
 }
 
 /// `x` lengthened towards norm `min_step` along itself, as far as every row

@@ -204,7 +204,10 @@ pub use config::{
     StallConfig,
 };
 pub use constraint::{ConstraintKind, Constraints, LinearConstraint, PointClearance};
-pub use decision::{BLOCKED_RELATIVE, ConstrainedDecision, DecisionRule};
+pub use decision::{
+    BLOCKED_RELATIVE, BoundedDecision, ConstrainedDecision, DecisionError, DecisionProblem,
+    DecisionRule,
+};
 pub use failure::{EstimatorStage, Failure, PlantOperation};
 pub use observation::{Observation, mse};
 pub use planner::{Command, Phase, Planner, ZERO_STEP_RELATIVE};

@@ -7,7 +7,7 @@ use tracing::{debug, info, trace, warn};
 
 use crate::config::{ConfigError, PlannerConfig};
 use crate::decision::{
-    BLOCKED_RELATIVE, ConstrainedDecision, DecisionRule, Problem, Unbounded, constrained,
+    BLOCKED_RELATIVE, ConstrainedDecision, DecisionError, DecisionProblem, DecisionRule,
 };
 use crate::excitation::{Dither, project};
 use crate::failure::{EstimatorStage, Failure, PlantOperation};
@@ -918,7 +918,7 @@ impl Planner {
             DecisionRule::Unconstrained => self.bound_unconstrained(dr, proposed_norm),
             DecisionRule::Constrained(settings) => {
                 let settings = *settings;
-                self.bound_constrained(&settings, goal, obs, &dr, proposed_norm, current)?
+                self.bound_constrained(&settings, goal, obs, &dc, &dr, proposed_norm, current)?
             }
         };
         let increments = ((norm / self.config.sample_increment).ceil() as usize).max(1);
@@ -972,12 +972,14 @@ impl Planner {
         settings: &ConstrainedDecision,
         goal: usize,
         obs: &Observation,
+        error: &DVector<f64>,
         proposal: &DVector<f64>,
         proposed_norm: f64,
         current: f64,
     ) -> Result<(DVector<f64>, f64), Failure> {
-        let problem = Problem {
+        let problem = DecisionProblem {
             proposal,
+            error,
             r: &obs.gripper,
             scales: &self.scales,
             step_bound: self.config.step_bound,
@@ -986,13 +988,13 @@ impl Planner {
             constraints: obs.constraints.as_ref(),
             estimator: self.estimator.as_ref(),
         };
-        let bounded = constrained(settings, &problem).map_err(|e| match e {
-            Unbounded::Infeasible(binding) => Failure::Infeasible {
+        let bounded = settings.decide(&problem).map_err(|e| match e {
+            DecisionError::Infeasible(binding) => Failure::Infeasible {
                 goal,
                 binding,
                 mse: current,
             },
-            Unbounded::Solver { status, iterations } => Failure::DecisionSolver {
+            DecisionError::Solver { status, iterations } => Failure::DecisionSolver {
                 goal,
                 status,
                 iterations,
@@ -1019,6 +1021,7 @@ impl Planner {
             rows: bounded.rows,
             active: bounded.active,
             iterations: bounded.iterations,
+            shape_objective: bounded.shape_objective,
         });
         Ok((bounded.dr, norm))
     }

@@ -3,7 +3,8 @@
 //!
 //! `minimise |x - x*|^2  subject to  |x| <= u,  A x <= b`,
 //!
-//! in scaled gripper units. Only this module speaks clarabel's types.
+//! in scaled gripper units, or with a general convex quadratic objective
+//! `x^T P x / 2 + q^T x` instead. Only this module speaks clarabel's types.
 
 use clarabel::algebra::CscMatrix;
 use clarabel::solver::{
@@ -23,6 +24,9 @@ const CERTIFICATE_RELATIVE: f64 = 1e-6;
 pub(crate) struct Qp<'a> {
     /// `x*` (length `m`).
     pub(crate) target: &'a [f64],
+    /// `(P, q)`: minimise `x^T P x / 2 + q^T x` instead of `|x - x*|^2` (`P`
+    /// symmetric positive semidefinite, `m x m`, row-major); `x*` then only gives `m`.
+    pub(crate) quadratic: Option<(&'a [f64], &'a [f64])>,
     /// `A`, `k x m`, row-major.
     pub(crate) a: &'a [f64],
     /// `b` (length `k`).
@@ -102,7 +106,7 @@ impl Qp<'_> {
             1.0
         };
         let projected: Vec<f64> = self.target.iter().map(|v| v * shrink).collect();
-        if (0..self.k()).all(|i| self.slack(i, &projected) >= 0.0) {
+        if self.quadratic.is_none() && (0..self.k()).all(|i| self.slack(i, &projected) >= 0.0) {
             return QpOutcome::Solved {
                 active: self.active_rows(&projected),
                 x: projected,
@@ -149,9 +153,26 @@ impl Qp<'_> {
     /// cut down to an irreducible infeasible set.
     fn solve_conic(&self, explain: bool) -> QpOutcome {
         let (m, k) = (self.m(), self.k());
-        // P = I (upper triangle), q = -x*.
-        let p = CscMatrix::new(m, m, (0..=m).collect(), (0..m).collect(), vec![1.0; m]);
-        let q: Vec<f64> = self.target.iter().map(|v| -v).collect();
+        // P = I (upper triangle), q = -x*; or the given quadratic.
+        let (p, q) = match self.quadratic {
+            None => (
+                CscMatrix::new(m, m, (0..=m).collect(), (0..m).collect(), vec![1.0; m]),
+                self.target.iter().map(|v| -v).collect::<Vec<f64>>(),
+            ),
+            Some((pm, q)) => {
+                let mut colptr = vec![0];
+                let mut rowval = Vec::new();
+                let mut nzval = Vec::new();
+                for j in 0..m {
+                    for i in 0..=j {
+                        rowval.push(i);
+                        nzval.push(pm[i * m + j]);
+                    }
+                    colptr.push(rowval.len());
+                }
+                (CscMatrix::new(m, m, colptr, rowval, nzval), q.to_vec())
+            }
+        };
         // Constraint matrix, rows: the k half-spaces, then the cone (u, x): s = b - A x
         // with s_k = u and s_{k+1+j} = x_j, i.e. A's cone rows are [0; -I].
         let mut colptr = Vec::with_capacity(m + 1);
@@ -260,6 +281,7 @@ impl Subset<'_> {
         };
         let qp = Qp {
             target: self.qp.target,
+            quadratic: None,
             a: &self.a,
             b: &self.b,
             radius,
@@ -276,6 +298,7 @@ mod tests {
     fn solve(target: &[f64], a: &[f64], b: &[f64], radius: f64) -> QpOutcome {
         Qp {
             target,
+            quadratic: None,
             a,
             b,
             radius,

@@ -148,6 +148,10 @@ pub enum Event {
         active: Vec<ConstraintKind>,
         /// Solver iterations (0: the model's step, scaled to the bound, kept every row).
         iterations: u32,
+        /// Whether the thesis's step was blocked and the admissible step minimising
+        /// the model's predicted shape error was taken instead.
+        #[serde(default)]
+        shape_objective: bool,
     },
     /// A goal was reached.
     GoalReached {

@@ -8,7 +8,7 @@
 //!
 //! - [`spec`]: the file format (`docs/scenario-format.md` documents it for users);
 //!   [`load`] and [`parse`] read and validate a file; [`BUILTIN`] holds the thesis's
-//!   three tasks, embedded.
+//!   three tasks and our two-gripper Task D, embedded.
 //! - [`Simulation`]: the simulated plant, implementing [`dlo_planner::Plant`].
 //! - [`teach`]: goals taught as in the thesis (drive the gripper along waypoints,
 //!   record the cable, reset).
@@ -37,6 +37,6 @@ pub use load::{BUILTIN, LoadedScenario, load, load_file, parse, validate};
 pub use record::{GoalSummary, INACCURATE_ACTION_RISE, RunRecord, SimSample, Summary};
 pub use run::{Equilibrium, Progress, RunOptions, check, equilibrium, run, teach};
 pub use sim::{
-    DEFAULT_CLEARANCE_FRACTION, DEFAULT_CONSTRAINT_RADII, DEFAULT_SEPARATION_RADII,
-    MAX_BISECTIONS, SimError, Simulation, isometry, rod_params,
+    DEFAULT_CLEARANCE_FRACTION, DEFAULT_CONSTRAINT_RADII, DEFAULT_SEPARATION_RADII, MAX_BISECTIONS,
+    SimError, Simulation, isometry, rod_params,
 };

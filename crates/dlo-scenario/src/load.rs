@@ -9,7 +9,8 @@ use crate::spec::{
     Scenario, ShapeSpec, ShearSpec,
 };
 
-/// The scenarios shipped with dlo, embedded in the binary: `(name, file name, text)`.
+/// The scenarios shipped with dlo, embedded in the binary: `(name, file name, text)`:
+/// the thesis's Tasks A, B and C, and our two-gripper Task D.
 pub const BUILTIN: &[(&str, &str, &str)] = &[
     (
         "task-a",
@@ -26,6 +27,11 @@ pub const BUILTIN: &[(&str, &str, &str)] = &[
         "task_c.ron",
         include_str!("../../../scenarios/task_c.ron"),
     ),
+    (
+        "task-d",
+        "task_d.ron",
+        include_str!("../../../scenarios/task_d.ron"),
+    ),
 ];
 
 /// A parsed, validated scenario and where it came from.
@@ -40,7 +46,7 @@ pub struct LoadedScenario {
     pub origin: String,
 }
 
-/// Loads a built-in task by name (`task-a`, `task-b`, `task-c`, also `task_c`, `c`)
+/// Loads a built-in task by name (`task-a` to `task-d`, also `task_c`, `c`)
 /// or, failing that, a scenario file at `spec`.
 ///
 /// # Errors
@@ -207,8 +213,14 @@ pub fn validate(s: &Scenario) -> Result<(), ScenarioError> {
     }
     for (field, value) in [
         ("simulator.gripper_clearance", s.simulator.gripper_clearance),
-        ("simulator.gripper_separation", s.simulator.gripper_separation),
-        ("simulator.constraint_distance", s.simulator.constraint_distance),
+        (
+            "simulator.gripper_separation",
+            s.simulator.gripper_separation,
+        ),
+        (
+            "simulator.constraint_distance",
+            s.simulator.constraint_distance,
+        ),
     ] {
         if let Some(c) = value
             && !(c.is_finite() && c >= 0.0)

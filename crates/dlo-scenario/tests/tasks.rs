@@ -150,6 +150,8 @@ fn task_c_first_three_goals_between_the_pegs() {
     let loaded = first_goals("task-c", 3);
     let record = quiet_run(&loaded);
     assert!(record.summary.success, "{}", record.report());
+    assert_eq!(record.summary.decision, "constrained");
+    assert_eq!(record.summary.gripper_corrections, 0);
     assert!(record.summary.goals.iter().all(|g| g.reached));
     assert!(record.summary.max_penetration <= 0.01 * loaded.scenario.cable.radius);
 }
