@@ -2,10 +2,12 @@
 //! the shipped scenes' real constraints: Task C (m = 4, N_t = 85, the board and two
 //! pegs) and Task D (m = 8, two grippers, N_t = 85), with the gripper(s) moved next
 //! to the pegs and the model's step pointing into them, so that the programme is
-//! solved (`binding`); and the same scene with the step pointing away (`free`: the
-//! step scaled to the bound keeps every row, no solve). The model is an inverse
-//! least-squares fit (rows of the tracking points through `G`'s pseudo-inverse).
-//! Single-threaded.
+//! solved (`towards`); and the same scene with the step pointing away (`away`: on
+//! Task C the step scaled to the bound keeps every row and no solve runs; on Task D
+//! the model's predicted cable motion still meets a peg and the programme is
+//! solved). The model is an inverse least-squares fit on a random linear plant
+//! (rows of the tracking points through `G`'s pseudo-inverse). Single-threaded.
+//! What binds and how many iterations it took is printed to stderr at the start.
 
 use std::hint::black_box;
 
@@ -99,7 +101,7 @@ fn towards(r: &DVector<f64>, pegs: &[(f64, f64)], sign: f64, length: f64) -> DVe
 
 fn bench_case(c: &mut Criterion, name: &str, case: &Case, pegs: &[(f64, f64)]) {
     let settings = ConstrainedDecision::default();
-    for (label, sign) in [("binding", 1.0), ("free", -1.0)] {
+    for (label, sign) in [("towards", 1.0), ("away", -1.0)] {
         let proposal = towards(&case.r, pegs, sign, 20.0);
         let error = DVector::zeros(case.estimator.dims().1);
         let problem = DecisionProblem {
@@ -134,12 +136,12 @@ fn decision(c: &mut Criterion) {
     let task_d = case(
         "task-d",
         &[
-            60.0,
-            58.0,
+            62.0,
+            52.0,
             30.0,
             30f64.to_radians(),
-            125.0,
-            60.0,
+            118.0,
+            52.0,
             30.0,
             (-30f64).to_radians(),
         ],

@@ -200,9 +200,13 @@ impl Qp<'_> {
             cones.push(SupportedConeT::NonnegativeConeT(k));
         }
         cones.push(SupportedConeT::SecondOrderConeT(m + 1));
+        // A handful of variables and rows: no presolve; the rows are scaled alike
+        // (unit normals), so equilibration buys nothing but its setup time.
         let settings = match DefaultSettingsBuilder::default()
             .verbose(false)
             .max_iter(self.max_iterations)
+            .presolve_enable(false)
+            .equilibrate_enable(false)
             .build()
         {
             Ok(s) => s,
