@@ -14,6 +14,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
+use dlo_planner::{ConstrainedDecision, DecisionRule};
 use dlo_scenario::output::{CsvTable, write_atomic};
 use dlo_scenario::plot::{self, MseSeries};
 use dlo_scenario::spec::{EstimatorSpec, NoiseSpec};
@@ -27,9 +28,15 @@ pub(crate) const DEFAULT_N_MAX: &[usize] = &[1000, 2000, 3000, 4000, 5000, 6000]
 /// The thesis's t_max values (Figure 3.19).
 pub(crate) const DEFAULT_T_MAX: &[usize] = &[800, 1000, 2000];
 /// The built-in tasks.
-pub(crate) const DEFAULT_TASKS: &[&str] = &["task-a", "task-b", "task-c"];
+pub(crate) const DEFAULT_TASKS: &[&str] = &["task-a", "task-b", "task-c", "task-d"];
 /// The thesis's inverse formulation and the forward one.
 pub(crate) const DEFAULT_ESTIMATORS: &[&str] = &["inverse-ls", "forward-ls"];
+/// The obstacle-aware decision (the default of the shipped tasks).
+pub(crate) const DEFAULT_DECISIONS: &[&str] = &[CONSTRAINED];
+/// `PlannerSpec::decision`'s names in the grid.
+pub(crate) const CONSTRAINED: &str = "constrained";
+/// The thesis's law.
+pub(crate) const UNCONSTRAINED: &str = "unconstrained";
 /// Most points of a cell's stored MSE trend.
 const TREND_POINTS: usize = 400;
 
@@ -50,6 +57,13 @@ pub(crate) struct Cell {
     /// Which of the repeated runs (seeds) of this cell this is, from 0.
     #[serde(default)]
     pub(crate) repeat: usize,
+    /// The decision rule: `constrained` or `unconstrained`.
+    #[serde(default = "constrained")]
+    pub(crate) decision: String,
+}
+
+fn constrained() -> String {
+    CONSTRAINED.into()
 }
 
 /// A noise level, ordered by value (a grid axis).
@@ -82,9 +96,20 @@ pub(crate) struct NoiseExtras {
 }
 
 impl Cell {
-    /// A stable id, used for file names and seeds. Noise-free cells of the first
-    /// repeat keep the ids of the plain n_max x t_max grid.
+    /// A stable id, used for file names: the decision is named when it is not the
+    /// default (constrained) one.
     pub(crate) fn id(&self) -> String {
+        let base = self.base_id();
+        if self.decision == CONSTRAINED {
+            base
+        } else {
+            format!("{base}__{}", self.decision)
+        }
+    }
+
+    /// The id without the decision (both rules see the same noise): noise-free cells
+    /// of the first repeat keep the ids of the plain n_max x t_max grid.
+    fn base_id(&self) -> String {
         let base = format!(
             "{}__{}__n{}__t{}",
             self.task, self.estimator, self.n_max, self.t_max
@@ -96,10 +121,21 @@ impl Cell {
         }
     }
 
-    /// The cell's seed: FNV-1a of its id mixed with the scenario's seed.
+    /// The estimator, and the decision rule if it is not the constrained one: the
+    /// label of the cell's table and heat map.
+    pub(crate) fn variant(&self) -> String {
+        if self.decision == CONSTRAINED {
+            self.estimator.clone()
+        } else {
+            format!("{}, {}", self.estimator, self.decision)
+        }
+    }
+
+    /// The cell's seed: FNV-1a of its id without the decision (both rules see the
+    /// same noise) mixed with the scenario's seed.
     pub(crate) fn seed(&self, scenario_seed: u64) -> u64 {
         let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-        for b in self.id().bytes() {
+        for b in self.base_id().bytes() {
             h ^= u64::from(b);
             h = h.wrapping_mul(0x0000_0100_0000_01b3);
         }
@@ -129,6 +165,9 @@ pub(crate) struct CellResult {
     pub(crate) refits: usize,
     /// Largest penetration into an obstacle.
     pub(crate) max_penetration: f64,
+    /// Executed moves the simulator altered or refused.
+    #[serde(default)]
+    pub(crate) gripper_corrections: usize,
     /// Wall time of the cell (the only field that differs between identical runs).
     pub(crate) wall_seconds: f64,
     /// The MSE trend, downsampled: `(sample, mse)`.
@@ -153,13 +192,15 @@ pub(crate) struct GridOptions {
 }
 
 /// The cells of the product of the given lists, in canonical (sorted) order.
+#[cfg(test)]
 pub(crate) fn grid(
     tasks: &[String],
     estimators: &[String],
     n_max: &[usize],
     t_max: &[usize],
+    decisions: &[String],
 ) -> Vec<Cell> {
-    noisy_grid(tasks, estimators, n_max, t_max, &[0.0], 1)
+    noisy_grid(tasks, estimators, n_max, t_max, decisions, &[0.0], 1)
 }
 
 /// [`grid`] with noise levels and `repeats` seeds per cell as two more axes.
@@ -168,6 +209,7 @@ pub(crate) fn noisy_grid(
     estimators: &[String],
     n_max: &[usize],
     t_max: &[usize],
+    decisions: &[String],
     noise: &[f64],
     repeats: usize,
 ) -> Vec<Cell> {
@@ -176,16 +218,19 @@ pub(crate) fn noisy_grid(
         for estimator in estimators {
             for &n in n_max {
                 for &t in t_max {
-                    for &sigma in noise {
-                        for repeat in 0..repeats.max(1) {
-                            cells.push(Cell {
-                                task: task.clone(),
-                                estimator: estimator.clone(),
-                                n_max: n,
-                                t_max: t,
-                                noise: Noise(sigma),
-                                repeat,
-                            });
+                    for decision in decisions {
+                        for &sigma in noise {
+                            for repeat in 0..repeats.max(1) {
+                                cells.push(Cell {
+                                    task: task.clone(),
+                                    estimator: estimator.clone(),
+                                    n_max: n,
+                                    t_max: t,
+                                    decision: decision.clone(),
+                                    noise: Noise(sigma),
+                                    repeat,
+                                });
+                            }
                         }
                     }
                 }
@@ -243,6 +288,7 @@ fn failed(cell: &Cell, failure: String) -> CellResult {
         samples: 0,
         refits: 0,
         max_penetration: 0.0,
+        gripper_corrections: 0,
         wall_seconds: 0.0,
         trend: Vec::new(),
         goal_starts: Vec::new(),
@@ -258,6 +304,11 @@ fn run_cell_inner(
     let loaded = dlo_scenario::load(&cell.task)?;
     let estimator = EstimatorSpec::from_name(&cell.estimator)
         .with_context(|| format!("unknown estimator `{}`", cell.estimator))?;
+    let decision = match cell.decision.as_str() {
+        CONSTRAINED => DecisionRule::Constrained(ConstrainedDecision::default()),
+        UNCONSTRAINED => DecisionRule::Unconstrained,
+        other => bail!("unknown decision rule `{other}` (constrained or unconstrained)"),
+    };
     let opts = RunOptions {
         n_max: Some(cell.n_max),
         t_max: Some(cell.t_max),
@@ -272,6 +323,7 @@ fn run_cell_inner(
             missing_fraction: extras.missing,
             gripper_std_dev: 0.0,
         }),
+        decision: Some(decision),
     };
     let record = dlo_scenario::run(&loaded, &opts, &mut |_| {})?;
     let s: &Summary = &record.summary;
@@ -296,6 +348,7 @@ fn run_cell_inner(
         samples: s.total_samples,
         refits: s.refits,
         max_penetration: s.max_penetration,
+        gripper_corrections: s.gripper_corrections,
         wall_seconds: 0.0,
         trend,
         goal_starts,
@@ -404,6 +457,7 @@ pub(crate) fn cells_csv(results: &[CellResult]) -> String {
         "t_max",
         "noise",
         "repeat",
+        "decision",
         "success",
         "failure",
     ]
@@ -412,9 +466,15 @@ pub(crate) fn cells_csv(results: &[CellResult]) -> String {
     .collect();
     header.extend((1..=goals).map(|g| format!("final_mse_cfg{g}")));
     header.extend(
-        ["samples", "refits", "max_penetration", "wall_seconds"]
-            .iter()
-            .map(|s| s.to_string()),
+        [
+            "samples",
+            "refits",
+            "max_penetration",
+            "gripper_corrections",
+            "wall_seconds",
+        ]
+        .iter()
+        .map(|s| s.to_string()),
     );
     let mut t = CsvTable::new(header);
     for r in results {
@@ -425,6 +485,7 @@ pub(crate) fn cells_csv(results: &[CellResult]) -> String {
             r.cell.t_max.to_string(),
             r.cell.noise.0.to_string(),
             r.cell.repeat.to_string(),
+            r.cell.decision.clone(),
             r.success.to_string(),
             r.failure.clone().unwrap_or_default(),
         ];
@@ -439,6 +500,7 @@ pub(crate) fn cells_csv(results: &[CellResult]) -> String {
         row.push(r.samples.to_string());
         row.push(r.refits.to_string());
         row.push(format!("{:?}", r.max_penetration));
+        row.push(r.gripper_corrections.to_string());
         row.push(format!("{:.3}", r.wall_seconds));
         t.push(row);
     }
@@ -489,7 +551,7 @@ pub(crate) fn table_md(results: &[CellResult]) -> String {
     let mut groups: BTreeMap<(String, String, usize), Vec<&CellResult>> = BTreeMap::new();
     for r in plain {
         groups
-            .entry((r.cell.task.clone(), r.cell.estimator.clone(), r.cell.t_max))
+            .entry((r.cell.task.clone(), r.cell.variant(), r.cell.t_max))
             .or_default()
             .push(r);
     }
@@ -535,7 +597,7 @@ fn success_rates(results: &[&CellResult]) -> BTreeMap<RateKey, BTreeMap<Noise, (
     for r in results {
         let key = (
             r.cell.task.clone(),
-            r.cell.estimator.clone(),
+            r.cell.variant(),
             r.cell.n_max,
             r.cell.t_max,
         );
@@ -588,7 +650,7 @@ fn success_plot(out: &Path, results: &[CellResult]) -> Result<()> {
     let mut by: BTreeMap<(String, String), BTreeMap<Noise, (usize, usize)>> = BTreeMap::new();
     for r in results {
         let e = by
-            .entry((r.cell.task.clone(), r.cell.estimator.clone()))
+            .entry((r.cell.task.clone(), r.cell.variant()))
             .or_default()
             .entry(r.cell.noise)
             .or_default();
@@ -645,7 +707,7 @@ pub(crate) fn write_outputs(out: &Path, results: &[CellResult]) -> Result<()> {
             .iter()
             .filter(|r| r.cell.n_max == n_pick)
             .map(|r| MseSeries {
-                label: format!("{} t_max = {}", r.cell.estimator, r.cell.t_max),
+                label: format!("{} t_max = {}", r.cell.variant(), r.cell.t_max),
                 points: r.trend.iter().map(|&(s, m)| (s as f64, m)).collect(),
             })
             .collect();
@@ -665,7 +727,7 @@ pub(crate) fn write_outputs(out: &Path, results: &[CellResult]) -> Result<()> {
         .filter(|r| r.cell.noise.0 == 0.0 && r.cell.repeat == 0)
     {
         groups
-            .entry((r.cell.task.clone(), r.cell.estimator.clone()))
+            .entry((r.cell.task.clone(), r.cell.variant()))
             .or_default()
             .push(r);
     }
@@ -689,7 +751,7 @@ pub(crate) fn write_outputs(out: &Path, results: &[CellResult]) -> Result<()> {
             })
             .collect();
         plot::heat_map(
-            &out.join(format!("heatmap_{task}_{est}.svg")),
+            &out.join(format!("heatmap_{task}_{}.svg", est.replace(", ", "_"))),
             &format!("{task}, {est}: samples to success (grey: failed)"),
             "n_max",
             "t_max",
@@ -737,6 +799,7 @@ mod tests {
             &["forward-ls".into(), "inverse-ls".into()],
             &[300, 2000],
             &[200],
+            &[CONSTRAINED.into()],
         )
     }
 
@@ -818,6 +881,7 @@ mod tests {
             t_max: 200,
             noise: Noise(0.0),
             repeat: 0,
+            decision: CONSTRAINED.into(),
         });
         cells.sort();
         let out = tmp("fail");
@@ -867,6 +931,7 @@ mod tests {
                 t_max: 10,
                 noise: Noise(0.0),
                 repeat: 0,
+                decision: CONSTRAINED.into(),
             },
             Some(10),
             None,
@@ -884,6 +949,7 @@ mod tests {
                 &["forward-ls".into()],
                 &[2000],
                 &[1000],
+                &[CONSTRAINED.into()],
                 noise,
                 seeds,
             )
@@ -891,7 +957,13 @@ mod tests {
         // The noise-free grid keeps its ids (and so its seeds and results).
         assert_eq!(
             one(&[0.0], 1),
-            grid(&["task-a".into()], &["forward-ls".into()], &[2000], &[1000])
+            grid(
+                &["task-a".into()],
+                &["forward-ls".into()],
+                &[2000],
+                &[1000],
+                &[CONSTRAINED.into()]
+            )
         );
         assert_eq!(one(&[0.0], 1)[0].id(), "task-a__forward-ls__n2000__t1000");
         let cells = one(&[0.0, 0.5], 3);
@@ -910,6 +982,7 @@ mod tests {
             &["forward-ls".into()],
             &[2000],
             &[1000],
+            &[CONSTRAINED.into()],
             &[0.0, 1.0],
             2,
         );

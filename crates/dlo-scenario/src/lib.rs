@@ -8,7 +8,7 @@
 //!
 //! - [`spec`]: the file format (`docs/scenario-format.md` documents it for users);
 //!   [`load`] and [`parse`] read and validate a file; [`BUILTIN`] holds the thesis's
-//!   three tasks, embedded.
+//!   three tasks and our two-gripper Task D, embedded.
 //! - [`Simulation`]: the simulated plant, implementing [`dlo_planner::Plant`].
 //! - [`teach`]: goals taught as in the thesis (drive the gripper along waypoints,
 //!   record the cable, reset).
