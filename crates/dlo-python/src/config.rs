@@ -32,6 +32,9 @@ use crate::fit::estimator_config;
 /// stall, stall_window, stall_min_improvement: the stall test (on, 2000, 0.01).
 /// excitation, half_cycles: per-DOF dither amplitudes (and half-cycle counts) of the
 ///     initial motions. refit_on_zero_step: fit again before failing on a zero step.
+/// tracker_std: the tracker's error per coordinate; above 0 the planner works on its
+///     shape estimate (a Kalman filter per point, outliers gated, hidden points
+///     predicted) instead of the raw points (default 0: points used as observed).
 #[pyclass(name = "PlannerConfig", module = "dlo", frozen)]
 #[derive(Debug, Clone)]
 pub(crate) struct PyPlannerConfig {
@@ -106,7 +109,7 @@ impl PyPlannerConfig {
         dof_scales=None, min_step=None, limits=None, forbidden=None, goal_forbidden=None,
         max_samples_per_goal=None, max_samples_total=None, stall=true, stall_window=None,
         stall_min_improvement=None, excitation=None, half_cycles=None,
-        refit_on_zero_step=None
+        refit_on_zero_step=None, tracker_std=None
     ))]
     fn new(
         goals: &Bound<'_, PyAny>,
@@ -132,6 +135,7 @@ impl PyPlannerConfig {
         excitation: Option<&Bound<'_, PyAny>>,
         half_cycles: Option<Vec<u32>>,
         refit_on_zero_step: Option<bool>,
+        tracker_std: Option<f64>,
     ) -> PyResult<Self> {
         let (goal_points, n_t) = read_goals(goals)?;
         let eps = arrays::vector(thresholds, Some(goal_points.len()), "thresholds")?;
@@ -220,6 +224,9 @@ impl PyPlannerConfig {
         };
         if let Some(b) = refit_on_zero_step {
             config.refit_on_zero_step = b;
+        }
+        if let Some(std) = tracker_std {
+            config.shape_filter = dlo_planner::ShapeFilterConfig::for_tracker(std);
         }
 
         let mut estimator = estimator_config(estimator, estimator_options)?;

@@ -126,14 +126,22 @@ impl PyPlanner {
         points: &Bound<'_, PyAny>,
         r: &Bound<'_, PyAny>,
         contacts: Option<Vec<usize>>,
+        visible: Option<Vec<bool>>,
     ) -> PyResult<Observation> {
         let points = arrays::points(points, Some(self.n_t), "points")?;
         let r = arrays::vector(r, Some(self.m), "r")?;
         let obs = Observation::from_slices(&points, &r);
-        Ok(match contacts {
+        let obs = match contacts {
             Some(ids) => obs.with_contacts(ids.into_iter().map(ObstacleId).collect::<Vec<_>>()),
             None => obs,
-        })
+        };
+        match visible {
+            Some(v) if v.len() != self.n_t => Err(pyo3::exceptions::PyValueError::new_err(
+                format!("`visible` has {} flags, expected one per tracking point ({})", v.len(), self.n_t),
+            )),
+            Some(v) => Ok(obs.with_visible(v)),
+            None => Ok(obs),
+        }
     }
 
     /// One step without the GIL, and its command for Python.
@@ -224,15 +232,18 @@ impl PyPlanner {
     /// sensed. After a "move", execute `dr` and step with the new observation; the
     /// difference is recorded as a sample. A wrong shape raises ValueError and leaves
     /// the planner as it was; a non-finite value fails the run (kind "failed").
-    #[pyo3(signature = (points, r, contacts=None))]
+    /// visible: one flag per tracking point, False where the tracker lost it (its
+    /// coordinates, NaN allowed, are then ignored); None: every point was seen.
+    #[pyo3(signature = (points, r, contacts=None, visible=None))]
     fn step(
         &self,
         py: Python<'_>,
         points: &Bound<'_, PyAny>,
         r: &Bound<'_, PyAny>,
         contacts: Option<Vec<usize>>,
+        visible: Option<Vec<bool>>,
     ) -> PyResult<PyCommand> {
-        let obs = self.observation(points, r, contacts)?;
+        let obs = self.observation(points, r, contacts, visible)?;
         self.step_obs(py, &obs)
     }
 
@@ -252,7 +263,7 @@ impl PyPlanner {
                 Ok(o) => o,
                 Err(e) => return Err(self.plant_failed(py, PlantOperation::Observe, e)),
             };
-            let obs = self.observation(&observed.0, &observed.1, observed.2)?;
+            let obs = self.observation(&observed.0, &observed.1, observed.2, None)?;
             let command = self.step_obs(py, &obs)?;
             match command.kind {
                 "move" => {

@@ -63,6 +63,9 @@ class PlannerConfig:
     excitation, half_cycles: per-DOF dither amplitudes (and half-cycle counts) of
         the initial motions.
     refit_on_zero_step: fit again before failing on a zero step (default True).
+    tracker_std: the tracker's error per coordinate; above 0 the planner works on its
+        shape estimate (outliers gated, hidden points predicted) instead of the raw
+        points (default 0).
     """
 
     def __init__(
@@ -91,6 +94,7 @@ class PlannerConfig:
         excitation: Sequence[float] | ArrayLike | None = None,
         half_cycles: Sequence[int] | None = None,
         refit_on_zero_step: bool | None = None,
+        tracker_std: float | None = None,
     ) -> None: ...
     @property
     def dof(self) -> int:
@@ -140,6 +144,7 @@ class Planner:
         points: ArrayLike,
         r: ArrayLike,
         contacts: Sequence[int] | None = None,
+        visible: Sequence[bool] | None = None,
     ) -> Command:
         """Takes in an observation and answers what to do next.
 
@@ -147,6 +152,8 @@ class Planner:
         gripper configuration, ``(m,)``; contacts: the obstacle ids touched now, or
         ``None`` if not sensed. A wrong shape raises ``ValueError`` and leaves the
         planner as it was; a non-finite value fails the run (``kind == "failed"``).
+        visible: one flag per tracking point, ``False`` where the tracker lost it (its
+        coordinates, NaN allowed, are ignored); ``None``: every point was seen.
         """
     def run(
         self,
