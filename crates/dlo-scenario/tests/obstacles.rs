@@ -108,12 +108,15 @@ fn task_d_two_grippers_reach_every_goal_clear_of_the_pegs_and_each_other() {
             }
         }
     }
-    // Every decision was a constrained one, with its rows recorded.
+    // Every decision was a constrained one, with the simulator's rows: 4 z limits,
+    // 2 x 3 gripper-obstacle rows (board and pegs), separation and cable length at
+    // least (the run asks for constraints only before a decision,
+    // `Planner::wants_constraints`, and never missed one).
     let constrained = record
         .trace
         .events
         .iter()
-        .filter(|e| matches!(e, Event::ConstrainedDecision { rows, .. } if *rows > 0))
+        .filter(|e| matches!(e, Event::ConstrainedDecision { rows, .. } if *rows >= 12))
         .count();
     let decisions = record
         .trace
