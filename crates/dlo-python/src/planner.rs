@@ -136,9 +136,13 @@ impl PyPlanner {
             None => obs,
         };
         match visible {
-            Some(v) if v.len() != self.n_t => Err(pyo3::exceptions::PyValueError::new_err(
-                format!("`visible` has {} flags, expected one per tracking point ({})", v.len(), self.n_t),
-            )),
+            Some(v) if v.len() != self.n_t => {
+                Err(pyo3::exceptions::PyValueError::new_err(format!(
+                    "`visible` has {} flags, expected one per tracking point ({})",
+                    v.len(),
+                    self.n_t
+                )))
+            }
             Some(v) => Ok(obs.with_visible(v)),
             None => Ok(obs),
         }
