@@ -645,7 +645,7 @@ mod tests {
         assert_eq!(c[0], 2.0);
         assert_eq!(c[3 * (N - 1)], (N - 2) as f64);
         // The next observation that shows them is taken (almost) as it is.
-        est.step_unchecked(&DVector::zeros(2), &truth, &vec![true; N]);
+        est.step_unchecked(&DVector::zeros(2), &truth, &[true; N]);
         assert!((est.points()[0] - 0.0).abs() < 0.02, "{}", est.points()[0]);
     }
 
@@ -653,11 +653,10 @@ mod tests {
     fn a_perfect_tracker_passes_the_observations_through() {
         let mut rng = ChaCha8Rng::seed_from_u64(1);
         let z0 = observe(&truth_at(&DVector::zeros(2)), 0.3, &mut rng);
-        let mut est =
-            ShapeEstimate::new_unchecked(ShapeFilterConfig::default(), &z0, &vec![true; N]);
+        let mut est = ShapeEstimate::new_unchecked(ShapeFilterConfig::default(), &z0, &[true; N]);
         est.set_forward(jacobian()).unwrap();
         let z1 = observe(&truth_at(&DVector::from_vec(vec![1.0, 0.5])), 0.3, &mut rng);
-        est.step_unchecked(&DVector::from_vec(vec![1.0, 0.5]), &z1, &vec![true; N]);
+        est.step_unchecked(&DVector::from_vec(vec![1.0, 0.5]), &z1, &[true; N]);
         assert_eq!(est.points(), &z1);
         assert_eq!(est.goal_test_mse(2.0), 2.0);
     }
@@ -665,7 +664,7 @@ mod tests {
     #[test]
     fn the_goal_test_bounds_the_true_mse_from_above() {
         let mut est =
-            ShapeEstimate::new_unchecked(noisy(1.0), &truth_at(&DVector::zeros(2)), &vec![true; N]);
+            ShapeEstimate::new_unchecked(noisy(1.0), &truth_at(&DVector::zeros(2)), &[true; N]);
         let e = est.rms_error();
         assert!((e - 3f64.sqrt()).abs() < 1e-12, "{e}");
         assert_eq!(est.goal_test_mse(4.0), (2.0 + e).powi(2));
