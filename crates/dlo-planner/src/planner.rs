@@ -88,6 +88,10 @@ struct Decision {
 
 /// `mse` of the observation's visible points to `goal` (the mean over those points).
 fn observed_mse(obs: &Observation, goal: &[f64]) -> f64 {
+    if obs.hidden() == 0 {
+        // The same operations as the estimate's MSE, so the same bits noise-free.
+        return mse(obs.points.as_slice(), goal);
+    }
     let (sum, count) = (0..obs.points.len() / 3)
         .filter(|&i| obs.is_visible(i))
         .fold((0.0, 0usize), |(sum, count), i| {
