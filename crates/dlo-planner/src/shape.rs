@@ -22,8 +22,10 @@
 //!   taken as it is: the model, not the tracker, was wrong); otherwise
 //!   `c_i += K nu`, `P_i = (1 - K) P_i` with `K = P_i / S`.
 //! - A hidden point keeps its prediction, and its variance grows.
-//! - A point never seen yet (hidden in the first observation) is interpolated along
-//!   the cable from its nearest visible neighbours, with a large variance.
+//! - A point never seen yet (hidden since the first observation) follows the cable:
+//!   it is interpolated along the cable from its nearest visible neighbours (or
+//!   moves with the nearest one at an end), with a large variance. The model cannot
+//!   learn such a point's motion, since no sample shows it.
 //!
 //! With `measurement_std = 0` (a perfect tracker, the default) every visible point is
 //! taken as observed, bit for bit: the planner then behaves as the thesis's does.
@@ -170,6 +172,8 @@ pub struct ShapeEstimate {
     /// Variance per point (per coordinate); `INFINITY` before a point was ever seen.
     var: Vec<f64>,
     rejections: Vec<u32>,
+    /// Whether each point was ever visible.
+    seen: Vec<bool>,
     /// The forward model used to predict (`d x m`), once the estimator has one.
     forward: Option<DMatrix<f64>>,
 }
@@ -241,6 +245,7 @@ impl ShapeEstimate {
             c: points.clone(),
             var: vec![r; n],
             rejections: vec![0; n],
+            seen: visible.to_vec(),
             forward: None,
         };
         est.fill_unseen(visible);
@@ -373,6 +378,7 @@ impl ShapeEstimate {
         if r > 0.0 {
             self.fade(points, visible);
         }
+        let before = self.c.clone();
         for (i, &seen) in visible.iter().enumerate() {
             if !seen {
                 stats.missing += 1;
@@ -408,7 +414,37 @@ impl ShapeEstimate {
             self.var[i] = var;
             self.rejections[i] = 0;
         }
+        self.follow_unseen(visible, &before);
+        for (ever, &now) in self.seen.iter_mut().zip(visible) {
+            *ever |= now;
+        }
         stats
+    }
+
+    /// Points never seen have no motion of their own in the samples, so the model
+    /// cannot learn to predict them: they follow the cable instead, on the straight
+    /// line between their nearest visible neighbours, or, at an end of the cable,
+    /// moving as the nearest visible point moved in this update.
+    fn follow_unseen(&mut self, visible: &[bool], before: &DVector<f64>) {
+        if self.seen.iter().all(|s| *s) {
+            return;
+        }
+        let known: Vec<usize> = (0..visible.len()).filter(|&i| visible[i]).collect();
+        for i in (0..visible.len()).filter(|&i| !self.seen[i] && !visible[i]) {
+            let after = known.partition_point(|&k| k < i);
+            let value = match (after.checked_sub(1).map(|j| known[j]), known.get(after)) {
+                (Some(a), Some(&b)) => {
+                    let t = (i - a) as f64 / (b - a) as f64;
+                    self.c.fixed_rows::<3>(3 * a) * (1.0 - t) + self.c.fixed_rows::<3>(3 * b) * t
+                }
+                (Some(j), None) | (None, Some(&j)) => {
+                    self.c.fixed_rows::<3>(3 * i)
+                        + (self.c.fixed_rows::<3>(3 * j) - before.fixed_rows::<3>(3 * j))
+                }
+                (None, None) => continue,
+            };
+            self.c.fixed_rows_mut::<3>(3 * i).copy_from(&value);
+        }
     }
 
     /// Inflates the predicted variances when the prediction, not the tracker, is
@@ -647,6 +683,24 @@ mod tests {
         // The next observation that shows them is taken (almost) as it is.
         est.step_unchecked(&DVector::zeros(2), &truth, &[true; N]);
         assert!((est.points()[0] - 0.0).abs() < 0.02, "{}", est.points()[0]);
+    }
+
+    #[test]
+    fn a_point_never_seen_follows_its_neighbours() {
+        // No model at all: only the neighbours can tell where point 20 went.
+        let mut visible = vec![true; N];
+        visible[20] = false;
+        let mut r = DVector::zeros(2);
+        let mut est = ShapeEstimate::new_unchecked(noisy(0.01), &truth_at(&r), &visible);
+        for _ in 0..50 {
+            let dr = DVector::from_vec(vec![0.1, 0.05]);
+            r += &dr;
+            est.step_unchecked(&dr, &truth_at(&r), &visible);
+        }
+        let truth = truth_at(&r);
+        let err = (est.points().fixed_rows::<3>(60) - truth.fixed_rows::<3>(60)).norm();
+        // Linear along the cable here, so the interpolation is exact to rounding.
+        assert!(err < 1e-9, "error {err}");
     }
 
     #[test]

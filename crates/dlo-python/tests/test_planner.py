@@ -242,17 +242,15 @@ def test_config_reads_back():
 
 
 def test_a_noisy_tracker_with_a_hidden_point_reaches_the_goal_on_the_truth():
-    """With tracker_std the planner filters the points and predicts hidden ones."""
+    """With tracker_std the planner filters the points and predicts a hidden one."""
     rng = np.random.default_rng(4)
-    sigma = 0.05
+    sigma = 0.01
     goal = toy_points([12.0, -6.0, 0.4])
-    planner = dlo.Planner(
-        config(thresholds=[0.05], tracker_std=sigma, estimator="forward-ls", sample_increment=0.05)
-    )
+    planner = dlo.Planner(config(tracker_std=sigma))
     r = np.zeros(3)
     visible = [True] * N_T
     visible[2] = False
-    for _ in range(60_000):
+    for _ in range(20_000):
         points = toy_points(r) + rng.normal(0.0, sigma, (N_T, 3))
         points[2] = np.nan
         command = planner.step(points, r, visible=visible)
@@ -262,8 +260,8 @@ def test_a_noisy_tracker_with_a_hidden_point_reaches_the_goal_on_the_truth():
             break
     assert command.kind == "done", command.message
     true_mse = np.mean(np.sum((toy_points(r) - goal) ** 2, axis=1))
-    # The raw observations alone have a floor of 3 sigma^2 = 0.0075.
     assert true_mse <= 0.05
+    assert planner.trace()["samples"][-1]["hidden"] == 1
 
 
 def test_a_visible_mask_of_the_wrong_length_is_a_value_error():

@@ -8,7 +8,7 @@ import dlo
 
 
 def test_tasks_are_the_thesis_tasks():
-    assert dlo.tasks() == ["task-a", "task-b", "task-c"]
+    assert dlo.tasks() == ["task-a", "task-b", "task-c", "task-d"]
 
 
 def test_run_task_a_succeeds_and_returns_summary_json(tmp_path):
