@@ -30,7 +30,7 @@
 //! With `measurement_std = 0` (a perfect tracker, the default) every visible point is
 //! taken as observed, bit for bit: the planner then behaves as the thesis's does.
 
-use nalgebra::{DMatrix, DVector};
+use nalgebra::{DMatrix, DVector, Vector3};
 use serde::{Deserialize, Serialize};
 
 use crate::config::ConfigError;
@@ -291,11 +291,7 @@ impl ShapeEstimate {
             });
         }
         if a.iter().any(|v| !v.is_finite()) {
-            return Err(ConfigError::InvalidParameter {
-                field: "forward".into(),
-                value: "a non-finite entry".into(),
-                rule: "must be finite",
-            });
+            return Err(non_finite("forward"));
         }
         self.forward = Some(a);
         Ok(())
@@ -330,11 +326,7 @@ impl ShapeEstimate {
             });
         }
         if dr.iter().any(|v| !v.is_finite()) {
-            return Err(ConfigError::InvalidParameter {
-                field: "dr".into(),
-                value: "a non-finite entry".into(),
-                rule: "must be finite",
-            });
+            return Err(non_finite("dr"));
         }
         Ok(self.step_unchecked(dr, points, visible))
     }
@@ -431,13 +423,9 @@ impl ShapeEstimate {
         }
         let known: Vec<usize> = (0..visible.len()).filter(|&i| visible[i]).collect();
         for i in (0..visible.len()).filter(|&i| !self.seen[i] && !visible[i]) {
-            let after = known.partition_point(|&k| k < i);
-            let value = match (after.checked_sub(1).map(|j| known[j]), known.get(after)) {
-                (Some(a), Some(&b)) => {
-                    let t = (i - a) as f64 / (b - a) as f64;
-                    self.c.fixed_rows::<3>(3 * a) * (1.0 - t) + self.c.fixed_rows::<3>(3 * b) * t
-                }
-                (Some(j), None) | (None, Some(&j)) => {
+            let value = match neighbours(&known, i) {
+                (Some(a), Some(b)) => self.between(a, b, i),
+                (Some(j), None) | (None, Some(j)) => {
                     self.c.fixed_rows::<3>(3 * i)
                         + (self.c.fixed_rows::<3>(3 * j) - before.fixed_rows::<3>(3 * j))
                 }
@@ -503,19 +491,39 @@ impl ShapeEstimate {
             if visible[i] {
                 continue;
             }
-            let after = known.partition_point(|&k| k < i);
-            let value = match (after.checked_sub(1).map(|j| known[j]), known.get(after)) {
-                (Some(a), Some(&b)) => {
-                    let t = (i - a) as f64 / (b - a) as f64;
-                    self.c.fixed_rows::<3>(3 * a) * (1.0 - t) + self.c.fixed_rows::<3>(3 * b) * t
-                }
-                (Some(a), None) => self.c.fixed_rows::<3>(3 * a).into_owned(),
-                (None, Some(&b)) => self.c.fixed_rows::<3>(3 * b).into_owned(),
+            let value = match neighbours(&known, i) {
+                (Some(a), Some(b)) => self.between(a, b, i),
+                (Some(j), None) | (None, Some(j)) => self.c.fixed_rows::<3>(3 * j).into_owned(),
                 (None, None) => continue,
             };
             self.c.fixed_rows_mut::<3>(3 * i).copy_from(&value);
             self.var[i] = big;
         }
+    }
+
+    /// Point `i`'s place on the straight line (by index, i.e. arc length) between the
+    /// estimates of points `a < i < b`.
+    fn between(&self, a: usize, b: usize, i: usize) -> Vector3<f64> {
+        let t = (i - a) as f64 / (b - a) as f64;
+        self.c.fixed_rows::<3>(3 * a) * (1.0 - t) + self.c.fixed_rows::<3>(3 * b) * t
+    }
+}
+
+/// The nearest entries of the sorted `known` below and above `i`.
+fn neighbours(known: &[usize], i: usize) -> (Option<usize>, Option<usize>) {
+    let after = known.partition_point(|&k| k < i);
+    (
+        after.checked_sub(1).map(|j| known[j]),
+        known.get(after).copied(),
+    )
+}
+
+/// The error of a non-finite `field`.
+fn non_finite(field: &str) -> ConfigError {
+    ConfigError::InvalidParameter {
+        field: field.into(),
+        value: "a non-finite entry".into(),
+        rule: "must be finite",
     }
 }
 

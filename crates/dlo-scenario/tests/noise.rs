@@ -2,7 +2,10 @@
 //! with hidden points), judged on the simulator's true shape; and the tracker's
 //! determinism.
 
-use dlo_scenario::spec::{GoalsSpec, NoiseSpec};
+mod common;
+
+use common::first_goals;
+use dlo_scenario::spec::NoiseSpec;
 use dlo_scenario::{LoadedScenario, RunOptions, load, run};
 
 fn noise(std_dev: f64) -> NoiseSpec {
@@ -13,21 +16,6 @@ fn noise(std_dev: f64) -> NoiseSpec {
         missing_fraction: 0.0,
         gripper_std_dev: 0.0,
     }
-}
-
-/// A built-in task cut to its first `goals` goals.
-fn first_goals(task: &str, goals: usize) -> LoadedScenario {
-    let mut loaded = load(task).unwrap();
-    if let GoalsSpec::Taught {
-        waypoints,
-        thresholds,
-        ..
-    } = &mut loaded.scenario.goals
-    {
-        waypoints.truncate(goals);
-        thresholds.truncate(goals);
-    }
-    loaded
 }
 
 fn noisy_run(loaded: &LoadedScenario, spec: NoiseSpec, seed: u64) -> dlo_scenario::RunRecord {

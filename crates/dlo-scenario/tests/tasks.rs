@@ -1,8 +1,10 @@
 //! The shipped tasks run end to end, reproducibly, and write their outputs.
 
+mod common;
+
+use common::first_goals;
 use std::path::PathBuf;
 
-use dlo_scenario::spec::GoalsSpec;
 use dlo_scenario::{LoadedScenario, RunOptions, Simulation, load, parse, run, teach};
 
 fn tmp(name: &str) -> PathBuf {
@@ -13,21 +15,6 @@ fn tmp(name: &str) -> PathBuf {
 
 fn quiet_run(loaded: &LoadedScenario) -> dlo_scenario::RunRecord {
     run(loaded, &RunOptions::default(), &mut |_| {}).expect("the scenario runs")
-}
-
-/// A built-in task cut to its first `goals` goals.
-fn first_goals(task: &str, goals: usize) -> LoadedScenario {
-    let mut loaded = load(task).unwrap();
-    if let GoalsSpec::Taught {
-        waypoints,
-        thresholds,
-        ..
-    } = &mut loaded.scenario.goals
-    {
-        waypoints.truncate(goals);
-        thresholds.truncate(goals);
-    }
-    loaded
 }
 
 #[test]
