@@ -114,7 +114,45 @@ impl Qp<'_> {
                 iterations: 0,
             };
         }
-        self.solve_conic(true)
+        self.solve_needed()
+    }
+
+    /// The interior-point solve without the rows that no point of the ball can
+    /// violate (`b_i >= u |a_i|`, the far obstacles' rows): they cannot bind nor take
+    /// part in a contradiction, and each costs the solver a row. Active rows are
+    /// found on the whole programme.
+    fn solve_needed(&self) -> QpOutcome {
+        let norm = |row: &[f64]| row.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let needed: Vec<usize> = (0..self.k())
+            .filter(|&i| self.b[i] < self.radius * norm(self.row(i)))
+            .collect();
+        if needed.len() == self.k() {
+            return self.solve_conic(true);
+        }
+        let part = self.subset(&needed, self.radius);
+        let reduced = Qp {
+            a: &part.a,
+            b: &part.b,
+            ..*self
+        };
+        match reduced.solve_conic(true) {
+            QpOutcome::Solved {
+                x,
+                ball_active,
+                iterations,
+                ..
+            } => QpOutcome::Solved {
+                active: self.active_rows(&x),
+                x,
+                ball_active,
+                iterations,
+            },
+            QpOutcome::Infeasible { rows, ball } => QpOutcome::Infeasible {
+                rows: rows.into_iter().map(|i| needed[i]).collect(),
+                ball,
+            },
+            failed => failed,
+        }
     }
 
     /// The programme with only `rows` (and the ball of `radius`, none if infinite).
@@ -201,7 +239,10 @@ impl Qp<'_> {
         }
         cones.push(SupportedConeT::SecondOrderConeT(m + 1));
         // A handful of variables and rows: no presolve; the rows are scaled alike
-        // (unit normals), so equilibration buys nothing but its setup time.
+        // (unit normals), so equilibration buys nothing but its setup time. Iterative
+        // refinement of the KKT solves stays on: without it the decision costs about
+        // 0.75x on `benches/decision.rs`'s Task D cases, but Task C's third goal
+        // fails with `InsufficientProgress`.
         let settings = match DefaultSettingsBuilder::default()
             .verbose(false)
             .max_iter(self.max_iterations)
@@ -347,6 +388,31 @@ mod tests {
         };
         let h = std::f64::consts::FRAC_1_SQRT_2;
         assert!((x[0] - h).abs() < 1e-6 && (x[1] + h).abs() < 1e-6, "{x:?}");
+    }
+
+    #[test]
+    fn rows_the_ball_cannot_reach_change_nothing_and_keep_their_numbers() {
+        // Row 0 (x1 <= 10, u = 5) is out of the ball's reach; row 1 binds.
+        let with = solve(&[2.0, 0.0], &[0.0, 1.0, 1.0, 0.0], &[10.0, 1.0], 5.0);
+        let without = solve(&[2.0, 0.0], &[1.0, 0.0], &[1.0], 5.0);
+        let (QpOutcome::Solved { x, active, .. }, QpOutcome::Solved { x: x1, .. }) =
+            (&with, &without)
+        else {
+            panic!("solved: {with:?} {without:?}")
+        };
+        assert!((x[0] - x1[0]).abs() < 1e-9 && (x[1] - x1[1]).abs() < 1e-9);
+        assert_eq!(active, &vec![1]);
+        // An infeasible set is named in the whole programme's numbering.
+        let out = solve(
+            &[1.0, 0.0],
+            &[0.0, 1.0, 1.0, 0.0, -1.0, 0.0],
+            &[10.0, -1.0, -1.0],
+            5.0,
+        );
+        assert!(
+            matches!(&out, QpOutcome::Infeasible { rows, .. } if rows == &[1, 2]),
+            "{out:?}"
+        );
     }
 
     #[test]
