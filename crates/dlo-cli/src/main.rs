@@ -68,6 +68,10 @@ enum Command {
         /// `unconstrained` (the thesis's law).
         #[arg(long)]
         decision: Option<DecisionArg>,
+        /// Override the scenario's window rule: `fixed` (the newest n_max samples) or
+        /// `adaptive` (cut when the model stops predicting, at most n_max samples).
+        #[arg(long)]
+        window: Option<WindowArg>,
         /// Let the simulated gripper slide along an obstacle it is driven into,
         /// instead of refusing the move (`simulator.slide_along_obstacles`).
         #[arg(long)]
@@ -157,6 +161,7 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
             outliers,
             missing,
             decision,
+            window,
             slide,
         } => {
             let estimator = estimator
@@ -175,6 +180,7 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
                     .map(|std_dev| noise_spec(std_dev, outliers.as_deref(), missing))
                     .transpose()?,
                 decision: decision.map(DecisionArg::rule),
+                window: window.map(WindowArg::rule),
                 ..RunOptions::default()
             };
             let mut loaded = dlo_scenario::load(&scenario)?;
@@ -246,6 +252,24 @@ impl DecisionArg {
                 dlo_planner::DecisionRule::Constrained(dlo_planner::ConstrainedDecision::default())
             }
             Self::Unconstrained => dlo_planner::DecisionRule::Unconstrained,
+        }
+    }
+}
+
+/// `--window`.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum WindowArg {
+    Fixed,
+    Adaptive,
+}
+
+impl WindowArg {
+    fn rule(self) -> dlo_planner::WindowRule {
+        match self {
+            Self::Fixed => dlo_planner::WindowRule::Fixed,
+            Self::Adaptive => {
+                dlo_planner::WindowRule::Adaptive(dlo_planner::AdaptiveWindow::default())
+            }
         }
     }
 }

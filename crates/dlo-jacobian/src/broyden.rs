@@ -186,6 +186,66 @@ impl Broyden {
         }
         Ok(r)
     }
+
+    /// Fits on `window`: a batch forward fit first if `reinit_first` (or if never
+    /// initialised), then the inverse; on failure the previous model is restored.
+    fn fit(
+        &mut self,
+        window: &SampleWindow,
+        reinit_first: bool,
+    ) -> Result<FitReport, JacobianError> {
+        check_window(window, self.m, self.d)?;
+        let mut reinit = false;
+        if !self.initialised || reinit_first {
+            if window.len() < self.min_samples {
+                return Err(JacobianError::TooFewSamples {
+                    have: window.len(),
+                    need: self.min_samples,
+                });
+            }
+            let (a, _, _, _) =
+                batch_forward(window, &self.scales, self.config.rcond, &mut self.eig)?;
+            self.a_prev
+                .as_mut_slice()
+                .copy_from_slice(self.a.as_slice());
+            self.a.as_mut_slice().copy_from_slice(a.as_slice());
+            reinit = true;
+        } else if window.is_empty() {
+            return Err(JacobianError::TooFewSamples { have: 0, need: 1 });
+        }
+        let n = window.len();
+        let residual_rms = (forward_rss(&self.a, window) / n as f64).sqrt();
+        let result = if residual_rms.is_finite() {
+            self.update_inverse()
+        } else {
+            Err(JacobianError::Numerical {
+                stage: "broyden refit",
+                detail: "non-finite residual over the window (sample values overflow)".into(),
+            })
+        };
+        let (rank, condition) = match result {
+            Ok(r) => r,
+            Err(e) => {
+                if reinit {
+                    self.a
+                        .as_mut_slice()
+                        .copy_from_slice(self.a_prev.as_slice());
+                }
+                return Err(e);
+            }
+        };
+        if reinit {
+            self.initialised = true;
+            self.updates = 0;
+        }
+        Ok(FitReport {
+            samples: n,
+            rank,
+            condition_number: condition,
+            residual_rms,
+            recomputed_statistics: reinit,
+        })
+    }
 }
 
 impl Estimator for Broyden {
@@ -261,59 +321,12 @@ impl Estimator for Broyden {
     }
 
     fn refit(&mut self, window: &SampleWindow) -> Result<FitReport, JacobianError> {
-        check_window(window, self.m, self.d)?;
-        let mut reinit = false;
-        if !self.initialised || self.config.reinit_on_refit {
-            if window.len() < self.min_samples {
-                return Err(JacobianError::TooFewSamples {
-                    have: window.len(),
-                    need: self.min_samples,
-                });
-            }
-            let (a, _, _, _) =
-                batch_forward(window, &self.scales, self.config.rcond, &mut self.eig)?;
-            self.a_prev
-                .as_mut_slice()
-                .copy_from_slice(self.a.as_slice());
-            self.a.as_mut_slice().copy_from_slice(a.as_slice());
-            reinit = true;
-        } else if window.is_empty() {
-            return Err(JacobianError::TooFewSamples { have: 0, need: 1 });
-        }
-        let n = window.len();
-        let residual_rms = (forward_rss(&self.a, window) / n as f64).sqrt();
-        let result = if residual_rms.is_finite() {
-            self.update_inverse()
-        } else {
-            Err(JacobianError::Numerical {
-                stage: "broyden refit",
-                detail: "non-finite residual over the window (sample values overflow)".into(),
-            })
-        };
-        let (rank, condition) = match result {
-            Ok(r) => r,
-            Err(e) => {
-                if reinit {
-                    self.a
-                        .as_mut_slice()
-                        .copy_from_slice(self.a_prev.as_slice());
-                }
-                return Err(e);
-            }
-        };
-        if reinit {
-            self.initialised = true;
-            self.updates = 0;
-        }
-        Ok(FitReport {
-            samples: n,
-            rank,
-            condition_number: condition,
-            residual_rms,
-            recomputed_statistics: reinit,
-        })
+        self.fit(window, self.config.reinit_on_refit)
     }
 
+    fn refit_afresh(&mut self, window: &SampleWindow) -> Result<FitReport, JacobianError> {
+        self.fit(window, true)
+    }
     fn inverse(&self) -> Option<&DMatrix<f64>> {
         self.g.as_ref()
     }

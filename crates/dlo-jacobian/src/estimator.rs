@@ -122,6 +122,17 @@ pub trait Estimator: Send + std::fmt::Debug {
     /// model stays in place.
     fn refit(&mut self, window: &SampleWindow) -> Result<FitReport, JacobianError>;
 
+    /// Fits the model on the samples now in `window` alone, forgetting any state a
+    /// recursive estimator carries from samples no longer there (e.g. after
+    /// [`SampleWindow::drop_oldest`]). For the batch estimators this is
+    /// [`refit`](Self::refit), which always fits the window's samples.
+    ///
+    /// # Errors
+    /// As [`refit`](Self::refit); the last good model and its state stay in place.
+    fn refit_afresh(&mut self, window: &SampleWindow) -> Result<FitReport, JacobianError> {
+        self.refit(window)
+    }
+
     /// The inverse model `G` (`m x d`), once one has been fitted.
     fn inverse(&self) -> Option<&DMatrix<f64>>;
 

@@ -276,6 +276,49 @@ impl RecursiveLeastSquares {
         self.accepted = self.accepted.max(1);
         Ok(())
     }
+
+    /// Fits on `window`, re-initialising from it first if `reinit` (or if no sample
+    /// was accepted yet); on failure the previous state is restored.
+    fn fit(
+        &mut self,
+        window: &SampleWindow,
+        reinit_first: bool,
+    ) -> Result<FitReport, JacobianError> {
+        check_window(window, self.m, self.d)?;
+        if window.is_empty() {
+            return Err(JacobianError::TooFewSamples { have: 0, need: 1 });
+        }
+        let mut reinit = false;
+        let saved = (self.a.clone(), self.p.clone(), self.accepted);
+        if reinit_first || self.accepted == 0 {
+            self.reinitialise(window)?;
+            reinit = true;
+        }
+        let n = window.len();
+        let residual_rms = (forward_rss(&self.a, window) / n as f64).sqrt();
+        let result = if residual_rms.is_finite() {
+            self.update_inverse()
+        } else {
+            Err(JacobianError::Numerical {
+                stage: "rls refit",
+                detail: "non-finite residual over the window (sample values overflow)".into(),
+            })
+        };
+        let (rank, condition) = match result {
+            Ok(r) => r,
+            Err(e) => {
+                (self.a, self.p, self.accepted) = saved;
+                return Err(e);
+            }
+        };
+        Ok(FitReport {
+            samples: n,
+            rank,
+            condition_number: condition,
+            residual_rms,
+            recomputed_statistics: reinit,
+        })
+    }
 }
 
 impl Estimator for RecursiveLeastSquares {
@@ -378,42 +421,12 @@ impl Estimator for RecursiveLeastSquares {
     }
 
     fn refit(&mut self, window: &SampleWindow) -> Result<FitReport, JacobianError> {
-        check_window(window, self.m, self.d)?;
-        if window.is_empty() {
-            return Err(JacobianError::TooFewSamples { have: 0, need: 1 });
-        }
-        let mut reinit = false;
-        let saved = (self.a.clone(), self.p.clone(), self.accepted);
-        if self.config.reinit_on_refit || self.accepted == 0 {
-            self.reinitialise(window)?;
-            reinit = true;
-        }
-        let n = window.len();
-        let residual_rms = (forward_rss(&self.a, window) / n as f64).sqrt();
-        let result = if residual_rms.is_finite() {
-            self.update_inverse()
-        } else {
-            Err(JacobianError::Numerical {
-                stage: "rls refit",
-                detail: "non-finite residual over the window (sample values overflow)".into(),
-            })
-        };
-        let (rank, condition) = match result {
-            Ok(r) => r,
-            Err(e) => {
-                (self.a, self.p, self.accepted) = saved;
-                return Err(e);
-            }
-        };
-        Ok(FitReport {
-            samples: n,
-            rank,
-            condition_number: condition,
-            residual_rms,
-            recomputed_statistics: reinit,
-        })
+        self.fit(window, self.config.reinit_on_refit)
     }
 
+    fn refit_afresh(&mut self, window: &SampleWindow) -> Result<FitReport, JacobianError> {
+        self.fit(window, true)
+    }
     fn inverse(&self) -> Option<&DMatrix<f64>> {
         self.g.as_ref()
     }

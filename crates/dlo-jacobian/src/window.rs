@@ -286,6 +286,33 @@ impl SampleWindow {
         ]
     }
 
+    /// Drops the `count` oldest samples (all of them if `count >= len`), e.g. when
+    /// they no longer describe the plant; keeps the storage and the absolute anchor.
+    /// They count as evictions. An estimator fed from this window must then be
+    /// fitted with [`Estimator::refit_afresh`](crate::Estimator::refit_afresh), so
+    /// that no statistic of the dropped samples survives.
+    ///
+    /// ```
+    /// # use dlo_jacobian::SampleWindow;
+    /// let mut w = SampleWindow::new(1, 1, 4)?;
+    /// for k in 0..4 {
+    ///     w.push(&[k as f64], &[0.0])?;
+    /// }
+    /// w.drop_oldest(3);
+    /// assert_eq!(w.len(), 1);
+    /// assert_eq!(w.oldest().unwrap().dr, &[3.0]);
+    /// # Ok::<(), dlo_jacobian::JacobianError>(())
+    /// ```
+    pub fn drop_oldest(&mut self, count: usize) {
+        let count = count.min(self.len);
+        if count == 0 {
+            return;
+        }
+        self.head = self.slot_of(count % self.capacity);
+        self.len -= count;
+        self.evictions += count as u64;
+    }
+
     /// Drops every sample and the absolute anchor; keeps the storage.
     pub fn clear(&mut self) {
         self.head = 0;

@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::decision::DecisionRule;
 use crate::shape::ShapeFilterConfig;
+use crate::window::WindowRule;
 
 /// Identifier of an obstacle, as the caller numbers them.
 ///
@@ -364,6 +365,11 @@ pub struct PlannerConfig {
     /// carries ([`DecisionRule::Constrained`]).
     #[serde(default)]
     pub decision: DecisionRule,
+    /// How long the sample window is: the newest [`n_max`](Self::n_max) samples
+    /// ([`WindowRule::Fixed`], the default, the thesis's), or cut when the model stops
+    /// predicting and grown back up to `n_max` ([`WindowRule::Adaptive`]).
+    #[serde(default)]
+    pub window: WindowRule,
 }
 
 fn refit_on_zero_step_default() -> bool {
@@ -392,6 +398,7 @@ impl PlannerConfig {
             refit_on_zero_step: refit_on_zero_step_default(),
             shape_filter: ShapeFilterConfig::default(),
             decision: DecisionRule::Unconstrained,
+            window: WindowRule::Fixed,
         }
     }
 
@@ -497,6 +504,11 @@ impl PlannerConfig {
             && c.max_iterations == 0
         {
             return Err(invalid("decision.max_iterations", 0, "must be at least 1"));
+        }
+        if let WindowRule::Adaptive(w) = &self.window
+            && let Some((field, value, rule)) = w.check(self.n_max)
+        {
+            return Err(invalid(field, value, rule));
         }
         if let Some(stall) = &self.stall {
             if stall.window == 0 {

@@ -199,6 +199,7 @@ mod plant;
 mod qp;
 mod shape;
 mod trace;
+mod window;
 
 pub use config::{
     ConfigError, DEFAULT_HALF_CYCLES, DofLimit, Excitation, Goal, ObstacleId, PlannerConfig,
@@ -215,3 +216,4 @@ pub use planner::{Command, Phase, Planner, ZERO_STEP_RELATIVE};
 pub use plant::{Outcome, Plant};
 pub use shape::{SampleSource, ShapeEstimate, ShapeFilterConfig, UpdateStats};
 pub use trace::{Event, GoalRow, SampleRecord, Stage, Trace};
+pub use window::{AdaptiveWindow, WindowRule};

@@ -15,6 +15,7 @@ use crate::observation::{Observation, mse};
 use crate::plant::{Outcome, Plant};
 use crate::shape::{SampleSource, ShapeEstimate, UpdateStats};
 use crate::trace::{Event, SampleRecord, Stage, Trace};
+use crate::window::{PredictionWatch, WindowRule};
 
 /// A proposal whose (scaled) norm is at most this fraction of the step bound is a
 /// zero step ([`Failure::ZeroStep`]).
@@ -136,6 +137,8 @@ pub struct Planner {
     stall_reference: f64,
     stall_reference_sample: usize,
     best_mse: f64,
+    /// The adaptive window's watch ([`WindowRule::Adaptive`]); `None` with a fixed one.
+    watch: Option<PredictionWatch>,
     failure: Option<Failure>,
     trace: Trace,
 }
@@ -184,6 +187,8 @@ impl Planner {
             samples: Vec::new(),
             events: Vec::new(),
         };
+        let watch =
+            matches!(config.window, WindowRule::Adaptive(_)).then(|| PredictionWatch::new(m, d));
         Ok(Self {
             config,
             estimator,
@@ -208,6 +213,7 @@ impl Planner {
             stall_reference: f64::INFINITY,
             stall_reference_sample: 0,
             best_mse: f64::INFINITY,
+            watch,
             failure: None,
             trace,
         })
@@ -592,6 +598,9 @@ impl Planner {
             evicted: pushed.evicted,
         });
         if tracking {
+            if let Some(watch) = self.watch.as_mut() {
+                watch.add(&dr, &dc);
+            }
             self.samples_in_goal += 1;
             self.best_mse = self.best_mse.min(current);
             let rel = self
@@ -616,9 +625,24 @@ impl Planner {
     /// Fits the model on the window. `Err` only if it failed *and* no earlier model
     /// is left to use.
     fn refit(&mut self, goal: Option<usize>, current: f64) -> Result<(), JacobianError> {
-        match self.estimator.refit(&self.window) {
+        let fit = self.estimator.refit(&self.window);
+        self.fitted(fit, goal, current)
+    }
+
+    /// Takes a fit's result: the new model in use and recorded, or the failure
+    /// recorded. `Err` only if it failed *and* no earlier model is left to use.
+    fn fitted(
+        &mut self,
+        fit: Result<dlo_jacobian::FitReport, JacobianError>,
+        goal: Option<usize>,
+        current: f64,
+    ) -> Result<(), JacobianError> {
+        match fit {
             Ok(report) => {
                 self.update_prediction_model();
+                if let Some(watch) = self.watch.as_mut() {
+                    watch.clear();
+                }
                 info!(
                     sample = self.samples_total,
                     goal = ?goal,
@@ -856,6 +880,7 @@ impl Planner {
                     if let Some(f) = self.budget_failure(current) {
                         return self.fail(f);
                     }
+                    self.adapt_window(goal, current);
                     if let Err(f) = self.decide(goal, obs, estimate, current) {
                         return self.fail(f);
                     }
@@ -977,6 +1002,47 @@ impl Planner {
             self.phase = Phase::Done;
         }
         Command::GoalReached { goal, mse: current }
+    }
+
+    /// The adaptive window's check before a decision ([`WindowRule::Adaptive`]): if
+    /// the model mispredicted the motion since its fit or the last check, drop the
+    /// oldest samples and fit afresh on the rest (a failed fit keeps the model).
+    fn adapt_window(&mut self, goal: usize, current: f64) {
+        let (WindowRule::Adaptive(rule), Some(watch)) = (self.config.window, self.watch.as_mut())
+        else {
+            return;
+        };
+        let Some(error) = watch.verdict(
+            self.estimator.as_ref(),
+            &self.scales,
+            self.config.step_bound,
+        ) else {
+            return;
+        };
+        let from = self.window.len();
+        let to = rule.kept(from);
+        if error <= rule.max_error || to >= from {
+            return;
+        }
+        self.window.drop_oldest(from - to);
+        info!(
+            sample = self.samples_total,
+            goal,
+            prediction_error = error,
+            from,
+            to,
+            "window cut"
+        );
+        self.trace.events.push(Event::WindowCut {
+            sample: self.samples_total,
+            goal,
+            prediction_error: error,
+            from,
+            to,
+        });
+        let fit = self.estimator.refit_afresh(&self.window);
+        self.fitted(fit, Some(goal), current).ok();
+        self.since_refit = 0;
     }
 
     fn stall_failure(&self, goal: usize, current: f64) -> Option<Failure> {

@@ -111,6 +111,21 @@ pub enum Event {
         /// Samples in the window.
         window_len: usize,
     },
+    /// The adaptive window ([`WindowRule::Adaptive`](crate::WindowRule::Adaptive))
+    /// dropped its oldest samples because the model stopped predicting; a fit on the
+    /// rest follows (a [`Refit`](Self::Refit) or [`RefitFailed`](Self::RefitFailed)).
+    WindowCut {
+        /// Samples so far.
+        sample: usize,
+        /// The goal being tracked.
+        goal: usize,
+        /// The model's prediction error, relative to the predicted displacement.
+        prediction_error: f64,
+        /// Samples in the window before the cut.
+        from: usize,
+        /// Samples in the window after it.
+        to: usize,
+    },
     /// A fit failed; the previous model (if any) stays in use.
     RefitFailed {
         /// Samples so far.

@@ -117,6 +117,12 @@ pub struct Summary {
     /// The decision rule: `constrained` or `unconstrained` (`PlannerSpec::decision`).
     #[serde(default)]
     pub decision: String,
+    /// The window rule: `fixed` or `adaptive` (`PlannerSpec::window`).
+    #[serde(default)]
+    pub window: String,
+    /// Cuts of the adaptive window (0 with a fixed one).
+    #[serde(default)]
+    pub window_cuts: usize,
 }
 
 /// Everything a run produced.

@@ -36,6 +36,8 @@ pub struct RunOptions {
     pub noise: Option<NoiseSpec>,
     /// How decisions are bounded (`PlannerSpec::decision`).
     pub decision: Option<dlo_planner::DecisionRule>,
+    /// How long the sample window is (`PlannerSpec::window`).
+    pub window: Option<dlo_planner::WindowRule>,
 }
 
 /// Where a run is, reported to the caller's progress callback.
@@ -247,6 +249,7 @@ fn planner_for(
         config.refit_on_zero_step = b;
     }
     config.decision = opts.decision.clone().unwrap_or_else(|| p.decision_rule());
+    config.window = opts.window.or(p.window).unwrap_or_default();
     config.step_bound = p.step_bound;
     config.min_step = p.min_step;
     config.sample_increment = p.sample_increment;
@@ -383,6 +386,10 @@ pub fn run(
         dlo_planner::DecisionRule::Unconstrained => "unconstrained",
         dlo_planner::DecisionRule::Constrained(_) => "constrained",
     };
+    let window_name = match planner.config().window {
+        dlo_planner::WindowRule::Fixed => "fixed",
+        dlo_planner::WindowRule::Adaptive(_) => "adaptive",
+    };
     let mut sims: Vec<SimSample> = Vec::new();
     let mut achieved: Vec<Option<Vec<[f64; 3]>>> = vec![None; goals.len()];
     let mut achieved_true_mse: Vec<Option<f64>> = vec![None; goals.len()];
@@ -490,6 +497,12 @@ pub fn run(
         refit_on_zero_step,
         gripper_corrections: sim.gripper_corrections(),
         decision: decision_name.into(),
+        window: window_name.into(),
+        window_cuts: trace
+            .events
+            .iter()
+            .filter(|e| matches!(e, dlo_planner::Event::WindowCut { .. }))
+            .count(),
     };
     Ok(RunRecord {
         summary,

@@ -395,6 +395,12 @@ pub struct PlannerSpec {
     /// `Constrained()`, unlike the planner library's default.
     #[serde(default)]
     pub decision: Option<dlo_planner::DecisionRule>,
+    /// How long the sample window is (`PlannerConfig::window`): `Fixed` (the newest
+    /// `n_max` samples, the thesis's) or `Adaptive(..)` (cut when the model stops
+    /// predicting, grown back up to `n_max`; `dlo_planner::AdaptiveWindow`'s fields,
+    /// all optional). Absent: `Fixed`.
+    #[serde(default)]
+    pub window: Option<dlo_planner::WindowRule>,
 }
 
 impl PlannerSpec {

@@ -1,0 +1,169 @@
+//! How long the sample window is: the thesis's fixed `n_max`, or an adaptive window
+//! that is cut when the local model stops predicting the plant and grows back, up to
+//! `n_max`, while it predicts.
+//!
+//! A fixed window is a compromise that must be tuned per task (the thesis's Table 3.7):
+//! long enough for a well-determined fit, short enough that its samples still describe
+//! the cable as it is now. When the cable takes or leaves a contact (wraps a peg,
+//! lifts off the table), the samples from before describe another plant, and a long
+//! window keeps them for `n_max` samples. The adaptive window
+//! ([`WindowRule::Adaptive`]) watches the model's prediction of what the grippers'
+//! motion did: each time the grippers have moved a full step bound since the last fit
+//! or check, it compares the accumulated cable displacement `dc` with the model's
+//! prediction `A dr` (with an inverse-only model, the accumulated `dr` with `G dc`, in
+//! scaled units). If the prediction error exceeds `max_error` times the predicted
+//! displacement, the oldest samples are dropped (the newest `keep` fraction stays,
+//! never fewer than `min`) and the model is fitted afresh on the rest. While the model
+//! predicts, the window fills up to `n_max` as a fixed one does.
+
+use dlo_jacobian::Estimator;
+use nalgebra::DVector;
+use serde::{Deserialize, Serialize};
+
+/// How the sample window's length is chosen ([`PlannerConfig::window`](crate::PlannerConfig::window)).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub enum WindowRule {
+    /// The thesis's: the newest `n_max` samples (the default).
+    #[default]
+    Fixed,
+    /// Cut when the model stops predicting, grown back up to `n_max` while it does.
+    Adaptive(AdaptiveWindow),
+}
+
+/// Settings of [`WindowRule::Adaptive`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AdaptiveWindow {
+    /// Fewest samples a cut leaves (at least 1, at most `n_max`). Default 200.
+    pub min: usize,
+    /// The prediction error, relative to the predicted displacement, above which the
+    /// window is cut (finite, > 0). Default 1: the model's prediction is off by as
+    /// much as the motion it predicts.
+    pub max_error: f64,
+    /// Fraction of the window a cut keeps, the newest samples (in (0, 1)). Default 0.5.
+    pub keep: f64,
+}
+
+impl Default for AdaptiveWindow {
+    fn default() -> Self {
+        Self {
+            min: 200,
+            max_error: 1.0,
+            keep: 0.5,
+        }
+    }
+}
+
+impl AdaptiveWindow {
+    /// The first rule this breaks, as `(field, value, rule)`, for a window of at most
+    /// `n_max` samples.
+    pub(crate) fn check(&self, n_max: usize) -> Option<(&'static str, String, &'static str)> {
+        if self.min == 0 || self.min > n_max {
+            return Some((
+                "window.min",
+                self.min.to_string(),
+                "must be at least 1 and at most n_max",
+            ));
+        }
+        if !(self.max_error.is_finite() && self.max_error > 0.0) {
+            return Some((
+                "window.max_error",
+                self.max_error.to_string(),
+                "must be finite and > 0",
+            ));
+        }
+        if !(self.keep > 0.0 && self.keep < 1.0) {
+            return Some(("window.keep", self.keep.to_string(), "must lie in (0, 1)"));
+        }
+        None
+    }
+
+    /// How many samples a cut of a window of `len` keeps.
+    pub(crate) fn kept(&self, len: usize) -> usize {
+        ((len as f64 * self.keep).ceil() as usize)
+            .max(self.min)
+            .min(len)
+    }
+}
+
+/// The adaptive window's watch: the gripper and cable displacements accumulated since
+/// the last fit or check.
+#[derive(Debug, Clone)]
+pub(crate) struct PredictionWatch {
+    dr: DVector<f64>,
+    dc: DVector<f64>,
+}
+
+impl PredictionWatch {
+    pub(crate) fn new(m: usize, d: usize) -> Self {
+        Self {
+            dr: DVector::zeros(m),
+            dc: DVector::zeros(d),
+        }
+    }
+
+    /// Adds one sample's displacements.
+    pub(crate) fn add(&mut self, dr: &DVector<f64>, dc: &DVector<f64>) {
+        self.dr += dr;
+        self.dc += dc;
+    }
+
+    /// Starts over (after a fit: a new model is judged on new samples only).
+    pub(crate) fn clear(&mut self) {
+        self.dr.fill(0.0);
+        self.dc.fill(0.0);
+    }
+
+    /// Once the grippers have moved at least `step` (scaled norm) since the last
+    /// clear: the model's relative prediction error over that motion, and a clear.
+    /// `None` before that, or without a model.
+    pub(crate) fn verdict(
+        &mut self,
+        estimator: &dyn Estimator,
+        scales: &[f64],
+        step: f64,
+    ) -> Option<f64> {
+        let scaled = |v: &DVector<f64>| {
+            v.iter()
+                .zip(scales)
+                .map(|(x, s)| (x / s).powi(2))
+                .sum::<f64>()
+                .sqrt()
+        };
+        if scaled(&self.dr) < step {
+            return None;
+        }
+        let error = if let Some(a) = estimator.forward() {
+            let predicted = a * &self.dr;
+            (&self.dc - &predicted).norm() / predicted.norm()
+        } else {
+            let predicted = estimator.inverse()? * &self.dc;
+            scaled(&(&self.dr - &predicted)) / scaled(&predicted)
+        };
+        self.clear();
+        // A model that predicts no motion at all has an infinite relative error.
+        Some(if error.is_nan() { f64::INFINITY } else { error })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_cut_keeps_the_newest_fraction_but_never_fewer_than_min() {
+        let w = AdaptiveWindow::default();
+        assert_eq!(w.kept(5000), 2500);
+        assert_eq!(w.kept(300), 200);
+        assert_eq!(w.kept(150), 150);
+        assert!(w.check(5000).is_none());
+        assert_eq!(w.check(100).map(|c| c.0), Some("window.min"));
+        let bad = AdaptiveWindow { keep: 1.0, ..w };
+        assert_eq!(bad.check(5000).map(|c| c.0), Some("window.keep"));
+        let bad = AdaptiveWindow {
+            max_error: f64::NAN,
+            ..w
+        };
+        assert_eq!(bad.check(5000).map(|c| c.0), Some("window.max_error"));
+    }
+}
