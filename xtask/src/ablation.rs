@@ -14,7 +14,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use dlo_planner::{ConstrainedDecision, DecisionRule};
+use dlo_planner::{AdaptiveWindow, ConstrainedDecision, DecisionRule, WindowRule};
 use dlo_scenario::output::{CsvTable, write_atomic};
 use dlo_scenario::plot::{self, MseSeries};
 use dlo_scenario::spec::{EstimatorSpec, NoiseSpec};
@@ -37,6 +37,10 @@ pub(crate) const DEFAULT_DECISIONS: &[&str] = &[CONSTRAINED];
 pub(crate) const CONSTRAINED: &str = "constrained";
 /// The thesis's law.
 pub(crate) const UNCONSTRAINED: &str = "unconstrained";
+/// `PlannerSpec::window`'s names in the grid: the thesis's fixed n_max (the default).
+pub(crate) const FIXED: &str = "fixed";
+/// The adaptive window, at most n_max samples.
+pub(crate) const ADAPTIVE: &str = "adaptive";
 /// Most points of a cell's stored MSE trend.
 const TREND_POINTS: usize = 400;
 
@@ -60,10 +64,17 @@ pub(crate) struct Cell {
     /// The decision rule: `constrained` or `unconstrained`.
     #[serde(default = "constrained")]
     pub(crate) decision: String,
+    /// The window rule: `fixed` or `adaptive`.
+    #[serde(default = "fixed")]
+    pub(crate) window: String,
 }
 
 fn constrained() -> String {
     CONSTRAINED.into()
+}
+
+fn fixed() -> String {
+    FIXED.into()
 }
 
 /// A noise level, ordered by value (a grid axis).
@@ -99,12 +110,14 @@ impl Cell {
     /// A stable id, used for file names: the decision is named when it is not the
     /// default (constrained) one.
     pub(crate) fn id(&self) -> String {
-        let base = self.base_id();
-        if self.decision == CONSTRAINED {
-            base
-        } else {
-            format!("{base}__{}", self.decision)
+        let mut id = self.base_id();
+        if self.decision != CONSTRAINED {
+            id = format!("{id}__{}", self.decision);
         }
+        if self.window != FIXED {
+            id = format!("{id}__{}", self.window);
+        }
+        id
     }
 
     /// The id without the decision (both rules see the same noise): noise-free cells
@@ -124,11 +137,13 @@ impl Cell {
     /// The estimator, and the decision rule if it is not the constrained one: the
     /// label of the cell's table and heat map.
     pub(crate) fn variant(&self) -> String {
-        if self.decision == CONSTRAINED {
-            self.estimator.clone()
-        } else {
-            format!("{}, {}", self.estimator, self.decision)
+        let mut label = self.estimator.clone();
+        for (name, default) in [(&self.decision, CONSTRAINED), (&self.window, FIXED)] {
+            if name != default {
+                label = format!("{label}, {name}");
+            }
         }
+        label
     }
 
     /// The cell's seed: FNV-1a of its id without the decision (both rules see the
@@ -192,41 +207,68 @@ pub(crate) struct GridOptions {
 }
 
 /// The cells of the product of the given lists, in canonical (sorted) order.
-#[cfg(test)]
-pub(crate) fn grid(
-    tasks: &[String],
-    estimators: &[String],
-    n_max: &[usize],
-    t_max: &[usize],
-    decisions: &[String],
-) -> Vec<Cell> {
-    noisy_grid(tasks, estimators, n_max, t_max, decisions, &[0.0], 1)
+/// The grid's axes: every combination is a cell.
+#[derive(Debug, Clone)]
+pub(crate) struct Axes {
+    /// Built-in tasks.
+    pub(crate) tasks: Vec<String>,
+    /// Estimator short names.
+    pub(crate) estimators: Vec<String>,
+    /// Window capacities.
+    pub(crate) n_max: Vec<usize>,
+    /// Re-fit intervals.
+    pub(crate) t_max: Vec<usize>,
+    /// Decision rules.
+    pub(crate) decisions: Vec<String>,
+    /// Window rules.
+    pub(crate) windows: Vec<String>,
+    /// Noise levels.
+    pub(crate) noise: Vec<f64>,
+    /// Seeds per cell.
+    pub(crate) repeats: usize,
 }
 
-/// [`grid`] with noise levels and `repeats` seeds per cell as two more axes.
-pub(crate) fn noisy_grid(
-    tasks: &[String],
-    estimators: &[String],
-    n_max: &[usize],
-    t_max: &[usize],
-    decisions: &[String],
-    noise: &[f64],
-    repeats: usize,
-) -> Vec<Cell> {
-    let mut cells = Vec::new();
-    for task in tasks {
-        for estimator in estimators {
-            for &n in n_max {
-                for &t in t_max {
-                    for decision in decisions {
-                        for &sigma in noise {
-                            for repeat in 0..repeats.max(1) {
+impl Axes {
+    /// One task, estimator, n_max and t_max; the default decision and window, no
+    /// noise, one seed (a starting point for tests and small grids).
+    #[cfg(test)]
+    pub(crate) fn one(task: &str, estimator: &str, n_max: usize, t_max: usize) -> Self {
+        Self {
+            tasks: vec![task.into()],
+            estimators: vec![estimator.into()],
+            n_max: vec![n_max],
+            t_max: vec![t_max],
+            decisions: vec![CONSTRAINED.into()],
+            windows: vec![FIXED.into()],
+            noise: vec![0.0],
+            repeats: 1,
+        }
+    }
+
+    /// The cells, sorted, without duplicates.
+    pub(crate) fn cells(&self) -> Vec<Cell> {
+        let mut cells = Vec::new();
+        for task in &self.tasks {
+            for estimator in &self.estimators {
+                for (&n, &t) in self
+                    .n_max
+                    .iter()
+                    .flat_map(|n| self.t_max.iter().map(move |t| (n, t)))
+                {
+                    for (decision, window) in self
+                        .decisions
+                        .iter()
+                        .flat_map(|d| self.windows.iter().map(move |w| (d, w)))
+                    {
+                        for &sigma in &self.noise {
+                            for repeat in 0..self.repeats.max(1) {
                                 cells.push(Cell {
                                     task: task.clone(),
                                     estimator: estimator.clone(),
                                     n_max: n,
                                     t_max: t,
                                     decision: decision.clone(),
+                                    window: window.clone(),
                                     noise: Noise(sigma),
                                     repeat,
                                 });
@@ -236,10 +278,10 @@ pub(crate) fn noisy_grid(
                 }
             }
         }
+        cells.sort();
+        cells.dedup();
+        cells
     }
-    cells.sort();
-    cells.dedup();
-    cells
 }
 
 /// Runs one cell of a built-in task. Errors become failures.
@@ -309,6 +351,11 @@ fn run_cell_inner(
         UNCONSTRAINED => DecisionRule::Unconstrained,
         other => bail!("unknown decision rule `{other}` (constrained or unconstrained)"),
     };
+    let window = match cell.window.as_str() {
+        FIXED => WindowRule::Fixed,
+        ADAPTIVE => WindowRule::Adaptive(AdaptiveWindow::default()),
+        other => bail!("unknown window rule `{other}` (fixed or adaptive)"),
+    };
     let opts = RunOptions {
         n_max: Some(cell.n_max),
         t_max: Some(cell.t_max),
@@ -324,6 +371,7 @@ fn run_cell_inner(
             gripper_std_dev: 0.0,
         }),
         decision: Some(decision),
+        window: Some(window),
     };
     let record = dlo_scenario::run(&loaded, &opts, &mut |_| {})?;
     let s: &Summary = &record.summary;
@@ -458,6 +506,7 @@ pub(crate) fn cells_csv(results: &[CellResult]) -> String {
         "noise",
         "repeat",
         "decision",
+        "window",
         "success",
         "failure",
     ]
@@ -486,6 +535,7 @@ pub(crate) fn cells_csv(results: &[CellResult]) -> String {
             r.cell.noise.0.to_string(),
             r.cell.repeat.to_string(),
             r.cell.decision.clone(),
+            r.cell.window.clone(),
             r.success.to_string(),
             r.failure.clone().unwrap_or_default(),
         ];
@@ -794,13 +844,12 @@ mod tests {
     }
 
     fn small_grid() -> Vec<Cell> {
-        grid(
-            &["task-a".into()],
-            &["forward-ls".into(), "inverse-ls".into()],
-            &[300, 2000],
-            &[200],
-            &[CONSTRAINED.into()],
-        )
+        Axes {
+            estimators: vec!["forward-ls".into(), "inverse-ls".into()],
+            n_max: vec![300, 2000],
+            ..Axes::one("task-a", "forward-ls", 300, 200)
+        }
+        .cells()
     }
 
     fn opts(out: PathBuf, threads: usize) -> GridOptions {
@@ -882,6 +931,7 @@ mod tests {
             noise: Noise(0.0),
             repeat: 0,
             decision: CONSTRAINED.into(),
+            window: FIXED.into(),
         });
         cells.sort();
         let out = tmp("fail");
@@ -932,6 +982,7 @@ mod tests {
                 noise: Noise(0.0),
                 repeat: 0,
                 decision: CONSTRAINED.into(),
+                window: FIXED.into(),
             },
             Some(10),
             None,
@@ -942,29 +993,18 @@ mod tests {
     }
 
     #[test]
-    fn noise_and_seeds_are_grid_axes_with_their_own_ids_and_seeds() {
+    fn noise_seeds_and_windows_are_grid_axes_with_their_own_ids_and_seeds() {
+        let base = Axes::one("task-a", "forward-ls", 2000, 1000);
         let one = |noise: &[f64], seeds| {
-            noisy_grid(
-                &["task-a".into()],
-                &["forward-ls".into()],
-                &[2000],
-                &[1000],
-                &[CONSTRAINED.into()],
-                noise,
-                seeds,
-            )
+            Axes {
+                noise: noise.to_vec(),
+                repeats: seeds,
+                ..base.clone()
+            }
+            .cells()
         };
         // The noise-free grid keeps its ids (and so its seeds and results).
-        assert_eq!(
-            one(&[0.0], 1),
-            grid(
-                &["task-a".into()],
-                &["forward-ls".into()],
-                &[2000],
-                &[1000],
-                &[CONSTRAINED.into()]
-            )
-        );
+        assert_eq!(one(&[0.0], 1), base.cells());
         assert_eq!(one(&[0.0], 1)[0].id(), "task-a__forward-ls__n2000__t1000");
         let cells = one(&[0.0, 0.5], 3);
         assert_eq!(cells.len(), 6);
@@ -973,19 +1013,28 @@ mod tests {
         let seeds: std::collections::BTreeSet<u64> = cells.iter().map(|c| c.seed(42)).collect();
         assert_eq!(seeds.len(), 6);
         assert!(ids.contains("task-a__forward-ls__n2000__t1000__s0.5__r2"));
+        // The adaptive window is named in the id and the label; it sees the same
+        // noise (seed) as the fixed one.
+        let both = Axes {
+            windows: vec![FIXED.into(), ADAPTIVE.into()],
+            ..base.clone()
+        }
+        .cells();
+        assert_eq!(both.len(), 2);
+        let adaptive = both.iter().find(|c| c.window == ADAPTIVE).unwrap();
+        assert_eq!(adaptive.id(), "task-a__forward-ls__n2000__t1000__adaptive");
+        assert_eq!(adaptive.variant(), "forward-ls, adaptive");
+        assert_eq!(adaptive.seed(42), both[0].seed(42));
     }
 
     #[test]
     fn the_table_gives_success_over_seeds_per_noise_level() {
-        let cells = noisy_grid(
-            &["task-a".into()],
-            &["forward-ls".into()],
-            &[2000],
-            &[1000],
-            &[CONSTRAINED.into()],
-            &[0.0, 1.0],
-            2,
-        );
+        let cells = Axes {
+            noise: vec![0.0, 1.0],
+            repeats: 2,
+            ..Axes::one("task-a", "forward-ls", 2000, 1000)
+        }
+        .cells();
         let results: Vec<CellResult> = cells
             .iter()
             .map(|c| CellResult {

@@ -51,6 +51,10 @@ struct AblationArgs {
     /// law) or both, comma-separated [default: constrained].
     #[arg(long, value_delimiter = ',')]
     decision: Vec<String>,
+    /// Window rules: `fixed` (the newest n_max samples), `adaptive` (cut when the
+    /// model stops predicting, at most n_max) or both, comma-separated [default: fixed].
+    #[arg(long, value_delimiter = ',')]
+    window: Vec<String>,
     /// Worker threads [default: all cores].
     #[arg(long)]
     threads: Option<usize>,
@@ -199,15 +203,18 @@ fn run_ablation(args: AblationArgs) -> Result<()> {
         args.decision,
         ablation::DEFAULT_DECISIONS.iter().map(|s| s.to_string()),
     );
-    let cells = ablation::noisy_grid(
-        &tasks,
-        &estimators,
-        &n_max,
-        &t_max,
-        &decisions,
-        &noise,
-        args.seeds,
-    );
+    let windows = or_default(args.window, [ablation::FIXED.to_string()]);
+    let cells = ablation::Axes {
+        tasks,
+        estimators,
+        n_max,
+        t_max,
+        decisions,
+        windows,
+        noise,
+        repeats: args.seeds,
+    }
+    .cells();
     let threads = args.threads.unwrap_or_else(|| {
         std::thread::available_parallelism().map_or(1, std::num::NonZeroUsize::get)
     });
