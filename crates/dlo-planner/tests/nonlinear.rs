@@ -6,7 +6,9 @@
 mod common;
 
 use common::{MapPlant, TestLs};
-use dlo_planner::{Failure, Goal, Planner, PlannerConfig, StallConfig, mse};
+use dlo_planner::{
+    AdaptiveWindow, Event, Failure, Goal, Planner, PlannerConfig, StallConfig, WindowRule, mse,
+};
 
 /// Two tracking points: `z = x + i y` itself and `z^2 / 10` (complex square).
 /// The Jacobian of the second point is a rotation by `arg z`.
@@ -97,4 +99,84 @@ fn a_refit_at_the_stale_models_stationary_point_gets_there_too() {
     assert!(outcome.is_done(), "{:?}", outcome.result);
     assert!(mse(&cable(&r), &target) <= 1e-4);
     assert!(outcome.trace.refits().count() > 2);
+}
+
+#[test]
+fn an_adaptive_window_drops_the_samples_a_turned_jacobian_made_stale() {
+    // No periodic refit and no refit at a zero step: with a fixed window of 2000
+    // samples the model of the initial motions is the only one, and it fails.
+    let target = cable(&polar(10.0, 150.0));
+    let long = |window| {
+        let mut c = config(usize::MAX / 2, false);
+        c.n_max = 2000;
+        c.window = window;
+        let planner = Planner::new(c, TestLs::boxed(2, 6)).unwrap();
+        let mut plant = MapPlant::new(polar(10.0, 0.0), cable);
+        let outcome = planner.run(&mut plant);
+        (outcome, plant.r.clone())
+    };
+    let (fixed, _) = long(WindowRule::Fixed);
+    assert!(!fixed.is_done(), "{:?}", fixed.result);
+    assert_eq!(fixed.trace.refits().count(), 1);
+    // The adaptive window notices the model mispredicting as the Jacobian turns, cuts
+    // the window and fits afresh on the newest samples, and gets there.
+    let (adaptive, r) = long(WindowRule::Adaptive(AdaptiveWindow {
+        min: 8,
+        max_error: 0.3,
+        ..AdaptiveWindow::default()
+    }));
+    assert!(adaptive.is_done(), "{:?}", adaptive.result);
+    assert!(mse(&cable(&r), &target) <= 1e-4);
+    let cuts: Vec<(usize, usize)> = adaptive
+        .trace
+        .events
+        .iter()
+        .filter_map(|e| match e {
+            Event::WindowCut { from, to, .. } => Some((*from, *to)),
+            _ => None,
+        })
+        .collect();
+    assert!(!cuts.is_empty());
+    for (from, to) in &cuts {
+        assert!(to < from && *to >= 8, "{from} -> {to}");
+    }
+    // Every cut is followed by a fit.
+    assert_eq!(adaptive.trace.refits().count(), cuts.len() + 1);
+}
+
+#[test]
+fn an_adaptive_window_leaves_a_model_that_predicts_alone() {
+    // A linear plant: the model of the initial motions predicts every step exactly,
+    // so the adaptive window never cuts and the run is the fixed window's.
+    let lin = common::Linear::random(2, 2, 5);
+    let start = vec![0.0, 0.0];
+    let goal = Goal::new(lin.eval(&[6.0, -4.0]), 1e-6);
+    let run = |window| {
+        let mut c = PlannerConfig::new(vec![goal.clone()], vec![common::staircase(&start, 1.0)]);
+        c.window = window;
+        let planner = Planner::new(c, TestLs::boxed(2, 6)).unwrap();
+        planner.run(&mut lin.plant(start.clone()))
+    };
+    let fixed = run(WindowRule::Fixed);
+    let adaptive = run(WindowRule::Adaptive(AdaptiveWindow::default()));
+    assert!(adaptive.is_done(), "{:?}", adaptive.result);
+    assert!(
+        !adaptive
+            .trace
+            .events
+            .iter()
+            .any(|e| matches!(e, Event::WindowCut { .. }))
+    );
+    assert_eq!(fixed.trace.samples, adaptive.trace.samples);
+}
+
+#[test]
+fn adaptive_window_settings_are_checked() {
+    let mut c = config(100, true);
+    c.window = WindowRule::Adaptive(AdaptiveWindow {
+        min: c.n_max + 1,
+        ..AdaptiveWindow::default()
+    });
+    let err = Planner::new(c, TestLs::boxed(2, 6)).unwrap_err();
+    assert!(err.to_string().contains("window.min"), "{err}");
 }
