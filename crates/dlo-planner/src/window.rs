@@ -40,7 +40,7 @@ pub struct AdaptiveWindow {
     /// window is cut (finite, > 0). Default 1: the model's prediction is off by as
     /// much as the motion it predicts.
     pub max_error: f64,
-    /// Fraction of the window a cut keeps, the newest samples (in (0, 1)). Default 0.5.
+    /// Fraction of the window a cut keeps, the newest samples (in (0, 1)). Default 0.75.
     pub keep: f64,
 }
 
@@ -49,7 +49,7 @@ impl Default for AdaptiveWindow {
         Self {
             min: 200,
             max_error: 1.0,
-            keep: 0.5,
+            keep: 0.75,
         }
     }
 }
@@ -153,8 +153,8 @@ mod tests {
     #[test]
     fn a_cut_keeps_the_newest_fraction_but_never_fewer_than_min() {
         let w = AdaptiveWindow::default();
-        assert_eq!(w.kept(5000), 2500);
-        assert_eq!(w.kept(300), 200);
+        assert_eq!(w.kept(5000), 3750);
+        assert_eq!(w.kept(240), 200);
         assert_eq!(w.kept(150), 150);
         assert!(w.check(5000).is_none());
         assert_eq!(w.check(100).map(|c| c.0), Some("window.min"));
