@@ -8,13 +8,15 @@
 //! solved). The model is an inverse least-squares fit on a random linear plant
 //! (rows of the tracking points through `G`'s pseudo-inverse). Single-threaded.
 //! What binds and how many iterations it took is printed to stderr at the start.
+//! Each case is measured cold (`decide`: a new solver) and `kept` (`decide_with`: the
+//! solver kept from the previous decision of the same shape, as the planner does).
 
 use std::hint::black_box;
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use dlo_jacobian::{Estimator, EstimatorConfig, SampleWindow, record};
 use dlo_planner::{
-    ConstrainedDecision, Constraints, DecisionProblem, DofLimit, Observation, Plant,
+    ConstrainedDecision, Constraints, DecisionCache, DecisionProblem, DofLimit, Observation, Plant,
 };
 use dlo_scenario::Simulation;
 use nalgebra::{DMatrix, DVector};
@@ -126,6 +128,12 @@ fn bench_case(c: &mut Criterion, name: &str, case: &Case, pegs: &[(f64, f64)]) {
         );
         c.bench_function(&format!("decision/{name}/{label}"), |b| {
             b.iter(|| black_box(settings.decide(black_box(&problem))))
+        });
+        // What the planner does: the solver kept from the previous decision of the
+        // same shape.
+        let mut cache = DecisionCache::default();
+        c.bench_function(&format!("decision/{name}/{label}/kept"), |b| {
+            b.iter(|| black_box(settings.decide_with(black_box(&problem), &mut cache)))
         });
     }
 }

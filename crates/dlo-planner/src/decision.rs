@@ -25,7 +25,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::config::DofLimit;
 use crate::constraint::{ConstraintKind, Constraints};
-use crate::qp::{Qp, QpOutcome};
+use crate::qp::{Qp, QpCache, QpOutcome};
 
 /// A constrained decision whose (scaled) norm is at most this fraction of the
 /// thesis's step (the proposal's norm, at most the step bound) is blocked
@@ -129,13 +129,36 @@ impl ConstrainedDecision {
     /// [`DecisionError::Infeasible`] naming an irreducible set of contradictory
     /// constraints, or [`DecisionError::Solver`].
     pub fn decide(&self, p: &DecisionProblem<'_>) -> Result<BoundedDecision, DecisionError> {
-        constrained(self, p)
+        constrained(self, p, &mut DecisionCache::default())
     }
+
+    /// [`decide`](Self::decide) with a solver kept in `cache` from the previous
+    /// decision of the same shape (same DOF, row count and objective), which saves
+    /// the solver's setup; what a [`Planner`](crate::Planner) does. The answer depends
+    /// on the decisions `cache` saw before only in the last bits of the solver's
+    /// arithmetic, and is the same for the same sequence of decisions.
+    ///
+    /// # Errors
+    /// As [`decide`](Self::decide).
+    pub fn decide_with(
+        &self,
+        p: &DecisionProblem<'_>,
+        cache: &mut DecisionCache,
+    ) -> Result<BoundedDecision, DecisionError> {
+        constrained(self, p, cache)
+    }
+}
+
+/// The solver state [`ConstrainedDecision::decide_with`] keeps between decisions.
+#[derive(Debug, Default)]
+pub struct DecisionCache {
+    qp: QpCache,
 }
 
 fn constrained(
     settings: &ConstrainedDecision,
     p: &DecisionProblem<'_>,
+    cache: &mut DecisionCache,
 ) -> Result<BoundedDecision, DecisionError> {
     let m = p.r.len();
     let mut a: Vec<f64> = Vec::new();
@@ -208,7 +231,7 @@ fn constrained(
         max_iterations: settings.max_iterations,
     };
     let mut shape_objective = false;
-    let mut outcome = qp.solve();
+    let mut outcome = qp.solve(&mut cache.qp);
     if let QpOutcome::Solved { x, .. } = &outcome
         && blocked(x, &target, p.step_bound)
         && let Some((pm, q)) = shape_error(p)
@@ -220,7 +243,7 @@ fn constrained(
             quadratic: Some((&pm, &q)),
             ..qp
         }
-        .solve();
+        .solve(&mut cache.qp);
     }
     match outcome {
         QpOutcome::Solved {

@@ -207,8 +207,8 @@ pub use config::{
 };
 pub use constraint::{ConstraintKind, Constraints, LinearConstraint, PointClearance};
 pub use decision::{
-    BLOCKED_RELATIVE, BoundedDecision, ConstrainedDecision, DecisionError, DecisionProblem,
-    DecisionRule,
+    BLOCKED_RELATIVE, BoundedDecision, ConstrainedDecision, DecisionCache, DecisionError,
+    DecisionProblem, DecisionRule,
 };
 pub use failure::{EstimatorStage, Failure, PlantOperation};
 pub use observation::{Observation, mse};

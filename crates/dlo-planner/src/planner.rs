@@ -7,7 +7,8 @@ use tracing::{debug, info, trace, warn};
 
 use crate::config::{ConfigError, PlannerConfig};
 use crate::decision::{
-    BLOCKED_RELATIVE, ConstrainedDecision, DecisionError, DecisionProblem, DecisionRule,
+    BLOCKED_RELATIVE, ConstrainedDecision, DecisionCache, DecisionError, DecisionProblem,
+    DecisionRule,
 };
 use crate::excitation::{Dither, project};
 use crate::failure::{EstimatorStage, Failure, PlantOperation};
@@ -139,6 +140,8 @@ pub struct Planner {
     best_mse: f64,
     /// The adaptive window's watch ([`WindowRule::Adaptive`]); `None` with a fixed one.
     watch: Option<PredictionWatch>,
+    /// The constrained decision's solver, kept for the next decision of its shape.
+    decision_cache: DecisionCache,
     failure: Option<Failure>,
     trace: Trace,
 }
@@ -214,6 +217,7 @@ impl Planner {
             stall_reference_sample: 0,
             best_mse: f64::INFINITY,
             watch,
+            decision_cache: DecisionCache::default(),
             failure: None,
             trace,
         })
@@ -1191,19 +1195,21 @@ impl Planner {
             constraints: obs.constraints.as_ref(),
             estimator: self.estimator.as_ref(),
         };
-        let bounded = settings.decide(&problem).map_err(|e| match e {
-            DecisionError::Infeasible(binding) => Failure::Infeasible {
-                goal,
-                binding,
-                mse: current,
-            },
-            DecisionError::Solver { status, iterations } => Failure::DecisionSolver {
-                goal,
-                status,
-                iterations,
-                mse: current,
-            },
-        })?;
+        let bounded = settings
+            .decide_with(&problem, &mut self.decision_cache)
+            .map_err(|e| match e {
+                DecisionError::Infeasible(binding) => Failure::Infeasible {
+                    goal,
+                    binding,
+                    mse: current,
+                },
+                DecisionError::Solver { status, iterations } => Failure::DecisionSolver {
+                    goal,
+                    status,
+                    iterations,
+                    mse: current,
+                },
+            })?;
         let norm = self.scaled_norm(&bounded.dr);
         // Blocked: the constraints cut the step to a sliver of the thesis's step.
         if !(norm > BLOCKED_RELATIVE * proposed_norm.min(self.config.step_bound)) {

@@ -19,6 +19,33 @@ const ACTIVE_RELATIVE: f64 = 1e-6;
 /// this fraction of the largest one.
 const CERTIFICATE_RELATIVE: f64 = 1e-6;
 
+/// A clarabel solver kept from one programme to the next of the same shape (`m`
+/// variables, `k` rows, the same kind of objective): its data are overwritten and its
+/// symbolic factorisation reused, which saves the setup (about a third of a small
+/// solve). Owned by one planner, so a run's decisions depend on its own history only.
+#[derive(Default)]
+pub(crate) struct QpCache {
+    kept: Option<((usize, usize, bool), DefaultSolver<f64>)>,
+}
+
+impl std::fmt::Debug for QpCache {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("QpCache")
+            .field("shape", &self.kept.as_ref().map(|(shape, _)| *shape))
+            .finish()
+    }
+}
+
+/// The programme's data in clarabel's form, `A` with every entry stored (so its
+/// pattern depends on the shape alone).
+struct Conic {
+    p: CscMatrix<f64>,
+    q: Vec<f64>,
+    a: CscMatrix<f64>,
+    b: Vec<f64>,
+    cones: Vec<SupportedConeT<f64>>,
+}
+
 /// The programme: `k` rows of `m` entries, row-major.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct Qp<'a> {
@@ -95,8 +122,9 @@ impl Qp<'_> {
             .collect()
     }
 
-    /// Solves the programme. Never panics; a non-finite answer is a failure.
-    pub(crate) fn solve(&self) -> QpOutcome {
+    /// Solves the programme (with `cache`'s solver if it has one of this shape).
+    /// Never panics; a non-finite answer is a failure.
+    pub(crate) fn solve(&self, cache: &mut QpCache) -> QpOutcome {
         // The target's projection onto the ball is the answer if it keeps every row
         // (it is the nearest point of a superset of the feasible set).
         let norm = self.target.iter().map(|v| v * v).sum::<f64>().sqrt();
@@ -114,20 +142,20 @@ impl Qp<'_> {
                 iterations: 0,
             };
         }
-        self.solve_needed()
+        self.solve_needed(cache)
     }
 
     /// The interior-point solve without the rows that no point of the ball can
     /// violate (`b_i >= u |a_i|`, the far obstacles' rows): they cannot bind nor take
     /// part in a contradiction, and each costs the solver a row. Active rows are
     /// found on the whole programme.
-    fn solve_needed(&self) -> QpOutcome {
+    fn solve_needed(&self, cache: &mut QpCache) -> QpOutcome {
         let norm = |row: &[f64]| row.iter().map(|v| v * v).sum::<f64>().sqrt();
         let needed: Vec<usize> = (0..self.k())
             .filter(|&i| self.b[i] < self.radius * norm(self.row(i)))
             .collect();
         if needed.len() == self.k() {
-            return self.solve_conic(true);
+            return self.solve_conic(true, Some(cache));
         }
         let part = self.subset(&needed, self.radius);
         let reduced = Qp {
@@ -135,7 +163,7 @@ impl Qp<'_> {
             b: &part.b,
             ..*self
         };
-        match reduced.solve_conic(true) {
+        match reduced.solve_conic(true, Some(cache)) {
             QpOutcome::Solved {
                 x,
                 ball_active,
@@ -187,11 +215,12 @@ impl Qp<'_> {
         rows
     }
 
-    /// The interior-point solve; with `explain`, an infeasible programme's rows are
-    /// cut down to an irreducible infeasible set.
-    fn solve_conic(&self, explain: bool) -> QpOutcome {
+    /// The programme in clarabel's form: `P = I` (upper triangle) and `q = -x*`, or
+    /// the given quadratic; the constraint rows are the `k` half-spaces, then the
+    /// cone `(u, x)`: `s = b - A x` with `s_k = u` and `s_{k+1+j} = x_j`, i.e. `A`'s
+    /// cone rows are `[0; -I]`.
+    fn conic(&self) -> Conic {
         let (m, k) = (self.m(), self.k());
-        // P = I (upper triangle), q = -x*; or the given quadratic.
         let (p, q) = match self.quadratic {
             None => (
                 CscMatrix::new(m, m, (0..=m).collect(), (0..m).collect(), vec![1.0; m]),
@@ -211,19 +240,14 @@ impl Qp<'_> {
                 (CscMatrix::new(m, m, colptr, rowval, nzval), q.to_vec())
             }
         };
-        // Constraint matrix, rows: the k half-spaces, then the cone (u, x): s = b - A x
-        // with s_k = u and s_{k+1+j} = x_j, i.e. A's cone rows are [0; -I].
         let mut colptr = Vec::with_capacity(m + 1);
-        let mut rowval = Vec::new();
-        let mut nzval = Vec::new();
+        let mut rowval = Vec::with_capacity((k + 1) * m);
+        let mut nzval = Vec::with_capacity((k + 1) * m);
         colptr.push(0);
         for j in 0..m {
             for i in 0..k {
-                let v = self.a[i * m + j];
-                if v != 0.0 {
-                    rowval.push(i);
-                    nzval.push(v);
-                }
+                rowval.push(i);
+                nzval.push(self.a[i * m + j]);
             }
             rowval.push(k + 1 + j);
             nzval.push(-1.0);
@@ -238,35 +262,70 @@ impl Qp<'_> {
             cones.push(SupportedConeT::NonnegativeConeT(k));
         }
         cones.push(SupportedConeT::SecondOrderConeT(m + 1));
+        Conic { p, q, a, b, cones }
+    }
+
+    /// A solver loaded with `data`: `cache`'s, its data overwritten, if it has one of
+    /// this shape, else a new one (then kept in `cache`).
+    fn loaded<'c>(
+        &self,
+        data: Conic,
+        cache: Option<&'c mut QpCache>,
+    ) -> Result<SolverSlot<'c>, String> {
+        let shape = (self.m(), self.k(), self.quadratic.is_some());
+        let Some(cache) = cache else {
+            return Ok(SolverSlot::Own(Box::new(self.new_solver(&data)?)));
+        };
+        let reusable = cache.kept.as_mut().is_some_and(|(kept, solver)| {
+            *kept == shape
+                && solver.update_P(&data.p.nzval).is_ok()
+                && solver.update_q(&data.q).is_ok()
+                && solver.update_A(&data.a.nzval).is_ok()
+                && solver.update_b(&data.b).is_ok()
+        });
+        if !reusable {
+            cache.kept = Some((shape, self.new_solver(&data)?));
+        }
+        match cache.kept.as_mut() {
+            Some((_, solver)) => Ok(SolverSlot::Kept(solver)),
+            None => Err("no solver".into()),
+        }
+    }
+
+    fn new_solver(&self, data: &Conic) -> Result<DefaultSolver<f64>, String> {
         // A handful of variables and rows: no presolve; the rows are scaled alike
         // (unit normals), so equilibration buys nothing but its setup time. Iterative
         // refinement of the KKT solves stays on: without it the decision costs about
         // 0.75x on `benches/decision.rs`'s Task D cases, but Task C's third goal
-        // fails with `InsufficientProgress`.
-        let settings = match DefaultSettingsBuilder::default()
+        // fails with `InsufficientProgress`. Zeros stay stored, so that a kept solver
+        // takes the next programme of the same shape.
+        let settings = DefaultSettingsBuilder::default()
             .verbose(false)
             .max_iter(self.max_iterations)
             .presolve_enable(false)
             .equilibrate_enable(false)
+            .input_sparse_dropzeros(false)
             .build()
-        {
-            Ok(s) => s,
-            Err(e) => {
+            .map_err(|e| format!("settings: {e}"))?;
+        DefaultSolver::new(&data.p, &data.q, &data.a, &data.b, &data.cones, settings)
+            .map_err(|e| format!("setup: {e}"))
+    }
+
+    /// The interior-point solve; with `explain`, an infeasible programme's rows are
+    /// cut down to an irreducible infeasible set. With `cache`, its solver is used and
+    /// kept.
+    fn solve_conic(&self, explain: bool, cache: Option<&mut QpCache>) -> QpOutcome {
+        let k = self.k();
+        let mut slot = match self.loaded(self.conic(), cache) {
+            Ok(slot) => slot,
+            Err(status) => {
                 return QpOutcome::Failed {
-                    status: format!("settings: {e}"),
+                    status,
                     iterations: 0,
                 };
             }
         };
-        let mut solver = match DefaultSolver::new(&p, &q, &a, &b, &cones, settings) {
-            Ok(s) => s,
-            Err(e) => {
-                return QpOutcome::Failed {
-                    status: format!("setup: {e}"),
-                    iterations: 0,
-                };
-            }
-        };
+        let solver = slot.get();
         solver.solve();
         let sol = &solver.solution;
         match sol.status {
@@ -306,6 +365,21 @@ impl Qp<'_> {
     }
 }
 
+/// The solver of one solve: the cache's, or one of its own.
+enum SolverSlot<'c> {
+    Kept(&'c mut DefaultSolver<f64>),
+    Own(Box<DefaultSolver<f64>>),
+}
+
+impl SolverSlot<'_> {
+    fn get(&mut self) -> &mut DefaultSolver<f64> {
+        match self {
+            Self::Kept(s) => s,
+            Self::Own(s) => s,
+        }
+    }
+}
+
 /// A part of a programme's rows, for the deletion filter.
 struct Subset<'a> {
     a: Vec<f64>,
@@ -332,7 +406,7 @@ impl Subset<'_> {
             radius,
             max_iterations: self.qp.max_iterations,
         };
-        !matches!(qp.solve_conic(false), QpOutcome::Infeasible { .. })
+        !matches!(qp.solve_conic(false, None), QpOutcome::Infeasible { .. })
     }
 }
 
@@ -349,7 +423,7 @@ mod tests {
             radius,
             max_iterations: 100,
         }
-        .solve()
+        .solve(&mut QpCache::default())
     }
 
     #[test]
@@ -412,6 +486,46 @@ mod tests {
         assert!(
             matches!(&out, QpOutcome::Infeasible { rows, .. } if rows == &[1, 2]),
             "{out:?}"
+        );
+    }
+
+    #[test]
+    fn a_kept_solver_gives_a_fresh_solvers_answer() {
+        let qp = |target: &'static [f64], b: &'static [f64]| Qp {
+            target,
+            quadratic: None,
+            a: &[1.0, 0.0, 1.0, 1.0],
+            b,
+            radius: 5.0,
+            max_iterations: 100,
+        };
+        let mut cache = QpCache::default();
+        let first = qp(&[2.0, 0.0], &[1.0, 0.5]);
+        let second = qp(&[3.0, 1.0], &[0.5, 0.25]);
+        let fresh = second.solve(&mut QpCache::default());
+        assert_eq!(
+            first.solve(&mut cache),
+            first.solve(&mut QpCache::default())
+        );
+        assert_eq!(
+            cache.kept.as_ref().map(|(shape, _)| *shape),
+            Some((2, 2, false))
+        );
+        // The same shape: the kept solver takes the new data, with the same answer.
+        assert_eq!(second.solve(&mut cache), fresh);
+        // Another shape replaces it.
+        let other = Qp {
+            a: &[1.0, 0.0],
+            b: &[1.0],
+            ..first
+        };
+        assert_eq!(
+            other.solve(&mut cache),
+            other.solve(&mut QpCache::default())
+        );
+        assert_eq!(
+            cache.kept.as_ref().map(|(shape, _)| *shape),
+            Some((2, 1, false))
         );
     }
 
