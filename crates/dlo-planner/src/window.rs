@@ -37,8 +37,8 @@ pub struct AdaptiveWindow {
     /// Fewest samples a cut leaves (at least 1, at most `n_max`). Default 200.
     pub min: usize,
     /// The prediction error, relative to the predicted displacement, above which the
-    /// window is cut (finite, > 0). Default 1: the model's prediction is off by as
-    /// much as the motion it predicts.
+    /// window is cut (finite, > 0). Default 0.5: the model's prediction is off by
+    /// half the motion it predicts.
     pub max_error: f64,
     /// Fraction of the window a cut keeps, the newest samples (in (0, 1)). Default 0.75.
     pub keep: f64,
@@ -48,7 +48,7 @@ impl Default for AdaptiveWindow {
     fn default() -> Self {
         Self {
             min: 200,
-            max_error: 1.0,
+            max_error: 0.5,
             keep: 0.75,
         }
     }
