@@ -308,7 +308,18 @@ impl SampleWindow {
         if count == 0 {
             return;
         }
-        self.head = self.slot_of(count % self.capacity);
+        // The kept samples move to the front of the storage, oldest first, so that a
+        // window that is not full always holds its samples in slots `0..len` (a rare
+        // O(capacity) move: the adaptive window cuts a few times per goal at most).
+        let (m, d, head, len) = (self.m, self.d, self.head, self.len);
+        front(&mut self.dr, m, head, count, len);
+        front(&mut self.dc, d, head, count, len);
+        if let Some(abs) = &mut self.absolute {
+            front(&mut abs.r, m, head, count, len);
+            front(&mut abs.c, d, head, count, len);
+            front(&mut abs.present, 1, head, count, len);
+        }
+        self.head = 0;
         self.len -= count;
         self.evictions += count as u64;
     }
@@ -375,6 +386,13 @@ impl SampleWindow {
             pushes: self.pushes,
         }
     }
+}
+
+/// Rotates a ring of `width`-sized slots whose oldest slot is `head` so that it starts
+/// at slot 0, then moves slots `count..len` of it to `0..len - count`.
+fn front<T: Copy>(ring: &mut [T], width: usize, head: usize, count: usize, len: usize) {
+    ring.rotate_left(head * width);
+    ring.copy_within(count * width..len * width, 0);
 }
 
 #[cfg(test)]
@@ -487,5 +505,44 @@ mod tests {
         w.reanchor();
         assert!(w.push_absolute(&[9.0], &[9.0, 9.0, 9.0]).unwrap().is_none());
         assert_eq!(w.len(), 2);
+    }
+
+    #[test]
+    fn dropping_the_oldest_keeps_the_order_through_a_wrapped_ring() {
+        // Capacity 4, 6 absolute pushes (7 configurations): the ring has wrapped.
+        let mut w = SampleWindow::new(2, 3, 4).unwrap();
+        for k in 0..7 {
+            let (r, c) = sample(k * k);
+            w.push_absolute(&r, &c).unwrap();
+        }
+        let before: Vec<(Vec<f64>, Vec<f64>)> = (0..4)
+            .map(|i| {
+                let (r, c) = w.absolute(i).unwrap();
+                (r.to_vec(), c.to_vec())
+            })
+            .collect();
+        let newest: Vec<f64> = w.newest().unwrap().dc.to_vec();
+        w.drop_oldest(3);
+        assert_eq!(w.len(), 1);
+        assert_eq!(w.evictions(), 2 + 3);
+        assert_eq!(w.oldest().unwrap().dc, newest.as_slice());
+        assert_eq!(
+            w.absolute(0).map(|(r, _)| r.to_vec()),
+            Some(before[3].0.clone())
+        );
+        // It fills again in order, the anchor kept: the next difference is from the
+        // last configuration.
+        for k in 7..10 {
+            let (r, c) = sample(k * k);
+            w.push_absolute(&r, &c).unwrap();
+        }
+        assert_eq!(w.len(), 4);
+        let firsts: Vec<f64> = w.iter().map(|s| s.dr[0]).collect();
+        assert_eq!(
+            firsts,
+            vec![36.0 - 25.0, 49.0 - 36.0, 64.0 - 49.0, 81.0 - 64.0]
+        );
+        w.drop_oldest(10);
+        assert!(w.is_empty());
     }
 }
