@@ -56,6 +56,21 @@ pub enum JacobianError {
         /// Condition number of the data (may be infinite).
         condition: f64,
     },
+    /// A size would cost more memory or time than the crate allows (see
+    /// [`MAX_MODEL_ENTRIES`](crate::MAX_MODEL_ENTRIES) and
+    /// [`InverseLeastSquares::MAX_D`](crate::InverseLeastSquares::MAX_D)), or an
+    /// allocation for it failed.
+    #[error("`{field}` = {value} is too large: {cost}; the limit is {limit}")]
+    TooLarge {
+        /// The size, e.g. `d` or `capacity`.
+        field: &'static str,
+        /// The value given.
+        value: usize,
+        /// The largest value allowed (for the other sizes given).
+        limit: usize,
+        /// What the value would cost.
+        cost: String,
+    },
     /// A factorisation or update produced a non-finite result.
     #[error("numerical failure in {stage}: {detail}")]
     Numerical {

@@ -175,6 +175,7 @@ pub fn record(
         });
     }
     window.validate(dr, dc)?;
+    window.reserve_next()?;
     let evicted = if window.is_full() {
         window.oldest()
     } else {

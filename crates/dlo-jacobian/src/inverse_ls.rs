@@ -237,12 +237,30 @@ pub struct InverseLeastSquares {
 }
 
 impl InverseLeastSquares {
+    /// The most cable coordinates `d` (512 tracking points): the estimator keeps
+    /// `d x d` matrices (the Gram matrix `XᵀX`, its factor, the eigen-solver's work
+    /// space), 3 d² `f64` in all (57 MB here), and a refit costs O(d³).
+    pub const MAX_D: usize = 1536;
+
     /// A new estimator for `m` gripper DOF and `d` cable coordinates.
     ///
     /// # Errors
-    /// A zero dimension or a config field that breaks its rule.
+    /// A zero dimension, `d` above [`Self::MAX_D`] ([`JacobianError::TooLarge`]) or a
+    /// config field that breaks its rule.
     pub fn new(m: usize, d: usize, config: InverseLsConfig) -> Result<Self, JacobianError> {
         check_dims(m, d)?;
+        if d > Self::MAX_D {
+            return Err(JacobianError::TooLarge {
+                field: "d",
+                value: d,
+                limit: Self::MAX_D,
+                cost: format!(
+                    "the inverse model keeps three d x d matrices ({}) and a refit costs \
+                     O(d^3); use a forward estimator for more tracking points",
+                    crate::window::bytes_text(d.saturating_mul(d).saturating_mul(24))
+                ),
+            });
+        }
         config.validate(m)?;
         let scales = resolve_scales(&config.scales, m)?;
         Ok(Self {

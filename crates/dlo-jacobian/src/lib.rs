@@ -61,6 +61,7 @@ pub use error::JacobianError;
 pub use estimator::{DofScales, Estimator, FitReport, record};
 pub use forward_ls::{ForwardLeastSquares, ForwardLsConfig};
 pub use inverse_ls::{InverseLeastSquares, InverseLsConfig, InverseLsRoute};
+pub use params::MAX_MODEL_ENTRIES;
 pub use rls::{RecursiveLeastSquares, RlsConfig};
 pub use robust::{RobustFitInfo, RobustLeastSquares, RobustLoss, RobustLsConfig};
 pub use window::{PushOutcome, Sample, SampleWindow};

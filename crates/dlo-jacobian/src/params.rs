@@ -73,8 +73,25 @@ pub(crate) fn check_dims(m: usize, d: usize) -> Result<(), JacobianError> {
             });
         }
     }
+    let entries = m.checked_mul(d).unwrap_or(usize::MAX);
+    if entries > MAX_MODEL_ENTRIES {
+        return Err(JacobianError::TooLarge {
+            field: "d",
+            value: d,
+            limit: MAX_MODEL_ENTRIES / m,
+            cost: format!(
+                "a d x m model of {m} DOF would hold {entries} entries ({}), and an \
+                 estimator keeps several",
+                crate::window::bytes_text(entries.saturating_mul(8))
+            ),
+        });
+    }
     Ok(())
 }
+
+/// The most entries `m * d` of one model matrix (`G` or `A`): 2^24, 128 MiB of
+/// `f64`. Every estimator keeps a few such matrices, so this bounds its memory.
+pub const MAX_MODEL_ENTRIES: usize = 1 << 24;
 
 /// The rcond of a Gram-route solve: in `[1.5e-8, 1)`.
 pub(crate) fn check_rcond(field: &'static str, value: f64) -> Result<(), JacobianError> {

@@ -6,9 +6,11 @@
 //! samples (`n_max` in the thesis) in ring buffers; once full, a push drops the
 //! oldest sample first (first in, first out, as in Algorithm 2, line 15).
 //!
-//! A push is O(m + d): it copies one sample into preallocated storage and never
-//! allocates once the window exists (storage for absolute configurations is
-//! allocated on the first [`SampleWindow::push_absolute`]).
+//! A push is O(m + d): it copies one sample into the ring. The storage grows as the
+//! window fills (doubling, up to `capacity` samples, with a fallible reservation), so
+//! a large `capacity` costs nothing until samples arrive; once the window is full a
+//! push never allocates. Storage for absolute configurations grows the same way from
+//! the first [`SampleWindow::push_absolute`].
 
 use crate::error::{JacobianError, check_vector};
 
@@ -49,9 +51,9 @@ pub struct SampleWindow {
     m: usize,
     d: usize,
     capacity: usize,
-    /// Ring of `capacity * m` values.
+    /// Ring of up to `capacity * m` values (grown as the window fills).
     dr: Vec<f64>,
-    /// Ring of `capacity * d` values.
+    /// Ring of up to `capacity * d` values (grown as the window fills).
     dc: Vec<f64>,
     /// Slot of the oldest sample.
     head: usize,
@@ -65,11 +67,12 @@ pub struct SampleWindow {
 /// [`SampleWindow::push_absolute`].
 #[derive(Debug, Clone)]
 struct Absolute {
-    /// Ring of `capacity * m`: the gripper configuration after each sample.
+    /// Ring of up to `capacity * m`: the gripper configuration after each sample.
     r: Vec<f64>,
-    /// Ring of `capacity * d`: the cable configuration after each sample.
+    /// Ring of up to `capacity * d`: the cable configuration after each sample.
     c: Vec<f64>,
-    /// Whether slot `i` holds an absolute configuration.
+    /// Whether slot `i` holds an absolute configuration (as many slots as the
+    /// window's storage).
     present: Vec<bool>,
     /// The last configuration seen, the anchor of the next difference.
     last_r: Vec<f64>,
@@ -81,8 +84,14 @@ impl SampleWindow {
     /// A window for `m` gripper DOF and `d` cable coordinates holding at most
     /// `capacity` samples.
     ///
+    /// Nothing proportional to `capacity` is allocated here: the storage grows as
+    /// samples arrive.
+    ///
     /// # Errors
-    /// [`JacobianError::InvalidParameter`] if any of the three is zero.
+    /// [`JacobianError::InvalidParameter`] if any of the three is zero;
+    /// [`JacobianError::TooLarge`] if a full window's size in bytes,
+    /// `capacity * (m + d) * 8` (twice that with absolute configurations), would
+    /// overflow the address space.
     pub fn new(m: usize, d: usize, capacity: usize) -> Result<Self, JacobianError> {
         for (field, value) in [("m", m), ("d", d), ("capacity", capacity)] {
             if value == 0 {
@@ -93,12 +102,38 @@ impl SampleWindow {
                 });
             }
         }
+        // Bytes of a full window with absolute configurations: 2 (m + d) 8 per sample.
+        let per_sample = m
+            .checked_add(d)
+            .and_then(|n| n.checked_mul(16))
+            .filter(|&b| b <= isize::MAX as usize);
+        let Some(per_sample) = per_sample else {
+            return Err(JacobianError::TooLarge {
+                field: "d",
+                value: d,
+                limit: ((isize::MAX as usize) / 16).saturating_sub(m),
+                cost: "one sample would not fit in the address space".into(),
+            });
+        };
+        let limit = (isize::MAX as usize) / per_sample;
+        if capacity > limit {
+            return Err(JacobianError::TooLarge {
+                field: "capacity",
+                value: capacity,
+                limit,
+                cost: format!(
+                    "a full window of {m} + {d} values per sample would take more than \
+                     the address space ({} per sample)",
+                    bytes_text(per_sample)
+                ),
+            });
+        }
         Ok(Self {
             m,
             d,
             capacity,
-            dr: vec![0.0; capacity * m],
-            dc: vec![0.0; capacity * d],
+            dr: Vec::new(),
+            dc: Vec::new(),
             head: 0,
             len: 0,
             pushes: 0,
@@ -164,7 +199,50 @@ impl SampleWindow {
     /// A wrong length or a non-finite entry; the window is then unchanged.
     pub fn push(&mut self, dr: &[f64], dc: &[f64]) -> Result<PushOutcome, JacobianError> {
         self.validate(dr, dc)?;
+        self.reserve_next()?;
         Ok(self.push_validated(dr, dc))
+    }
+
+    /// Makes room for the next sample: grows the storage (doubling, at most to
+    /// `capacity` samples) if the window is not full and its storage is.
+    ///
+    /// # Errors
+    /// [`JacobianError::TooLarge`] if the allocation fails; the window is then
+    /// unchanged.
+    pub(crate) fn reserve_next(&mut self) -> Result<(), JacobianError> {
+        if self.len == self.capacity {
+            return Ok(());
+        }
+        // Not full: nothing was evicted since the last clear, so the head is slot 0
+        // and the next sample goes to slot `len`.
+        let needed = self.len + 1;
+        let stored = (self.dr.len() / self.m).min(self.dc.len() / self.d);
+        if needed > stored {
+            let samples = needed
+                .max(stored.saturating_mul(2))
+                .max(16)
+                .min(self.capacity);
+            let (m, d) = (self.m, self.d);
+            grow(&mut self.dr, samples * m, self.capacity)?;
+            grow(&mut self.dc, samples * d, self.capacity)?;
+        }
+        self.sync_absolute()
+    }
+
+    /// Grows the absolute configurations' storage to the samples' storage.
+    fn sync_absolute(&mut self) -> Result<(), JacobianError> {
+        let samples = (self.dr.len() / self.m).min(self.dc.len() / self.d);
+        if let Some(abs) = &mut self.absolute
+            && abs.present.len() < samples
+        {
+            grow(&mut abs.r, samples * self.m, self.capacity)?;
+            grow(&mut abs.c, samples * self.d, self.capacity)?;
+            abs.present
+                .try_reserve_exact(samples - abs.present.len())
+                .map_err(|_| alloc_failed(samples, self.capacity))?;
+            abs.present.resize(samples, false);
+        }
+        Ok(())
     }
 
     /// [`push`](Self::push) for a sample the caller has just checked with
@@ -172,8 +250,8 @@ impl SampleWindow {
     /// scans the sample once).
     pub(crate) fn push_validated(&mut self, dr: &[f64], dc: &[f64]) -> PushOutcome {
         let slot = self.write_slot();
-        if let Some(abs) = &mut self.absolute {
-            abs.present[slot] = false;
+        if let Some(p) = self.absolute.as_mut().and_then(|a| a.present.get_mut(slot)) {
+            *p = false;
         }
         self.commit(slot, dr, dc)
     }
@@ -194,11 +272,11 @@ impl SampleWindow {
     ) -> Result<Option<PushOutcome>, JacobianError> {
         check_vector("r", r, self.m)?;
         check_vector("c", c, self.d)?;
-        let (m, d, capacity) = (self.m, self.d, self.capacity);
+        let (m, d) = (self.m, self.d);
         let abs = self.absolute.get_or_insert_with(|| Absolute {
-            r: vec![0.0; capacity * m],
-            c: vec![0.0; capacity * d],
-            present: vec![false; capacity],
+            r: Vec::new(),
+            c: Vec::new(),
+            present: Vec::new(),
             last_r: vec![0.0; m],
             last_c: vec![0.0; d],
             anchored: false,
@@ -209,6 +287,7 @@ impl SampleWindow {
             abs.anchored = true;
             return Ok(None);
         }
+        self.reserve_next()?;
         let slot = self.write_slot();
         let abs = self.absolute.as_mut().expect("allocated above");
         // Differences go straight into the ring slot: no temporary allocation.
@@ -257,7 +336,7 @@ impl SampleWindow {
             return None;
         }
         let slot = self.slot_of(i);
-        abs.present[slot].then(|| {
+        abs.present.get(slot).copied().unwrap_or(false).then(|| {
             (
                 &abs.r[slot * self.m..(slot + 1) * self.m],
                 &abs.c[slot * self.d..(slot + 1) * self.d],
@@ -350,6 +429,39 @@ impl SampleWindow {
     }
 }
 
+/// Grows `v` with zeros to `len` values, reserving fallibly.
+fn grow(v: &mut Vec<f64>, len: usize, capacity: usize) -> Result<(), JacobianError> {
+    if v.len() < len {
+        v.try_reserve_exact(len - v.len())
+            .map_err(|_| alloc_failed(len, capacity))?;
+        v.resize(len, 0.0);
+    }
+    Ok(())
+}
+
+fn alloc_failed(values: usize, capacity: usize) -> JacobianError {
+    JacobianError::TooLarge {
+        field: "capacity",
+        value: capacity,
+        limit: values,
+        cost: format!(
+            "growing the window's storage to {} failed",
+            bytes_text(values.saturating_mul(8))
+        ),
+    }
+}
+
+/// A byte count for messages, e.g. `32.0 GB`.
+pub(crate) fn bytes_text(bytes: usize) -> String {
+    let b = bytes as f64;
+    match b {
+        b if b >= 1e9 => format!("{:.1} GB", b / 1e9),
+        b if b >= 1e6 => format!("{:.1} MB", b / 1e6),
+        b if b >= 1e3 => format!("{:.1} kB", b / 1e3),
+        b => format!("{b} bytes"),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -367,6 +479,59 @@ mod tests {
                 other => panic!("expected error for {field}, got {other:?}"),
             }
         }
+    }
+
+    #[test]
+    fn a_huge_capacity_allocates_nothing_until_samples_arrive() {
+        // The capacity the planner refused to allocate (32 GB of zeros) before.
+        let mut w = SampleWindow::new(4, 255, 1_000_000_000).unwrap();
+        assert_eq!(w.dr.capacity() + w.dc.capacity(), 0);
+        for k in 0..40 {
+            let x = k as f64;
+            w.push(&[x; 4], &[x; 255]).unwrap();
+        }
+        assert!(w.dc.len() <= 64 * 255, "grew by doubling: {}", w.dc.len());
+        assert_eq!(w.get(39).unwrap().dc[0], 39.0);
+        assert_eq!(w.iter().count(), 40);
+    }
+
+    #[test]
+    fn sizes_that_overflow_are_errors_not_panics() {
+        for (m, d, c) in [
+            (4, usize::MAX / 2, 1),
+            (4, 255, usize::MAX),
+            (usize::MAX, 3, 2),
+            (4, 255, 1 << 60),
+        ] {
+            match SampleWindow::new(m, d, c) {
+                Err(JacobianError::TooLarge { field, .. }) => {
+                    assert!(field == "d" || field == "capacity")
+                }
+                other => panic!("({m}, {d}, {c}): expected TooLarge, got {other:?}"),
+            }
+        }
+    }
+
+    #[test]
+    fn growing_window_wraps_like_a_preallocated_one() {
+        // Capacity 37 is not a power of two: the last growth step stops at 37.
+        let mut w = SampleWindow::new(2, 3, 37).unwrap();
+        for k in 0..101 {
+            let (dr, dc) = sample(k);
+            if k % 3 == 0 {
+                w.push_absolute(&dr, &dc).unwrap();
+            } else {
+                w.push(&dr, &dc).unwrap();
+            }
+        }
+        assert_eq!(w.dr.len(), 37 * 2);
+        assert_eq!(w.len(), 37);
+        let blocks = w.as_blocks();
+        let n: usize = blocks.iter().map(|(dr, _)| dr.len() / 2).sum();
+        assert_eq!(n, 37);
+        assert_eq!(w.newest().unwrap().dc, &[100.0, 200.0, 300.0]);
+        // The absolute configurations kept pace with the grown storage.
+        assert_eq!(w.absolute(35).unwrap().0, &[99.0, -99.0]);
     }
 
     #[test]

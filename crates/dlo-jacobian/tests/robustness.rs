@@ -436,3 +436,36 @@ fn configs_round_trip_through_json_and_ron() {
     );
     assert!(EstimatorKind::from_name("lbfgs").is_err());
 }
+
+/// Sizes from a user (thousands of tracking points, a huge window) are refused with
+/// a typed error naming the size, its cost and the limit, before anything is
+/// allocated: no abort, no panic, no wrapping `n_max * d`.
+#[test]
+fn oversized_dimensions_are_typed_errors() {
+    // The inverse model's d x d matrices: 5 000 tracking points would take 1.8 GB.
+    let err = InverseLeastSquares::new(4, 15_000, InverseLsConfig::default())
+        .err()
+        .expect("d = 15000 must be refused");
+    let text = err.to_string();
+    assert!(
+        matches!(err, JacobianError::TooLarge { field: "d", value: 15_000, limit, .. }
+            if limit == InverseLeastSquares::MAX_D),
+        "{text}"
+    );
+    assert!(text.contains("GB") && text.contains("limit"), "{text}");
+    InverseLeastSquares::new(4, InverseLeastSquares::MAX_D, InverseLsConfig::default()).unwrap();
+    // Every estimator: m * d above MAX_MODEL_ENTRIES, and sizes whose product wraps.
+    for kind in EstimatorKind::ALL {
+        for (m, d) in [(12, MAX_MODEL_ENTRIES), (usize::MAX, 3), (4, usize::MAX)] {
+            match kind.default_config().build(m, d) {
+                Err(JacobianError::TooLarge { .. }) => {}
+                Err(other) => panic!("{kind} ({m}, {d}): {other}"),
+                Ok(_) => panic!("{kind} ({m}, {d}) was built"),
+            }
+        }
+    }
+    // A window of a billion samples is fine: it grows as it fills.
+    let mut w = SampleWindow::new(4, 255, 1_000_000_000).unwrap();
+    w.push(&[1.0; 4], &[1.0; 255]).unwrap();
+    assert_eq!(w.len(), 1);
+}

@@ -528,6 +528,15 @@ pub enum ConfigError {
         /// The rule it broke.
         rule: &'static str,
     },
+    /// A size the sample window refuses: its storage would not fit in memory.
+    #[error("invalid parameter `{field}`: {source}")]
+    TooLarge {
+        /// The parameter, e.g. `n_max`.
+        field: String,
+        /// The window's reason, with the cost and the limit.
+        #[source]
+        source: dlo_jacobian::JacobianError,
+    },
     /// A vector had the wrong length for the estimator's dimensions.
     #[error("dimension mismatch for `{field}`: expected {expected}, got {got}")]
     DimensionMismatch {

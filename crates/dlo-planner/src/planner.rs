@@ -152,15 +152,17 @@ impl Planner {
     pub fn new(config: PlannerConfig, estimator: Box<dyn Estimator>) -> Result<Self, ConfigError> {
         let (m, d) = estimator.dims();
         config.validate(m, d)?;
-        let window =
-            SampleWindow::new(m, d, config.n_max).map_err(|e| ConfigError::InvalidParameter {
+        let window = SampleWindow::new(m, d, config.n_max).map_err(|e| match e {
+            JacobianError::InvalidParameter { rule, .. } => ConfigError::InvalidParameter {
                 field: "n_max".into(),
                 value: config.n_max.to_string(),
-                rule: match e {
-                    JacobianError::InvalidParameter { rule, .. } => rule,
-                    _ => "must be at least 1",
-                },
-            })?;
+                rule,
+            },
+            source => ConfigError::TooLarge {
+                field: "n_max".into(),
+                source,
+            },
+        })?;
         let scales = config
             .dof_scales
             .as_ref()

@@ -49,7 +49,8 @@ pub(crate) fn jacobian(e: &JacobianError) -> PyErr {
         | JacobianError::Numerical { .. } => FitError::new_err(e.to_string()),
         JacobianError::InvalidParameter { .. }
         | JacobianError::DimensionMismatch { .. }
-        | JacobianError::NonFinite { .. } => value_error(e.to_string()),
+        | JacobianError::NonFinite { .. }
+        | JacobianError::TooLarge { .. } => value_error(e.to_string()),
     }
 }
 
