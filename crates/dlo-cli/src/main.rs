@@ -133,6 +133,7 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
         Command::Equilibrium { scenario, out } => {
             let loaded = dlo_scenario::load(&scenario)?;
             let dir = out_dir(&loaded, out);
+            dlo_scenario::output::prepare_dir(&dir)?;
             let eq = dlo_scenario::equilibrium(&loaded)?;
             eq.write(&dir)?;
             println!(
@@ -180,6 +181,8 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
             let mut loaded = dlo_scenario::load(&scenario)?;
             loaded.scenario.simulator.slide_along_obstacles |= slide;
             let dir = out_dir(&loaded, out);
+            // Before the run, not after it: the folder must be writable.
+            dlo_scenario::output::prepare_dir(&dir)?;
             let show = !quiet && std::io::stderr().is_terminal();
             let bar = progress_bar(show);
             let mut on_progress = |p: Progress| {
@@ -194,7 +197,7 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
             bar.finish_and_clear();
             record.write(&dir)?;
             println!("{}", record.report());
-            println!("results written to {}", dir.display());
+            println!("results of {} written to {}", loaded.origin, dir.display());
             Ok(if record.summary.success {
                 ExitCode::SUCCESS
             } else {

@@ -260,6 +260,84 @@ const CASES: &[Case] = &[
         to: "goals: Csv(\n        files: [\"no-such-goal.csv\"],",
         expect: "no-such-goal.csv",
     },
+    Case {
+        name: "a fraction where a count is expected",
+        from: "nodes: 48,",
+        to: "nodes: 48.0,",
+        expect: "expected a whole number",
+    },
+    Case {
+        name: "tracking points beyond the limit",
+        from: "tracking_points: 48,",
+        to: "tracking_points: 100000,",
+        expect: "`tracking_points` = 100000: must be at most 5000",
+    },
+    Case {
+        name: "nodes beyond the limit",
+        from: "nodes: 48,",
+        to: "nodes: 3000000,",
+        expect: "`cable.nodes` = 3000000: must be at most",
+    },
+    Case {
+        name: "window beyond the memory limit",
+        from: "n_max: 2000,",
+        to: "n_max: 9223372036854775807,",
+        expect: "`planner.n_max` = 9223372036854775807: must be at most 2000000",
+    },
+    Case {
+        name: "budget beyond the limit",
+        from: "max_samples_total: 120000,",
+        to: "max_samples_total: 18446744073709551615,",
+        expect: "planner.max_samples_total",
+    },
+    Case {
+        name: "name that escapes results",
+        from: "name: \"task-a\",",
+        to: "name: \"..\",",
+        expect: "`name` = ..",
+    },
+    Case {
+        name: "over-long name",
+        from: "name: \"task-a\",",
+        to: "name: \"aaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaaa\",",
+        expect: "`name` = 265 characters",
+    },
+    Case {
+        name: "step bound of 1e19",
+        from: "step_bound: 5.0,",
+        to: "step_bound: 1e19,",
+        expect: "planner.step_bound",
+    },
+    Case {
+        name: "huge yaw waypoint",
+        from: "waypoints: [[55.0, 10.0, 30.0, 135.0]],",
+        to: "waypoints: [[55.0, 10.0, 30.0, 1e11]],",
+        expect: "goals.waypoints[0]",
+    },
+    Case {
+        name: "tiny teaching step",
+        from: "thresholds: [3.0],",
+        to: "thresholds: [3.0], step: 1e-9,",
+        expect: "goals.step = 0.000000001",
+    },
+    Case {
+        name: "unknown field of taught goals",
+        from: "thresholds: [3.0],",
+        to: "thresholds: [3.0], stepp: 1.0,",
+        expect: "stepp",
+    },
+    Case {
+        name: "unknown field of a shape",
+        from: "obstacles: [],",
+        to: "obstacles: [ObstacleSpec(name: \"p\", shape: Cylinder(radius: 1.0, height: 10.0, hieght: 3.0), pose: PoseSpec(x: 0.0, y: 0.0, z: 5.0))],",
+        expect: "hieght",
+    },
+    Case {
+        name: "huge coordinate",
+        from: "pose: PoseSpec(x: 100.0, y: 50.0, z: 19.0, yaw: 0.0),",
+        to: "pose: PoseSpec(x: 1e300, y: 50.0, z: 19.0, yaw: 0.0),",
+        expect: "grippers[1].pose.x",
+    },
 ];
 
 #[test]
@@ -370,5 +448,193 @@ fn bad_noise_flags_exit_2_naming_the_flag() {
         assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
         assert!(stderr.contains(expect), "{args:?}: {stderr}");
     }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A scenario file that is not a regular file, too big, or has a byte-order mark.
+#[test]
+fn odd_files_are_refused_or_read_without_blocking() {
+    let dir = scratch_dir().join("files");
+    std::fs::create_dir_all(&dir).unwrap();
+    let check = |path: &std::path::Path| {
+        let out = dlo().arg("check").arg(path).output().unwrap();
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+        )
+    };
+    let (code, err, _) = check(&dir);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("folder"), "{err}");
+    #[cfg(unix)]
+    for dev in ["/dev/zero", "/dev/urandom"] {
+        let (code, err, _) = check(std::path::Path::new(dev));
+        assert_eq!(code, Some(2), "{err}");
+        assert!(err.contains("not a regular file"), "{err}");
+    }
+    #[cfg(unix)]
+    {
+        let fifo = dir.join("fifo.ron");
+        let made = Command::new("mkfifo").arg(&fifo).status();
+        if made.is_ok_and(|s| s.success()) {
+            let (code, err, _) = check(&fifo);
+            assert_eq!(code, Some(2), "{err}");
+            assert!(err.contains("not a regular file"), "{err}");
+        }
+    }
+    let big = dir.join("big.ron");
+    std::fs::write(&big, " ".repeat(5 << 20)).unwrap();
+    let (code, err, _) = check(&big);
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("limit"), "{err}");
+    let bom = dir.join("bom.ron");
+    std::fs::write(&bom, format!("\u{feff}{BASE}")).unwrap();
+    let (code, err, _) = check(&bom);
+    assert_eq!(code, Some(0), "{err}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `dlo check c.ron` checks the file `c.ron` when there is one, and says so.
+#[test]
+fn a_file_wins_over_a_builtin_name() {
+    let dir = scratch_dir().join("named");
+    std::fs::create_dir_all(&dir).unwrap();
+    std::fs::write(dir.join("c.ron"), BASE).unwrap();
+    let out = dlo()
+        .current_dir(&dir)
+        .args(["check", "c.ron"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.starts_with("c.ron: ok"), "{stdout}");
+    assert!(stdout.contains("task-a"), "{stdout}");
+    // Without the file, the name is the built-in task C.
+    std::fs::remove_file(dir.join("c.ron")).unwrap();
+    let out = dlo()
+        .current_dir(&dir)
+        .args(["check", "c.ron"])
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.starts_with("builtin:task-c: ok"), "{stdout}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `--out` at an existing file fails before the run, not after it.
+#[test]
+fn an_output_folder_that_is_a_file_fails_before_the_run() {
+    let dir = scratch_dir().join("out-file");
+    std::fs::create_dir_all(&dir).unwrap();
+    let file = dir.join("taken");
+    std::fs::write(&file, "x").unwrap();
+    let out = dlo()
+        .args(["run", "task-c", "--quiet", "--out"])
+        .arg(&file)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("not a folder"), "{stderr}");
+    // Nothing ran: no report on stdout.
+    assert!(
+        out.stdout.is_empty(),
+        "{}",
+        String::from_utf8_lossy(&out.stdout)
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// Goal files: a FIFO, a folder, comment lines before the header, unknown columns.
+#[test]
+fn goal_files_are_read_safely() {
+    let dir = scratch_dir().join("goals");
+    std::fs::create_dir_all(&dir).unwrap();
+    let scenario = BASE.replacen(
+        "goals: Taught(\n        waypoints: [[55.0, 10.0, 30.0, 135.0]],",
+        "goals: Csv(\n        files: [\"goal.csv\"],",
+        1,
+    );
+    std::fs::write(dir.join("task.ron"), scenario).unwrap();
+    let check = || {
+        let out = dlo()
+            .arg("check")
+            .arg(dir.join("task.ron"))
+            .output()
+            .unwrap();
+        (
+            out.status.code(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        )
+    };
+    let rows: String = (0..48).map(|k| format!("{k}.0,0.0,19.0\n")).collect();
+    std::fs::write(
+        dir.join("goal.csv"),
+        format!("# taught by hand\nx,y,z\n{rows}"),
+    )
+    .unwrap();
+    let (code, err) = check();
+    assert_eq!(code, Some(0), "{err}");
+    std::fs::write(dir.join("goal.csv"), format!("x,y,z,w\n{rows}")).unwrap();
+    let (code, err) = check();
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("line 1") && err.contains("x,y,z,w"), "{err}");
+    std::fs::remove_file(dir.join("goal.csv")).unwrap();
+    std::fs::create_dir(dir.join("goal.csv")).unwrap();
+    let (code, err) = check();
+    assert_eq!(code, Some(2), "{err}");
+    assert!(err.contains("folder"), "{err}");
+    #[cfg(unix)]
+    {
+        std::fs::remove_dir(dir.join("goal.csv")).unwrap();
+        let made = Command::new("mkfifo").arg(dir.join("goal.csv")).status();
+        if made.is_ok_and(|s| s.success()) {
+            let (code, err) = check();
+            assert_eq!(code, Some(2), "{err}");
+            assert!(err.contains("not a regular file"), "{err}");
+        }
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The inverse model's d x d matrices: a bound with a message saying what it costs.
+#[test]
+fn the_inverse_model_refuses_thousands_of_tracking_points() {
+    let dir = scratch_dir().join("inverse");
+    std::fs::create_dir_all(&dir).unwrap();
+    let text = BASE
+        .replacen("tracking_points: 48,", "tracking_points: 1000,", 1)
+        .replacen("RecursiveLeastSquares()", "InverseLeastSquares()", 1);
+    assert!(text.contains("InverseLeastSquares()"));
+    std::fs::write(dir.join("task.ron"), text).unwrap();
+    let out = dlo()
+        .arg("check")
+        .arg(dir.join("task.ron"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(
+        stderr.contains("`tracking_points` = 1000") && stderr.contains("GB here"),
+        "{stderr}"
+    );
+    // The same through --estimator: the library's bound, naming d and its cost.
+    let text = BASE.replacen("tracking_points: 48,", "tracking_points: 1000,", 1);
+    std::fs::write(dir.join("task.ron"), text).unwrap();
+    let out = dlo()
+        .arg("run")
+        .arg(dir.join("task.ron"))
+        .args(["--quiet", "--estimator", "inverse-ls", "--out"])
+        .arg(dir.join("out"))
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(2), "{stderr}");
+    assert!(stderr.contains("`d` = 3000 is too large"), "{stderr}");
     std::fs::remove_dir_all(&dir).ok();
 }

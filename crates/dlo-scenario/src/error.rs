@@ -3,7 +3,8 @@
 /// What went wrong with a scenario.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
-    /// The file could not be read.
+    /// The file could not be read: missing, a folder, a FIFO or device, larger than
+    /// [`MAX_FILE_BYTES`](crate::limits::MAX_FILE_BYTES), or not UTF-8.
     #[error("cannot read scenario file `{path}`: {source}")]
     Io {
         /// The path as given.

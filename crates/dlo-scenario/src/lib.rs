@@ -24,6 +24,7 @@
 //! ```
 
 mod error;
+pub mod limits;
 mod load;
 pub mod noise;
 pub mod output;

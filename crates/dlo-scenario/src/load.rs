@@ -4,9 +4,10 @@
 use std::path::{Path, PathBuf};
 
 use crate::error::ScenarioError;
+use crate::limits::{self, at_most};
 use crate::spec::{
-    CableSpec, Dof, GoalsSpec, GripperSpec, MassSpec, NoiseSpec, ObstacleSpec, PlannerSpec,
-    PoseSpec, Scenario, ShapeSpec, ShearSpec,
+    CableSpec, Dof, EstimatorSpec, GoalsSpec, GripperSpec, MassSpec, NoiseSpec, ObstacleSpec,
+    PlannerSpec, PoseSpec, Scenario, ShapeSpec, ShearSpec,
 };
 
 /// The scenarios shipped with dlo, embedded in the binary: `(name, file name, text)`:
@@ -46,13 +47,17 @@ pub struct LoadedScenario {
     pub origin: String,
 }
 
-/// Loads a built-in task by name (`task-a` to `task-d`, also `task_c`, `c`)
-/// or, failing that, a scenario file at `spec`.
+/// Loads the scenario file at `spec` if there is such a file, else a built-in task
+/// by name (`task-a` to `task-d`, also `task_c`, `c`), else reports the path.
 ///
 /// # Errors
 /// A missing or unreadable file, a RON syntax error (with line and column), an
 /// unknown field, or a value out of range.
 pub fn load(spec: &str) -> Result<LoadedScenario, ScenarioError> {
+    // A file of that name wins over a built-in name (the origin says which was used).
+    if Path::new(spec).is_file() {
+        return load_file(Path::new(spec));
+    }
     if let Some((name, _, text)) = find_builtin(spec) {
         let origin = format!("builtin:{name}");
         let scenario = parse(text, &origin)?;
@@ -81,7 +86,7 @@ pub fn load(spec: &str) -> Result<LoadedScenario, ScenarioError> {
 /// # Errors
 /// As [`load`].
 pub fn load_file(path: &Path) -> Result<LoadedScenario, ScenarioError> {
-    let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+    let text = crate::limits::read_text(path).map_err(|source| ScenarioError::Io {
         path: path.display().to_string(),
         source,
     })?;
@@ -107,6 +112,7 @@ fn find_builtin(spec: &str) -> Option<&'static (&'static str, &'static str, &'st
 /// # Errors
 /// A syntax error (with line and column), an unknown field, or a value out of range.
 pub fn parse(text: &str, origin: &str) -> Result<Scenario, ScenarioError> {
+    let text = text.strip_prefix('\u{feff}').unwrap_or(text);
     let scenario: Scenario = ron::Options::default()
         .with_default_extension(
             ron::extensions::Extensions::UNWRAP_VARIANT_NEWTYPES
@@ -117,10 +123,29 @@ pub fn parse(text: &str, origin: &str) -> Result<Scenario, ScenarioError> {
             origin: origin.to_string(),
             line: e.span.start.line,
             column: e.span.start.col,
-            message: e.code.to_string(),
+            message: syntax_message(text, e.span.start.line, e.span.start.col, &e.code),
         })?;
     validate(&scenario)?;
     Ok(scenario)
+}
+
+/// The parser's message, made plain where it misleads: a fraction where a whole
+/// number is expected (`nodes: 48.0`) stops the integer at the point, and RON then
+/// says "Expected comma".
+fn syntax_message(text: &str, line: usize, column: usize, code: &ron::error::Error) -> String {
+    let at = text
+        .lines()
+        .nth(line.saturating_sub(1))
+        .map(|l| l.chars().skip(column.saturating_sub(1)).collect::<String>())
+        .unwrap_or_default();
+    let fraction = at.starts_with('.') && at[1..].starts_with(|c: char| c.is_ascii_digit());
+    let exponent = at.starts_with(['e', 'E']);
+    if matches!(code, ron::error::Error::ExpectedComma) && (fraction || exponent) {
+        return "expected a whole number (this field counts something), found a number \
+                with a fraction or an exponent"
+            .into();
+    }
+    code.to_string()
 }
 
 fn invalid(
@@ -137,7 +162,7 @@ fn invalid(
 
 fn positive(field: &str, v: f64) -> Result<(), ScenarioError> {
     if v.is_finite() && v > 0.0 {
-        Ok(())
+        limits::magnitude(field, v)
     } else {
         Err(invalid(field, v, "must be finite and > 0"))
     }
@@ -145,7 +170,7 @@ fn positive(field: &str, v: f64) -> Result<(), ScenarioError> {
 
 fn finite(field: &str, v: f64) -> Result<(), ScenarioError> {
     if v.is_finite() {
-        Ok(())
+        limits::magnitude(field, v)
     } else {
         Err(invalid(field, v, "must be finite"))
     }
@@ -170,6 +195,23 @@ pub fn validate(s: &Scenario) -> Result<(), ScenarioError> {
             "may hold only ASCII letters, digits, '-', '_' and '.' (it names a folder)",
         ));
     }
+    if s.name == "." || s.name == ".." {
+        return Err(invalid(
+            "name",
+            &s.name,
+            "must not be `.` or `..` (it names the folder results/<name>/)",
+        ));
+    }
+    if s.name.len() > limits::MAX_NAME_LEN {
+        return Err(invalid(
+            "name",
+            format!("{} characters", s.name.len()),
+            format!(
+                "must be at most {} characters (it names a folder)",
+                limits::MAX_NAME_LEN
+            ),
+        ));
+    }
     validate_cable(&s.cable)?;
     for (i, g) in s.gravity.iter().enumerate() {
         finite(&format!("gravity[{i}]"), *g)?;
@@ -181,13 +223,32 @@ pub fn validate(s: &Scenario) -> Result<(), ScenarioError> {
             "must be at least 2",
         ));
     }
+    at_most(
+        "tracking_points",
+        s.tracking_points,
+        limits::MAX_TRACKING_POINTS,
+        "each sample keeps 3 values per point",
+    )?;
     let m = validate_grippers(&s.grippers)?;
     if let Some(t) = &s.table {
         finite("table.height", t.height)?;
     }
+    at_most(
+        "obstacles",
+        s.obstacles.len(),
+        limits::MAX_OBSTACLES,
+        "obstacles",
+    )?;
     for (i, o) in s.obstacles.iter().enumerate() {
         validate_obstacle(i, o)?;
     }
+    let waypoints: usize = s.initial_motions.iter().map(|p| p.waypoints.len()).sum();
+    at_most(
+        "initial_motions",
+        waypoints,
+        limits::MAX_WAYPOINTS,
+        "waypoints over all paths",
+    )?;
     for (p, path) in s.initial_motions.iter().enumerate() {
         if path.waypoints.is_empty() {
             return Err(invalid(
@@ -201,7 +262,9 @@ pub fn validate(s: &Scenario) -> Result<(), ScenarioError> {
         }
     }
     validate_goals(&s.goals, m)?;
+    validate_teaching(s)?;
     validate_planner(&s.planner, m)?;
+    validate_sizes(s, m)?;
     if let Some(n) = &s.noise {
         validate_noise(n)?;
     }
@@ -216,10 +279,11 @@ pub fn validate(s: &Scenario) -> Result<(), ScenarioError> {
             s.simulator.constraint_distance,
         ),
     ] {
-        if let Some(c) = value
-            && !(c.is_finite() && c >= 0.0)
-        {
-            return Err(invalid(field, c, "must be finite and >= 0"));
+        if let Some(c) = value {
+            if !(c.is_finite() && c >= 0.0) {
+                return Err(invalid(field, c, "must be finite and >= 0"));
+            }
+            limits::magnitude(field, c)?;
         }
     }
     Ok(())
@@ -235,6 +299,7 @@ pub(crate) fn validate_noise(n: &NoiseSpec) -> Result<(), ScenarioError> {
         if !(value.is_finite() && value >= 0.0) {
             return Err(invalid(field, value, "must be finite and >= 0"));
         }
+        limits::magnitude(field, value)?;
     }
     if !(0.0..=1.0).contains(&n.outlier_fraction) {
         return Err(invalid(
@@ -276,6 +341,12 @@ fn validate_cable(c: &CableSpec) -> Result<(), ScenarioError> {
         MassSpec::Total(m) => positive("cable.mass.Total", m)?,
         MassSpec::LinearDensity(rho) => positive("cable.mass.LinearDensity", rho)?,
     }
+    at_most(
+        "cable.nodes",
+        c.nodes,
+        limits::MAX_NODES,
+        "each solve of the simulator costs time in proportion",
+    )?;
     let edge = c.length / (c.nodes - 1) as f64;
     let k = c.natural_curvature;
     for (i, v) in k.iter().enumerate() {
@@ -391,6 +462,12 @@ fn validate_obstacle(i: usize, o: &ObstacleSpec) -> Result<(), ScenarioError> {
         }
         ShapeSpec::Ball { radius } => positive(&format!("{f}.shape.radius"), *radius)?,
         ShapeSpec::ConvexMesh { points } => {
+            at_most(
+                &format!("{f}.shape.points"),
+                points.len(),
+                limits::MAX_MESH_POINTS,
+                "points of one convex mesh",
+            )?;
             if points.len() < 4 {
                 return Err(invalid(
                     format!("{f}.shape.points"),
@@ -447,6 +524,12 @@ fn validate_goals(goals: &GoalsSpec, m: usize) -> Result<(), ScenarioError> {
             if waypoints.is_empty() {
                 return Err(invalid("goals.waypoints", "[]", "need at least one goal"));
             }
+            at_most(
+                "goals.waypoints",
+                waypoints.len(),
+                limits::MAX_GOALS,
+                "goals",
+            )?;
             for (k, wp) in waypoints.iter().enumerate() {
                 validate_waypoint(&format!("goals.waypoints[{k}]"), wp, m)?;
             }
@@ -458,6 +541,7 @@ fn validate_goals(goals: &GoalsSpec, m: usize) -> Result<(), ScenarioError> {
             if files.is_empty() {
                 return Err(invalid("goals.files", "[]", "need at least one goal"));
             }
+            at_most("goals.files", files.len(), limits::MAX_GOALS, "goals")?;
             validate_thresholds("goals.thresholds", thresholds, files.len())?;
         }
     }
@@ -511,6 +595,7 @@ fn validate_planner(p: &PlannerSpec, m: usize) -> Result<(), ScenarioError> {
                     "must be finite and >= 0",
                 ));
             }
+            limits::magnitude(&format!("planner.excitation[{k}]"), *v)?;
         }
     }
     for (field, v) in [
@@ -521,6 +606,90 @@ fn validate_planner(p: &PlannerSpec, m: usize) -> Result<(), ScenarioError> {
         if v == Some(0) {
             return Err(invalid(field, 0, "must be at least 1"));
         }
+        if let Some(v) = v {
+            at_most(
+                field,
+                v,
+                limits::MAX_SAMPLES,
+                "the trace keeps about half a kilobyte per sample",
+            )?;
+        }
+    }
+    Ok(())
+}
+
+/// The teaching increments over all goals, before any is taken.
+fn validate_teaching(s: &Scenario) -> Result<(), ScenarioError> {
+    let GoalsSpec::Taught {
+        waypoints,
+        step,
+        step_deg,
+        ..
+    } = &s.goals
+    else {
+        return Ok(());
+    };
+    let mut from = Vec::new();
+    let mut steps = Vec::new();
+    for g in &s.grippers {
+        for d in &g.actuated {
+            from.push(g.pose.as_array()[d.index()]);
+            steps.push(if d.is_rotation() { *step_deg } else { *step });
+        }
+    }
+    let (mut total, mut largest, mut worst) = (0.0, 0.0, 0);
+    for (k, wp) in waypoints.iter().enumerate() {
+        let n = limits::increments(&from, wp, &steps);
+        if n > largest {
+            (largest, worst) = (n, k);
+        }
+        total += n;
+        from.clone_from(wp);
+    }
+    if total > limits::MAX_TEACH_INCREMENTS {
+        return Err(invalid(
+            format!("goals.waypoints[{worst}]"),
+            format!("{:?}", waypoints[worst]),
+            format!(
+                "teaching the goals with goals.step = {step} and goals.step_deg = \
+                 {step_deg} takes {total:e} increments ({largest:e} for this waypoint), one \
+                 simulator solve each; the limit is {} (raise step or step_deg, or bring \
+                 the waypoint closer)",
+                limits::MAX_TEACH_INCREMENTS
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Sizes that cost memory together: the window and the inverse model.
+fn validate_sizes(s: &Scenario, m: usize) -> Result<(), ScenarioError> {
+    let p = &s.planner;
+    at_most(
+        "planner.n_max",
+        p.n_max,
+        limits::MAX_SAMPLES,
+        "the largest sample budget; a larger window never fills",
+    )?;
+    let budget = p
+        .max_samples_total
+        .unwrap_or(dlo_planner::PlannerConfig::new(Vec::new(), Vec::new()).max_samples_total);
+    limits::window_memory(p.n_max, budget, m, s.tracking_points)?;
+    let d = 3 * s.tracking_points;
+    if matches!(p.estimator, EstimatorSpec::InverseLeastSquares(_))
+        && d > dlo_jacobian::InverseLeastSquares::MAX_D
+    {
+        return Err(invalid(
+            "tracking_points",
+            s.tracking_points,
+            format!(
+                "the InverseLeastSquares estimator keeps three (3 N_t) x (3 N_t) matrices \
+                 ({:.1} GB here) and refits in O(N_t^3); it takes at most {} tracking points \
+                 (a forward estimator takes more)",
+                (d * d * 24) as f64 / 1e9,
+                dlo_jacobian::InverseLeastSquares::MAX_D / 3
+            ),
+        ));
     }
     Ok(())
 }

@@ -31,6 +31,27 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ScenarioError> {
     std::fs::rename(&tmp, path).map_err(out_err)
 }
 
+/// Makes sure `dir` is a folder results can be written into, before a run: creates
+/// it if needed and writes (then removes) a probe file.
+///
+/// # Errors
+/// [`ScenarioError::Output`] if `dir` is a file, cannot be created or is not writable.
+pub fn prepare_dir(dir: &Path) -> Result<(), ScenarioError> {
+    let out_err = |detail: String| ScenarioError::Output {
+        path: dir.display().to_string(),
+        detail,
+    };
+    if dir.exists() && !dir.is_dir() {
+        return Err(out_err(
+            "it exists and is not a folder (the output folder)".into(),
+        ));
+    }
+    std::fs::create_dir_all(dir).map_err(|e| out_err(e.to_string()))?;
+    let probe = dir.join(format!(".dlo-probe-{}", std::process::id()));
+    std::fs::write(&probe, b"").map_err(|e| out_err(format!("not writable: {e}")))?;
+    std::fs::remove_file(&probe).map_err(|e| out_err(e.to_string()))
+}
+
 /// A CSV table built in memory: a header and rows of already formatted fields.
 #[derive(Debug, Clone, Default)]
 pub struct CsvTable {
@@ -100,8 +121,10 @@ pub fn write_points_csv(path: &Path, points: &[[f64; 3]]) -> Result<(), Scenario
     write_atomic(path, t.to_csv().as_bytes())
 }
 
-/// Reads a goal configuration: `expected` rows of `x,y,z` (an optional first row of
-/// text is a header; blank lines and lines starting with `#` are skipped).
+/// Reads a goal configuration: `expected` rows of `x,y,z`. Blank lines and lines
+/// starting with `#` are skipped anywhere; the first other line may be the header
+/// `x,y,z` (any case), and any other text there is an error. The file must be a
+/// regular file of at most [`MAX_FILE_BYTES`](crate::limits::MAX_FILE_BYTES).
 ///
 /// # Errors
 /// [`ScenarioError::GoalFile`] naming the line that is wrong, or the row count.
@@ -110,8 +133,9 @@ pub fn read_points_csv(path: &Path, expected: usize) -> Result<Vec<[f64; 3]>, Sc
         path: path.display().to_string(),
         detail,
     };
-    let text = std::fs::read_to_string(path).map_err(|e| err(e.to_string()))?;
-    let mut points = Vec::with_capacity(expected);
+    let text = crate::limits::read_text(path).map_err(|e| err(e.to_string()))?;
+    let mut points = Vec::new();
+    let mut first = true;
     for (k, line) in text.lines().enumerate() {
         let line = line.trim();
         if line.is_empty() || line.starts_with('#') {
@@ -119,8 +143,24 @@ pub fn read_points_csv(path: &Path, expected: usize) -> Result<Vec<[f64; 3]>, Sc
         }
         let fields: Vec<&str> = line.split(',').map(str::trim).collect();
         let parsed: Result<Vec<f64>, _> = fields.iter().map(|f| f.parse::<f64>()).collect();
+        let is_first = std::mem::replace(&mut first, false);
         match parsed {
-            Err(_) if points.is_empty() && k == 0 => continue, // header row
+            Err(_)
+                if is_first
+                    && fields.len() == 3
+                    && fields
+                        .iter()
+                        .zip(["x", "y", "z"])
+                        .all(|(f, name)| f.eq_ignore_ascii_case(name)) =>
+            {
+                continue; // the header row
+            }
+            Err(_) if is_first => {
+                return Err(err(format!(
+                    "line {}: a header must be `x,y,z`, found `{line}`",
+                    k + 1
+                )));
+            }
             Err(e) => return Err(err(format!("line {}: {e}: `{line}`", k + 1))),
             Ok(v) if v.len() != 3 => {
                 return Err(err(format!(
@@ -132,6 +172,12 @@ pub fn read_points_csv(path: &Path, expected: usize) -> Result<Vec<[f64; 3]>, Sc
             Ok(v) => {
                 if let Some(bad) = v.iter().find(|x| !x.is_finite()) {
                     return Err(err(format!("line {}: non-finite value {bad}", k + 1)));
+                }
+                if points.len() == expected {
+                    return Err(err(format!(
+                        "line {}: more than tracking_points = {expected} points",
+                        k + 1
+                    )));
                 }
                 points.push([v[0], v[1], v[2]]);
             }
@@ -167,6 +213,20 @@ mod tests {
         std::fs::write(&p, "1,2,3\n1,oops,3\n").unwrap();
         let e = read_points_csv(&p, 2).unwrap_err().to_string();
         assert!(e.contains("line 2"), "{e}");
+        // Comments before the header, a byte-order mark, a header in capitals.
+        std::fs::write(&p, "\u{feff}# goal 1\n\n# by hand\nX, Y, Z\n1,2,3\n4,5,6\n").unwrap();
+        assert_eq!(read_points_csv(&p, 2).unwrap().len(), 2);
+        // A header with an unknown column is named, not skipped.
+        std::fs::write(&p, "x,y,z,w\n1,2,3\n4,5,6\n").unwrap();
+        let e = read_points_csv(&p, 2).unwrap_err().to_string();
+        assert!(e.contains("line 1") && e.contains("x,y,z,w"), "{e}");
+        // Rows beyond tracking_points stop the read at that line.
+        std::fs::write(&p, "1,2,3\n4,5,6\n7,8,9\n").unwrap();
+        let e = read_points_csv(&p, 2).unwrap_err().to_string();
+        assert!(e.contains("line 3"), "{e}");
+        // A folder is not a goal file.
+        let e = read_points_csv(&dir, 2).unwrap_err().to_string();
+        assert!(e.contains("folder"), "{e}");
         std::fs::remove_dir_all(&dir).ok();
     }
 

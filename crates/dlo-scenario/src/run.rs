@@ -187,12 +187,22 @@ pub fn teach(
             for (i, wp) in waypoints.iter().enumerate() {
                 let target = to_internal(wp, &rotations);
                 let from = sim.r();
-                let mut increments = 1usize;
-                for k in 0..from.len() {
-                    let delta = (target[k] - from[k]).abs();
-                    let per = if rotations[k] { step_rad } else { *step };
-                    increments = increments.max((delta / per).ceil() as usize);
+                let steps: Vec<f64> = rotations
+                    .iter()
+                    .map(|rot| if *rot { step_rad } else { *step })
+                    .collect();
+                let count = crate::limits::increments(&from, &target, &steps);
+                if count > crate::limits::MAX_TEACH_INCREMENTS {
+                    return Err(ScenarioError::Teach {
+                        goal: i + 1,
+                        waypoint: wp.clone(),
+                        reason: format!(
+                            "{count:e} increments of goals.step; the limit is {}",
+                            crate::limits::MAX_TEACH_INCREMENTS
+                        ),
+                    });
                 }
+                let increments = count as usize;
                 for j in 1..=increments {
                     let t = j as f64 / increments as f64;
                     let r: Vec<f64> = from

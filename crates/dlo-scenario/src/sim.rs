@@ -222,8 +222,18 @@ impl Simulation {
         } else {
             let weight = rod_params(s).linear_density() * Vector3::from(s.gravity).norm();
             let edge = s.cable.length / (s.cable.nodes - 1) as f64;
+            // The barrier is sized by the cable's weight per length: name the fields
+            // the user wrote, not the barrier's parameters.
             let barrier = BarrierParams::for_cable(s.cable.radius, weight.max(1e-12), edge)
-                .map_err(|e| scene(&e))?;
+                .map_err(|e| ScenarioError::Invalid {
+                    field: "cable.mass".into(),
+                    value: format!("{:?}", s.cable.mass),
+                    rule: format!(
+                        "with gravity {:?} and cable.radius {} the contact barrier, sized to \
+                         carry the cable's weight, has no finite stiffness ({e})",
+                        s.gravity, s.cable.radius
+                    ),
+                })?;
             let set = Arc::new(
                 ContactSet::new(s.cable.radius, barrier, obstacles).map_err(|e| scene(&e))?,
             );

@@ -216,6 +216,7 @@ pub struct ObstacleSpec {
 
 /// Obstacle shapes, in their local frame (centred at the pose).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub enum ShapeSpec {
     /// A cylinder with its axis along local z (a peg).
     Cylinder {
@@ -259,6 +260,7 @@ pub struct PathSpec {
 
 /// Where the goal configurations come from.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
 pub enum GoalsSpec {
     /// Goals taught in the simulator: it drives the grippers from the initial cable
     /// along the waypoints and records the cable at each one (the planner never sees
