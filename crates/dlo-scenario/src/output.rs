@@ -173,6 +173,13 @@ pub fn read_points_csv(path: &Path, expected: usize) -> Result<Vec<[f64; 3]>, Sc
                 if let Some(bad) = v.iter().find(|x| !x.is_finite()) {
                     return Err(err(format!("line {}: non-finite value {bad}", k + 1)));
                 }
+                let max = crate::limits::MAX_MAGNITUDE;
+                if let Some(bad) = v.iter().find(|x| x.abs() > max) {
+                    return Err(err(format!(
+                        "line {}: {bad} is beyond the largest magnitude, {max:e}",
+                        k + 1
+                    )));
+                }
                 if points.len() == expected {
                     return Err(err(format!(
                         "line {}: more than tracking_points = {expected} points",

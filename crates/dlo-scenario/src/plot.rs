@@ -61,6 +61,34 @@ fn plot_err(e: impl std::fmt::Display) -> ScenarioError {
     }
 }
 
+/// Largest coordinate or value an axis spans; beyond it (or non-finite) the axis
+/// falls back to a default range, since plotters' tick search does not end on
+/// infinite or absurd ranges.
+const AXIS_LIMIT: f64 = 1e15;
+
+/// A log axis range that plotters can tick: finite, positive, non-empty.
+fn log_range(lo: f64, hi: f64) -> (f64, f64) {
+    const LO: f64 = 1e-60;
+    const HI: f64 = 1e60;
+    let ok = lo.is_finite() && hi.is_finite() && lo >= LO && hi <= HI && hi > lo;
+    if ok {
+        (lo, hi)
+    } else {
+        tracing::warn!("MSE plot: range [{lo:e}, {hi:e}] clipped to [{LO:e}, {HI:e}]");
+        let lo = if lo.is_finite() {
+            lo.clamp(LO, HI / 10.0)
+        } else {
+            LO
+        };
+        let hi = if hi.is_finite() {
+            hi.clamp(lo * 10.0, HI)
+        } else {
+            HI
+        };
+        (lo, hi)
+    }
+}
+
 const PALETTE: [RGBColor; 8] = [
     RGBColor(31, 119, 180),
     RGBColor(255, 127, 14),
@@ -97,14 +125,14 @@ pub fn mse_plot(
                 y_max = y_max.max(y);
             }
         }
-        for &t in thresholds {
+        for &t in thresholds.iter().filter(|t| t.is_finite() && **t > 0.0) {
             y_min = y_min.min(t);
             y_max = y_max.max(t);
         }
         if !y_min.is_finite() {
             (y_min, y_max) = (0.1, 10.0);
         }
-        let (lo, hi) = (y_min * 0.5, y_max * 2.0);
+        let (lo, hi) = log_range(y_min * 0.5, y_max * 2.0);
         let mut chart = ChartBuilder::on(&root)
             .caption(title, ("sans-serif", 20))
             .margin(12)
@@ -133,7 +161,7 @@ pub fn mse_plot(
                 )))
                 .map_err(plot_err)?;
         }
-        for &t in thresholds {
+        for &t in thresholds.iter().filter(|t| (lo..=hi).contains(*t)) {
             chart
                 .draw_series(std::iter::once(PathElement::new(
                     vec![(0.0, t), (x_max, t)],
@@ -148,6 +176,7 @@ pub fn mse_plot(
                 .iter()
                 .copied()
                 .filter(|(_, y)| *y > 0.0 && y.is_finite())
+                .map(|(x, y)| (x, y.clamp(lo, hi)))
                 .collect();
             chart
                 .draw_series(LineSeries::new(pts, color.stroke_width(2)))
@@ -266,12 +295,14 @@ pub fn shapes_plot(
         y0 = y0.min(d.y - d.r);
         y1 = y1.max(d.y + d.r);
     }
-    if !x0.is_finite() {
+    if ![x0, x1, y0, y1].iter().all(|v| v.abs() <= AXIS_LIMIT) {
+        tracing::warn!("shapes plot: coordinates beyond {AXIS_LIMIT:e}, drawn in a unit frame");
         (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
     }
-    // Equal scales on both axes: pad the shorter side.
-    let span = (x1 - x0).max(y1 - y0) * 1.1 + 1e-9;
+    // Equal scales on both axes: pad the shorter side; never narrower than the
+    // coordinates' precision (an empty range stalls the axis ticks).
     let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+    let span = ((x1 - x0).max(y1 - y0) * 1.1).max(1e-9 * cx.abs().max(cy.abs()).max(1.0));
     let xr = cx - span / 2.0..cx + span / 2.0;
     let yr = cy - span / 2.0..cy + span / 2.0;
 
@@ -281,6 +312,12 @@ pub fn shapes_plot(
         root.fill(&WHITE).map_err(plot_err)?;
         let root = root.titled(title, ("sans-serif", 20)).map_err(plot_err)?;
         let areas = root.split_evenly((rows, cols));
+        // Nothing is drawn far outside the frame (the rasteriser walks every pixel).
+        let (fx, fy) = (
+            (xr.start - span, xr.end + span),
+            (yr.start - span, yr.end + span),
+        );
+        let clip = |(x, y): (f64, f64)| (x.clamp(fx.0, fx.1), y.clamp(fy.0, fy.1));
         for (panel, area) in panels.iter().zip(areas.iter()) {
             let mut chart = ChartBuilder::on(area)
                 .caption(&panel.title, ("sans-serif", 14))
@@ -299,7 +336,7 @@ pub fn shapes_plot(
                 let poly: Vec<(f64, f64)> = (0..=32)
                     .map(|k| {
                         let a = k as f64 / 32.0 * std::f64::consts::TAU;
-                        (d.x + d.r * a.cos(), d.y + d.r * a.sin())
+                        clip((d.x + d.r * a.cos(), d.y + d.r * a.sin()))
                     })
                     .collect();
                 chart
@@ -313,7 +350,10 @@ pub fn shapes_plot(
             ] {
                 if !line.is_empty() {
                     chart
-                        .draw_series(LineSeries::new(line.iter().copied(), color.stroke_width(2)))
+                        .draw_series(LineSeries::new(
+                            line.iter().map(|p| clip(*p)),
+                            color.stroke_width(2),
+                        ))
                         .map_err(plot_err)?;
                 }
             }
@@ -409,4 +449,40 @@ pub fn heat_map(
         root.present().map_err(plot_err)?;
     }
     write_atomic(path, svg.as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Absurd and non-finite ranges are clipped, so drawing ends (plotters' ticks
+    /// never end on them).
+    #[test]
+    fn absurd_ranges_do_not_hang_the_plots() {
+        let dir = std::env::temp_dir().join(format!("dlo-plot-{}", std::process::id()));
+        let series = [MseSeries {
+            label: "goal 1".into(),
+            points: vec![(0.0, 1e-300), (1.0, f64::MAX), (2.0, 3.0)],
+        }];
+        for thresholds in [vec![f64::MAX], vec![1e-320, 1e300], vec![f64::INFINITY]] {
+            mse_plot(&dir.join("mse.svg"), "t", &series, &[], &thresholds).unwrap();
+        }
+        let panel = ShapePanel {
+            title: "goal 1".into(),
+            start: vec![(1e12, 1e12), (1e12, 1e12)],
+            goal: vec![(1e12, 1e12)],
+            achieved: vec![],
+        };
+        for r in [1.0, 1e300] {
+            let far = Disc {
+                x: 1e300,
+                y: -1e300,
+                r,
+            };
+            shapes_plot(&dir.join("shapes.svg"), "t", &[panel.clone()], &[far]).unwrap();
+        }
+        shapes_plot(&dir.join("shapes.svg"), "t", &[panel], &[]).unwrap();
+        assert_eq!(log_range(1e-300, f64::INFINITY), (1e-60, 1e60));
+        std::fs::remove_dir_all(&dir).ok();
+    }
 }
