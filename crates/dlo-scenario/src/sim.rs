@@ -84,6 +84,9 @@ pub struct Simulation {
     influence: f64,
     /// Executed moves the simulator altered (slid) or refused.
     corrections: usize,
+    /// Obstacles farther than this from a gripper get no gripper row (see
+    /// `constraints.rs`): at least twice the farthest one decision moves a gripper.
+    row_cutoff: f64,
 }
 
 /// A pose spec (degrees) as `[x, y, z, roll, pitch, yaw]` in radians.
@@ -268,6 +271,7 @@ impl Simulation {
                 .constraint_distance
                 .unwrap_or(DEFAULT_CONSTRAINT_RADII * s.cable.radius),
             corrections: 0,
+            row_cutoff: constraints::row_cutoff(s),
         };
         for g in &sim.grippers {
             sim.check_gripper(g).map_err(|e| scene(&e))?;

@@ -117,6 +117,23 @@ use std::sync::{Arc, Mutex};
 use nalgebra::{Matrix3, Matrix6, Point3, SymmetricEigen, Vector3, Vector6};
 
 use crate::term::{Compliance, HessianSink, NodeVector, PositionTerm, Stiffening};
+
+/// The axis-aligned box `(mins, maxs)` of points (`None` for none): with
+/// [`Obstacle::box_distance`], the broad phase of the contact checks. Every check
+/// first drops the obstacles whose box is farther from the cable's box than the check
+/// can see, so its cost grows with the obstacles near the cable, not all of them.
+pub fn bounding_box<'a>(
+    points: impl IntoIterator<Item = &'a Point3<f64>>,
+) -> Option<(Point3<f64>, Point3<f64>)> {
+    let mut it = points.into_iter();
+    let first = *it.next()?;
+    Some(it.fold((first, first), |(lo, hi), p| {
+        (
+            Point3::new(lo.x.min(p.x), lo.y.min(p.y), lo.z.min(p.z)),
+            Point3::new(hi.x.max(p.x), hi.y.max(p.y), hi.z.max(p.z)),
+        )
+    }))
+}
 use error::positive;
 use segment::{SegmentDistance, segment_distance};
 
@@ -432,8 +449,12 @@ impl ContactSet {
             }
             Ok(())
         };
+        let Some((lo, hi)) = bounding_box(x) else {
+            return Ok(active);
+        };
         for (oi, o) in self.obstacles.iter().enumerate() {
-            if !keep(oi) {
+            // Broad phase: far from the whole cable is far from each of its elements.
+            if !keep(oi) || o.far_from_box(&lo, &hi, margin) {
                 continue;
             }
             if let Some((normal, offset)) = o.plane() {
@@ -562,7 +583,11 @@ impl ContactSet {
     }
 
     /// Contact state of the configuration `x`: contacts, gaps, penetration and forces.
-    /// Gaps are exact for every element (no far-field shortcut).
+    /// Gaps are exact for every element of an obstacle near the cable; an obstacle whose
+    /// bounding box is farther from the cable's than twice the listing band plus the
+    /// radius has no contact, and its `min_gap` is computed only if its box distance
+    /// could make it the smallest gap (else `None`: it is larger than
+    /// [`ContactReport::min_gap`]).
     ///
     /// # Errors
     /// [`ContactError::NonFinitePosition`] if a node position is not finite.
@@ -572,6 +597,17 @@ impl ContactSet {
         let mut contacts = Vec::new();
         let mut obstacles = Vec::with_capacity(self.obstacles.len());
         let mut node_forces = vec![Vector3::zeros(); x.len()];
+        let (lo, hi) = bounding_box(x).unwrap_or_default();
+        // Broad phase: an obstacle whose box is farther from the cable's than the listing
+        // band (twice, against rounding) has no contact; its gap is computed only if it
+        // could be the smallest one.
+        let far_margin = 2.0 * (list_below + self.radius);
+        let far: Vec<bool> = self
+            .obstacles
+            .iter()
+            .map(|o| o.far_from_box(&lo, &hi, far_margin))
+            .collect();
+        let mut near_min = f64::INFINITY;
         for (oi, o) in self.obstacles.iter().enumerate() {
             let mut summary = ObstacleReport {
                 name: o.name().to_owned(),
@@ -581,6 +617,10 @@ impl ContactSet {
                 touching: false,
                 force: Vector3::zeros(),
             };
+            if far[oi] {
+                obstacles.push(summary);
+                continue;
+            }
             for eg in self.element_gaps(oi, x) {
                 if summary.min_gap.is_none_or(|m| eg.gap < m) {
                     summary.min_gap = Some(eg.gap);
@@ -614,7 +654,22 @@ impl ContactSet {
                     touching,
                 });
             }
+            near_min = summary.min_gap.map_or(near_min, |g| near_min.min(g));
             obstacles.push(summary);
+        }
+        // A far obstacle's gap is at least its box distance less the radius (less a
+        // relative 1e-9 against rounding): computed only if that is below the others'.
+        for (oi, o) in self.obstacles.iter().enumerate() {
+            let bound = (o.box_distance(&lo, &hi) - self.radius) * (1.0 - 1e-9);
+            if far[oi] && bound < near_min {
+                let summary = &mut obstacles[oi];
+                for eg in self.element_gaps(oi, x) {
+                    if summary.min_gap.is_none_or(|m| eg.gap < m) {
+                        summary.min_gap = Some(eg.gap);
+                        summary.closest = Some(eg.element);
+                    }
+                }
+            }
         }
         let min_gap = obstacles
             .iter()
@@ -659,10 +714,13 @@ impl ContactSet {
                 rule: "finite and >= 0",
             });
         }
+        // Broad phase: an obstacle whose box is farther than the clearance passes, and
+        // is not the closest one if any other fails.
         let worst = self
             .obstacles
             .iter()
             .enumerate()
+            .filter(|(_, o)| o.box_distance(p, p) * (1.0 - 1e-9) <= clearance)
             .map(|(i, o)| (i, o.signed_distance(p)))
             .min_by(|a, b| a.1.total_cmp(&b.1));
         match worst {
@@ -742,9 +800,19 @@ impl PositionTerm for ContactSet {
     /// Refuses a clamped edge (the capsule between the two held nodes) that touches or
     /// enters an obstacle: its gap must be > 0 for every obstacle.
     fn check_clamp(&self, end: crate::End, nodes: [Point3<f64>; 2]) -> Result<(), String> {
-        let report = self.report(&nodes).map_err(|e| e.to_string())?;
-        for o in &report.obstacles {
-            if let Some(gap) = o.min_gap
+        check_finite(&nodes).map_err(|e| e.to_string())?;
+        let (lo, hi) = bounding_box(&nodes).unwrap_or_default();
+        for (oi, o) in self.obstacles.iter().enumerate() {
+            // Broad phase: beyond the radius along an axis, every gap is positive.
+            if o.far_from_box(&lo, &hi, self.radius) {
+                continue;
+            }
+            let min_gap = self
+                .element_gaps(oi, &nodes)
+                .iter()
+                .map(|eg| eg.gap)
+                .fold(None, |m: Option<f64>, g| Some(m.map_or(g, |m| m.min(g))));
+            if let Some(gap) = min_gap
                 && gap <= 0.0
             {
                 return Err(format!(
@@ -753,7 +821,7 @@ impl PositionTerm for ContactSet {
                     [nodes[0].x, nodes[0].y, nodes[0].z],
                     [nodes[1].x, nodes[1].y, nodes[1].z],
                     -gap,
-                    o.name
+                    o.name()
                 ));
             }
         }
@@ -979,7 +1047,17 @@ impl PositionTerm for ContactSet {
         }
         let r = self.radius;
         let mut alpha: f64 = 1.0;
+        // Broad phase: the box of the cable at both ends of the step.
+        let Some((lo, hi)) = bounding_box(
+            x.iter()
+                .chain(&x.iter().zip(dx).map(|(p, d)| p + d).collect::<Vec<_>>()),
+        ) else {
+            return alpha;
+        };
         for o in &self.obstacles {
+            if o.far_from_box(&lo, &hi, r) {
+                continue;
+            }
             if let Some((normal, offset)) = o.plane() {
                 for (p, d) in x.iter().zip(dx) {
                     let g0 = normal.dot(&p.coords) - offset - r;
@@ -1033,7 +1111,13 @@ impl PositionTerm for ContactSet {
             return false;
         }
         let r = self.radius;
+        let Some((lo, hi)) = bounding_box(x) else {
+            return true;
+        };
         self.obstacles.iter().all(|o| {
+            if o.far_from_box(&lo, &hi, r) {
+                return true;
+            }
             if let Some((normal, offset)) = o.plane() {
                 x.iter().all(|p| normal.dot(&p.coords) - offset - r > 0.0)
             } else if self.node_based(o, x.len()) {

@@ -393,6 +393,32 @@ impl Obstacle {
         }
     }
 
+    /// Distance between the box `[lo, hi]` and the obstacle's bounding box: a lower
+    /// bound of the distance from any point of the box to the obstacle (`0` if the
+    /// boxes overlap, and always for a half-space, which has no bounding box). The
+    /// broad phase of the contact checks.
+    pub fn box_distance(&self, lo: &Point3<f64>, hi: &Point3<f64>) -> f64 {
+        let Some((a, b)) = &self.aabb else {
+            return 0.0;
+        };
+        let mut sq = 0.0;
+        for i in 0..3 {
+            let gap = (a[i] - hi[i]).max(lo[i] - b[i]).max(0.0);
+            sq += gap * gap;
+        }
+        sq.sqrt()
+    }
+
+    /// [`far_from`](Self::far_from) for the points of the box `[lo, hi]` (the box of
+    /// a whole cable): if it holds, it holds for every subset of those points, with
+    /// the same `margin`.
+    pub(crate) fn far_from_box(&self, lo: &Point3<f64>, hi: &Point3<f64>, margin: f64) -> bool {
+        let Some((a, b)) = &self.aabb else {
+            return false;
+        };
+        (0..3).any(|i| lo[i] - margin > b[i] || hi[i] + margin < a[i])
+    }
+
     /// Whether the AABB of the points, inflated by `margin`, misses the obstacle's AABB.
     /// Always `false` for a half-space.
     pub(crate) fn far_from(&self, pts: &[&Point3<f64>], margin: f64) -> bool {

@@ -675,10 +675,24 @@ fn report_detects_touch_and_forbidden() {
     );
     assert!((rep.min_gap.unwrap() - 0.5 * tol).abs() < 1e-12);
     assert_eq!(rep.max_penetration, 0.0);
+    // The peg is far (the broad phase): no contact, and its gap, larger than the
+    // board's, is not computed.
     assert_eq!(
-        rep.obstacles[1].closest,
+        (rep.obstacles[1].min_gap, rep.obstacles[1].closest),
+        (None, None)
+    );
+    // Alone, the far peg's gap is the smallest one: computed exactly.
+    let peg = Obstacle::peg("peg", Point3::new(50.0, 10.0, 0.0), 4.0, 10.0, true).unwrap();
+    let alone = ContactSet::new(2.5, params, vec![peg.clone()]).unwrap();
+    let rep_alone = alone.report(&x).unwrap();
+    assert_eq!(
+        rep_alone.obstacles[0].closest,
         Some(ContactElement::Segment { index: 18, s: 1.0 })
     );
+    let exact = (0..19)
+        .map(|k| segment_distance(&peg, &x[k], &x[k + 1], false).at.phi - 2.5)
+        .fold(f64::INFINITY, f64::min);
+    assert_eq!(rep_alone.min_gap, Some(exact));
     // Lifted above the activation band: nothing touches.
     let lifted: Vec<_> = x
         .iter()
@@ -1493,5 +1507,53 @@ fn one_stiffened_step_lands_nodes_on_the_board_at_their_equilibrium() {
     for dz in [0.0, 0.0099, -0.0099] {
         let dx = vec![Vector3::new(0.0, 0.0, dz); 2];
         assert!(set.stiffen_step(&x, &dx, &mut comp).is_empty(), "dz {dz}");
+    }
+}
+
+/// The broad phase changes no number: a set with 300 far pegs added gives the same
+/// energy, gradient, Hessian, step bounds, admissibility and report (gaps, contacts,
+/// forces) bit for bit, on random cables around a peg and the board.
+#[test]
+fn far_obstacles_change_no_number() {
+    let near = || {
+        vec![
+            Obstacle::table("board", 0.0).unwrap(),
+            Obstacle::peg("peg", Point3::new(20.0, 3.0, 0.0), 4.0, 10.0, false).unwrap(),
+        ]
+    };
+    let mut with_far = near();
+    for k in 0..300 {
+        let (i, j) = (k / 20, k % 20);
+        let at = Point3::new(500.0 + 20.0 * i as f64, -200.0 + 20.0 * j as f64, 0.0);
+        with_far.push(Obstacle::peg(format!("far{k}"), at, 4.0, 10.0, false).unwrap());
+    }
+    let a = ContactSet::new(2.5, cable_barrier(), near()).unwrap();
+    let b = ContactSet::new(2.5, cable_barrier(), with_far).unwrap();
+    let mut r = rng(77);
+    for _ in 0..200 {
+        let x: Vec<_> = (0..20)
+            .map(|i| {
+                let jitter = unit(&mut r) * r.random_range(0.0..1.5);
+                Point3::new(2.0 * i as f64, 3.0 + 7.0 * r.random::<f64>(), 2.6) + jitter
+            })
+            .collect();
+        let dx: Vec<_> = (0..20).map(|_| unit(&mut r) * 0.5).collect();
+        let (ea, ga, ha) = energy_gradient_hessian(&a, &x);
+        let (eb, gb, hb) = energy_gradient_hessian(&b, &x);
+        assert_eq!(ea.to_bits(), eb.to_bits());
+        assert_eq!((ga, ha), (gb, hb));
+        assert_eq!(a.max_step(&x, &dx).to_bits(), b.max_step(&x, &dx).to_bits());
+        assert_eq!(a.admissible(&x), b.admissible(&x));
+        let (ra, rb) = (a.report(&x).unwrap(), b.report(&x).unwrap());
+        assert_eq!(ra.min_gap, rb.min_gap);
+        assert_eq!(ra.contacts, rb.contacts);
+        assert_eq!(ra.node_forces, rb.node_forces);
+        assert_eq!(ra.obstacles[..2], rb.obstacles[..2]);
+        assert!(rb.obstacles[2..].iter().all(|o| o.min_gap.is_none()));
+        let clamp = [x[0], x[1]];
+        assert_eq!(
+            a.check_clamp(crate::End::Start, clamp),
+            b.check_clamp(crate::End::Start, clamp)
+        );
     }
 }

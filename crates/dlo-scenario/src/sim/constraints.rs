@@ -3,6 +3,11 @@
 //! distance (no more than the cable's length), linearised at the current state, and
 //! the tracking points near obstacles with their gaps and normals.
 //!
+//! Obstacles farther from a gripper than [`row_cutoff`] get no gripper row (it could
+//! never bind), and obstacles farther from every tracking point than the constraint
+//! distance are skipped by their bounding boxes, so a scene's far obstacles cost
+//! (almost) nothing.
+//!
 //! The gripper rows are conservative for the convex obstacles of a scene: a clamp
 //! holds the end node `p0` and the next one `p1`, one edge `e` away in a direction
 //! that turns with the gripper, and the simulator refuses a pose that brings either
@@ -32,6 +37,10 @@ impl Simulation {
                 };
                 let p = position(g);
                 for (oi, o) in contacts.obstacles().iter().enumerate() {
+                    // Broad phase: a row no decision can reach is left out.
+                    if o.box_distance(&p, &p) - keep > self.row_cutoff {
+                        continue;
+                    }
                     let (d, n) = o.distance_and_normal(&p);
                     rows.push(LinearConstraint::new(
                         ConstraintKind::GripperObstacle {
@@ -115,8 +124,13 @@ impl Simulation {
         };
         let points = self.rod.tracking_points(self.n_t);
         let mut out = Vec::new();
+        let Some((lo, hi)) = dlo_rod::contact::bounding_box(&points) else {
+            return out;
+        };
+        // Broad phase: no point of the box is within reach of a farther obstacle.
+        let reach = (self.influence + self.radius) * (1.0 + 1e-9);
         for (oi, o) in contacts.obstacles().iter().enumerate() {
-            if o.is_half_space() {
+            if o.is_half_space() || o.box_distance(&lo, &hi) > reach {
                 continue;
             }
             for (j, p) in points.iter().enumerate() {
@@ -166,6 +180,26 @@ fn position(g: &Gripper) -> Point3<f64> {
 
 /// For each world axis, the index in `r` of the gripper's DOF translating along it;
 /// `None` if the gripper translates along none.
+/// The distance from a gripper beyond which an obstacle gets no gripper row: twice
+/// the farthest a decision can move a gripper (the step bound u times the norm of the
+/// translations' DOF scales, since `|dr ./ s| <= u`), and at least the cable's length.
+/// Such a row `a · dr <= b` has `b` above the reach of any decision, so it never binds
+/// and leaving it out changes no admissible decision.
+pub(super) fn row_cutoff(s: &crate::spec::Scenario) -> f64 {
+    let mut sq = 0.0;
+    let mut k = 0;
+    for g in &s.grippers {
+        for d in &g.actuated {
+            let scale = s.planner.dof_scales.as_ref().map_or(1.0, |v| v[k]);
+            if !d.is_rotation() {
+                sq += scale * scale;
+            }
+            k += 1;
+        }
+    }
+    (2.0 * s.planner.step_bound * sq.sqrt()).max(s.cable.length)
+}
+
 fn translation_columns(g: &Gripper, offset: usize) -> Option<[Option<usize>; 3]> {
     let cols = [Dof::X, Dof::Y, Dof::Z]
         .map(|d| g.actuated.iter().position(|a| *a == d).map(|i| offset + i));
