@@ -17,6 +17,17 @@ pub enum ParamError {
         /// The rule it breaks, e.g. "finite and > 0".
         rule: &'static str,
     },
+    /// More nodes than [`RodParams::MAX_NODES`](crate::RodParams::MAX_NODES).
+    #[error(
+        "rod parameter `num_nodes` = {value} is invalid: it must be <= {max} (each node costs \
+         about a kilobyte of solver storage and time in every solve)"
+    )]
+    TooManyNodes {
+        /// The offending number of nodes.
+        value: usize,
+        /// The maximum.
+        max: usize,
+    },
     /// Too few nodes.
     #[error("rod parameter `num_nodes` = {value} is invalid: it must be >= {min}")]
     TooFewNodes {

@@ -68,6 +68,10 @@ pub struct RodParams {
 }
 
 impl RodParams {
+    /// The most nodes a rod may have (checked by [`validate`](Self::validate), before
+    /// anything is allocated): a rod's storage and every solve grow with its nodes.
+    pub const MAX_NODES: usize = 1_000_000;
+
     /// A straight circular rod without mass or gravity, Poisson ratio 0.5.
     pub fn new(length: f64, num_nodes: usize, radius: f64, youngs_modulus: f64) -> Self {
         Self {
@@ -134,6 +138,12 @@ impl RodParams {
             return Err(ParamError::TooFewNodes {
                 value: self.num_nodes,
                 min: 3,
+            });
+        }
+        if self.num_nodes > Self::MAX_NODES {
+            return Err(ParamError::TooManyNodes {
+                value: self.num_nodes,
+                max: Self::MAX_NODES,
             });
         }
         match self.section {

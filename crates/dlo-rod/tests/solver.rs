@@ -273,6 +273,16 @@ fn bad_parameters_are_rejected_with_field_value_and_rule() {
     };
     let err = few.validate().unwrap_err();
     assert_eq!(err, ParamError::TooFewNodes { value: 2, min: 3 });
+    // A billion nodes is refused before anything is allocated (no abort).
+    let huge = RodParams::new(100.0, 1_000_000_000, 1.0, 1e4);
+    assert_eq!(
+        huge.validate().unwrap_err(),
+        ParamError::TooManyNodes {
+            value: 1_000_000_000,
+            max: RodParams::MAX_NODES
+        }
+    );
+    assert!(Rod::straight(huge, Point3::origin(), Vector3::x()).is_err());
     assert!(err.to_string().contains("`num_nodes` = 2"), "{err}");
     // Geometry.
     assert!(matches!(
