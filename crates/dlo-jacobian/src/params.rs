@@ -73,7 +73,7 @@ pub(crate) fn check_dims(m: usize, d: usize) -> Result<(), JacobianError> {
             });
         }
     }
-    let entries = m.checked_mul(d).unwrap_or(usize::MAX);
+    let entries = m.saturating_mul(d);
     if entries > MAX_MODEL_ENTRIES {
         return Err(JacobianError::TooLarge {
             field: "d",

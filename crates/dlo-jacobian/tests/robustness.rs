@@ -444,8 +444,7 @@ fn configs_round_trip_through_json_and_ron() {
 fn oversized_dimensions_are_typed_errors() {
     // The inverse model's d x d matrices: 5 000 tracking points would take 1.8 GB.
     let err = InverseLeastSquares::new(4, 15_000, InverseLsConfig::default())
-        .err()
-        .expect("d = 15000 must be refused");
+        .expect_err("d = 15000 must be refused");
     let text = err.to_string();
     assert!(
         matches!(err, JacobianError::TooLarge { field: "d", value: 15_000, limit, .. }

@@ -479,7 +479,13 @@ mod tests {
                 y: -1e300,
                 r,
             };
-            shapes_plot(&dir.join("shapes.svg"), "t", &[panel.clone()], &[far]).unwrap();
+            shapes_plot(
+                &dir.join("shapes.svg"),
+                "t",
+                std::slice::from_ref(&panel),
+                &[far],
+            )
+            .unwrap();
         }
         shapes_plot(&dir.join("shapes.svg"), "t", &[panel], &[]).unwrap();
         assert_eq!(log_range(1e-300, f64::INFINITY), (1e-60, 1e60));

@@ -131,7 +131,7 @@ fn mutate(text: &str, kind: u8, at: usize, arg: usize) -> String {
             let (s, e) = f[at % f.len()];
             let name = &text[s..e];
             let k = arg % name.len();
-            let typo = if arg % 2 == 0 {
+            let typo = if arg.is_multiple_of(2) {
                 format!("{}{}", &name[..=k], &name[k..])
             } else {
                 format!("{}{}", &name[..k], &name[k + 1..])
