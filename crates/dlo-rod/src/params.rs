@@ -341,6 +341,17 @@ pub struct SolverSettings {
     /// the whole factor instead. `0` turns reuse off. Default `0.003`.
     #[serde(default = "default_hessian_reuse")]
     pub hessian_reuse_drift: f64,
+    /// Newton iterations allowed over one whole solve ([`Rod::equilibrate`](crate::Rod::equilibrate)
+    /// or [`Rod::solve_to`](crate::Rod::solve_to)): all its increments and refinements
+    /// together. A solve that would need more fails as not converged. A caller that must
+    /// bound its work sets it (a deterministic bound: iterations, not time). Default
+    /// `usize::MAX` (no bound beyond [`Self::max_iterations`] per increment).
+    #[serde(default = "default_total_iterations")]
+    pub max_total_iterations: usize,
+}
+
+fn default_total_iterations() -> usize {
+    usize::MAX
 }
 
 fn default_refinements() -> usize {
@@ -364,6 +375,7 @@ impl Default for SolverSettings {
             armijo: 1e-4,
             max_refinements: default_refinements(),
             hessian_reuse_drift: default_hessian_reuse(),
+            max_total_iterations: default_total_iterations(),
         }
     }
 }

@@ -126,6 +126,8 @@ pub struct SolveReport {
 
 #[derive(Clone, Debug)]
 struct Workspace {
+    /// Newton iterations left in the current solve ([`SolverSettings::max_total_iterations`]).
+    budget: usize,
     frames: Vec<Frame>,
     trial_frames: Vec<Frame>,
     trial_twist: Vec<f64>,
@@ -219,6 +221,7 @@ impl Workspace {
         let n = state.x.len();
         let nd = 4 * n - 1;
         Self {
+            budget: usize::MAX,
             frames: vec![Frame::default(); n - 1],
             trial_frames: vec![Frame::default(); n - 1],
             trial_twist: vec![0.0; n],
@@ -809,6 +812,7 @@ impl Rod {
     /// [`SolveError::NotConverged`] (that of the last attempt); the rod is then exactly as
     /// before the call.
     pub fn equilibrate(&mut self) -> Result<SolveReport, SolveError> {
+        self.ws.budget = self.settings.max_total_iterations;
         self.ws.backup.copy_from(&self.state);
         let quad_c = self.ws.quad_c;
         let (mut min_increments, mut refinements, mut failed_with) = (1, 0, 0);
@@ -824,7 +828,9 @@ impl Rod {
             match e {
                 // (No gripper moves, or no finer increments: trying again would repeat it.)
                 SolveError::NotConverged { increments, .. }
-                    if refinements < self.settings.max_refinements && increments > failed_with =>
+                    if refinements < self.settings.max_refinements
+                        && increments > failed_with
+                        && self.ws.budget > 0 =>
                 {
                     failed_with = increments;
                     refinements += 1;
@@ -874,7 +880,12 @@ impl Rod {
             let e_pred = self
                 .apply_increment(&prev, &next)
                 .map_err(|reason| self.not_converged(k, n_inc, 0, reason, (f64::NAN, f64::NAN)))?;
-            let (it, res) = self.newton(k, n_inc, e_pred)?;
+            let (it, res) = self.newton(k, n_inc, e_pred).inspect_err(|e| {
+                if let SolveError::NotConverged { iterations, .. } = e {
+                    self.ws.budget = self.ws.budget.saturating_sub((*iterations).max(1));
+                }
+            })?;
+            self.ws.budget = self.ws.budget.saturating_sub(it);
             total_iter += it;
             max_iter = max_iter.max(it);
             last = res;
@@ -1425,7 +1436,7 @@ impl Rod {
         self.ws.eff_tol = (tol_f, tol_m);
         self.ws.solved_energy = None;
         let norm = |r: (f64, f64)| (r.0 / tol_f).max(r.1 / tol_m);
-        let max_it = self.settings.max_iterations;
+        let max_it = self.settings.max_iterations.min(self.ws.budget);
         let mut lambda_prev: f64 = 0.0;
         // Normalised residuals of the last two iterates and whether the last step was a full one.
         let mut hist: (f64, f64) = (f64::INFINITY, f64::INFINITY);

@@ -443,3 +443,34 @@ fn one_millimetre_re_solves_converge_and_report_the_rods_energy() {
         );
     }
 }
+
+/// `max_total_iterations` bounds a whole solve, refinements included; a budget the
+/// solve does not reach changes nothing.
+#[test]
+fn the_total_iteration_budget_bounds_a_solve() {
+    let start = hanging(31);
+    let target = pose(40.0, 70.0, 30.0, 0.0);
+    let mut reference = start.clone();
+    let rep = reference.solve_to(&[(End::Start, target)]).unwrap();
+    // Enough (never below the per-increment limit): the same equilibrium bit for bit.
+    let mut enough = start.clone();
+    enough.set_settings(SolverSettings {
+        max_total_iterations: rep.iterations + SolverSettings::default().max_iterations,
+        ..SolverSettings::default()
+    });
+    enough.solve_to(&[(End::Start, target)]).unwrap();
+    assert_eq!(enough.nodes(), reference.nodes());
+    // Too few: not converged, and no refinement gets more.
+    let mut starved = start.clone();
+    starved.set_settings(SolverSettings {
+        max_total_iterations: rep.iterations / 2,
+        ..SolverSettings::default()
+    });
+    let err = starved.solve_to(&[(End::Start, target)]).unwrap_err();
+    assert!(matches!(err, SolveError::NotConverged { .. }), "{err:?}");
+    assert_eq!(
+        starved.nodes(),
+        start.nodes(),
+        "state changed by a failed solve"
+    );
+}

@@ -49,6 +49,17 @@ pub const MAX_TEACH_INCREMENTS: f64 = 100_000.0;
 /// `min(n_max, max_samples_total)` times `(m + 3 N_t)` values of 8 bytes.
 pub const MAX_WINDOW_BYTES: f64 = 512.0 * 1024.0 * 1024.0;
 
+/// Work allowed for a scene's initial equilibrium, in node-iterations (nodes times
+/// Newton iterations): a Newton iteration costs about 1 to 5 µs per node with its line
+/// search, so this bounds the equilibrium `dlo check` solves to about a second. Task C
+/// (85 nodes) takes 11 iterations of the 2 941 it may.
+pub const INITIAL_NODE_ITERATIONS: usize = 250_000;
+
+/// The Newton iterations a scene's initial equilibrium may take (at least 20).
+pub(crate) fn initial_iterations(nodes: usize) -> usize {
+    (INITIAL_NODE_ITERATIONS / nodes.max(1)).max(20)
+}
+
 /// Largest magnitude of any number in a scenario (coordinates, lengths, angles,
 /// moduli, thresholds...): beyond it squares and sums of squares lose every digit
 /// that matters and plots cannot place their ticks.

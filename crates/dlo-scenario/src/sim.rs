@@ -285,12 +285,26 @@ impl Simulation {
             sim.rod.clamp_here(g.end).map_err(|e| scene(&e))?;
             targets.push((g.end, isometry(&g.pose)));
         }
-        let report = if targets.is_empty() {
+        // A bounded amount of work, so `dlo check` answers on any scene.
+        let settings = *sim.rod.settings();
+        let budget = crate::limits::initial_iterations(s.cable.nodes);
+        sim.rod.set_settings(dlo_rod::SolverSettings {
+            max_total_iterations: budget,
+            ..settings
+        });
+        let solved = if targets.is_empty() {
             sim.rod.equilibrate()
         } else {
             sim.rod.solve_to(&targets)
-        }
-        .map_err(|e| ScenarioError::Scene(format!("initial equilibrium: {e}")))?;
+        };
+        sim.rod.set_settings(settings);
+        let report = solved.map_err(|e| {
+            ScenarioError::Scene(format!(
+                "initial equilibrium of the cable between the grippers' poses (cable, \
+                 grippers): {e}; at most {budget} Newton iterations for {} nodes",
+                s.cable.nodes
+            ))
+        })?;
         sim.last_iterations = report.iterations;
         sim.refresh_report();
         Ok(sim)

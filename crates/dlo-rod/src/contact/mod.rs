@@ -151,6 +151,12 @@ const PREDICTION_PASSES: usize = 4;
 /// the secant stiffness of [`PositionTerm::stiffen_step`] for that contact.
 pub const SECANT_TRIGGER: f64 = 0.2;
 
+/// Most pairs [`ContactSet`]'s `stiffen_step` treats together: their compliances form a
+/// dense matrix factorised in O(pairs³) per Newton step, so beyond this (a long cable
+/// lying on the board) the step is left unstiffened, as it may be (the stiffening only
+/// helps Newton get there). Task C's steps stiffen at most a few tens of pairs.
+pub const MAX_SECANT_PAIRS: usize = 128;
+
 /// Largest node move of a predictor jump, as a fraction of the narrowest obstacle's width
 /// plus the cable diameter ([`PositionTerm::max_jump`]).
 pub const JUMP_FRACTION: f64 = 0.25;
@@ -980,7 +986,13 @@ impl PositionTerm for ContactSet {
             hit.push((g0, dg, pair.gap_gradient()));
         }
         let m = hit.len();
-        if m == 0 {
+        if m == 0 || m > MAX_SECANT_PAIRS {
+            if m > 0 {
+                tracing::debug!(
+                    pairs = m,
+                    "contact: too many pairs for the secant stiffness"
+                );
+            }
             return Vec::new();
         }
         let mut c = DMatrix::<f64>::zeros(m, m);
