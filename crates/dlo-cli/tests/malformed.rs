@@ -246,12 +246,24 @@ const CASES: &[Case] = &[
         name: "clamps farther apart than the cable",
         from: "pose: PoseSpec(x: 100.0, y: 50.0, z: 19.0, yaw: 0.0),",
         to: "pose: PoseSpec(x: 300.0, y: 50.0, z: 19.0, yaw: 0.0),",
-        expect: "refused the scene",
+        expect: "`grippers[1].pose` = (300, 50, 19): the grippers start",
     },
     Case {
-        name: "goal that cannot be taught",
+        name: "goal below the table",
         from: "waypoints: [[55.0, 10.0, 30.0, 135.0]],",
         to: "waypoints: [[55.0, 10.0, -5.0, 135.0]],",
+        expect: "`goals.waypoints[0]` = [55.0, 10.0, -5.0, 135.0]: puts gripper `left` at z = -5",
+    },
+    Case {
+        name: "goal out of the cable's reach",
+        from: "waypoints: [[55.0, 10.0, 30.0, 135.0]],",
+        to: "waypoints: [[-300.0, 10.0, 30.0, 135.0]],",
+        expect: "farther than cable.length",
+    },
+    Case {
+        name: "goal that cannot be taught (a ball at the waypoint)",
+        from: "obstacles: [],",
+        to: "obstacles: [ObstacleSpec(name: \"b\", shape: Ball(radius: 3.0), pose: PoseSpec(x: 55.0, y: 10.0, z: 30.0))],",
         expect: "cannot be taught",
     },
     Case {

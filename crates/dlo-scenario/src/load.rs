@@ -230,6 +230,21 @@ pub fn validate(s: &Scenario) -> Result<(), ScenarioError> {
         "each sample keeps 3 values per point",
     )?;
     let m = validate_grippers(&s.grippers)?;
+    if let [a, b] = &s.grippers[..] {
+        let (a, b) = (a.pose.as_array(), b.pose.as_array());
+        let dist = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+        if dist > s.cable.length {
+            return Err(invalid(
+                "grippers[1].pose",
+                format!("({}, {}, {})", b[0], b[1], b[2]),
+                format!(
+                    "the grippers start {dist} apart, farther than cable.length ({}): the \
+                     cable cannot reach",
+                    s.cable.length
+                ),
+            ));
+        }
+    }
     if let Some(t) = &s.table {
         finite("table.height", t.height)?;
     }
@@ -637,6 +652,9 @@ fn validate_teaching(s: &Scenario) -> Result<(), ScenarioError> {
             steps.push(if d.is_rotation() { *step_deg } else { *step });
         }
     }
+    for (k, wp) in waypoints.iter().enumerate() {
+        reachable(s, k, wp)?;
+    }
     let (mut total, mut largest, mut worst) = (0.0, 0.0, 0);
     for (k, wp) in waypoints.iter().enumerate() {
         let n = limits::increments(&from, wp, &steps);
@@ -658,6 +676,57 @@ fn validate_teaching(s: &Scenario) -> Result<(), ScenarioError> {
                 limits::MAX_TEACH_INCREMENTS
             ),
         ));
+    }
+    Ok(())
+}
+
+/// What the simulator would refuse at a taught waypoint, checked before teaching: a
+/// gripper's clamp point within a cable radius (plus `gripper_clearance`) of the
+/// table, or two grippers farther apart than the cable's length.
+fn reachable(s: &Scenario, k: usize, wp: &[f64]) -> Result<(), ScenarioError> {
+    let mut values = wp.iter();
+    let positions: Vec<[f64; 3]> = s
+        .grippers
+        .iter()
+        .map(|g| {
+            let mut pose = g.pose.as_array();
+            for d in &g.actuated {
+                pose[d.index()] = *values.next().unwrap_or(&pose[d.index()]);
+            }
+            [pose[0], pose[1], pose[2]]
+        })
+        .collect();
+    let field = format!("goals.waypoints[{k}]");
+    if let Some(t) = &s.table {
+        let keep = s.cable.radius + s.simulator.gripper_clearance.unwrap_or(0.0);
+        for (g, p) in s.grippers.iter().zip(&positions) {
+            if p[2] - t.height < keep {
+                return Err(invalid(
+                    field,
+                    format!("{wp:?}"),
+                    format!(
+                        "puts gripper `{}` at z = {}, closer than the cable radius (plus \
+                         simulator.gripper_clearance) {keep} to the table at {}: the \
+                         simulator would refuse it",
+                        g.name, p[2], t.height
+                    ),
+                ));
+            }
+        }
+    }
+    if let [a, b] = positions[..] {
+        let dist = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
+        if dist > s.cable.length {
+            return Err(invalid(
+                field,
+                format!("{wp:?}"),
+                format!(
+                    "puts the grippers {dist} apart, farther than cable.length ({}): the \
+                     cable cannot reach",
+                    s.cable.length
+                ),
+            ));
+        }
     }
     Ok(())
 }
