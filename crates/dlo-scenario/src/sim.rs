@@ -84,6 +84,9 @@ pub struct Simulation {
     influence: f64,
     /// Executed moves the simulator altered (slid) or refused.
     corrections: usize,
+    /// Obstacles farther than this from a gripper get no gripper row (see
+    /// `constraints.rs`): at least twice the farthest one decision moves a gripper.
+    row_cutoff: f64,
 }
 
 /// A pose spec (degrees) as `[x, y, z, roll, pitch, yaw]` in radians.
@@ -222,8 +225,18 @@ impl Simulation {
         } else {
             let weight = rod_params(s).linear_density() * Vector3::from(s.gravity).norm();
             let edge = s.cable.length / (s.cable.nodes - 1) as f64;
+            // The barrier is sized by the cable's weight per length: name the fields
+            // the user wrote, not the barrier's parameters.
             let barrier = BarrierParams::for_cable(s.cable.radius, weight.max(1e-12), edge)
-                .map_err(|e| scene(&e))?;
+                .map_err(|e| ScenarioError::Invalid {
+                    field: "cable.mass".into(),
+                    value: format!("{:?}", s.cable.mass),
+                    rule: format!(
+                        "with gravity {:?} and cable.radius {} the contact barrier, sized to \
+                         carry the cable's weight, has no finite stiffness ({e})",
+                        s.gravity, s.cable.radius
+                    ),
+                })?;
             let set = Arc::new(
                 ContactSet::new(s.cable.radius, barrier, obstacles).map_err(|e| scene(&e))?,
             );
@@ -258,6 +271,7 @@ impl Simulation {
                 .constraint_distance
                 .unwrap_or(DEFAULT_CONSTRAINT_RADII * s.cable.radius),
             corrections: 0,
+            row_cutoff: constraints::row_cutoff(s),
         };
         for g in &sim.grippers {
             sim.check_gripper(g).map_err(|e| scene(&e))?;
@@ -271,12 +285,26 @@ impl Simulation {
             sim.rod.clamp_here(g.end).map_err(|e| scene(&e))?;
             targets.push((g.end, isometry(&g.pose)));
         }
-        let report = if targets.is_empty() {
+        // A bounded amount of work, so `dlo check` answers on any scene.
+        let settings = *sim.rod.settings();
+        let budget = crate::limits::initial_iterations(s.cable.nodes);
+        sim.rod.set_settings(dlo_rod::SolverSettings {
+            max_total_iterations: budget,
+            ..settings
+        });
+        let solved = if targets.is_empty() {
             sim.rod.equilibrate()
         } else {
             sim.rod.solve_to(&targets)
-        }
-        .map_err(|e| ScenarioError::Scene(format!("initial equilibrium: {e}")))?;
+        };
+        sim.rod.set_settings(settings);
+        let report = solved.map_err(|e| {
+            ScenarioError::Scene(format!(
+                "initial equilibrium of the cable between the grippers' poses (cable, \
+                 grippers): {e}; at most {budget} Newton iterations for {} nodes",
+                s.cable.nodes
+            ))
+        })?;
         sim.last_iterations = report.iterations;
         sim.refresh_report();
         Ok(sim)
