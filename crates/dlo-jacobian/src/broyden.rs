@@ -33,7 +33,7 @@ use serde::{Deserialize, Serialize};
 use crate::error::{JacobianError, check_samples};
 use crate::estimator::{DofScales, Estimator, FitReport};
 use crate::forward_ls::batch_forward;
-use crate::linalg::{SymEig, axpy, check_window, damped_inverse, dot, forward_rss};
+use crate::linalg::{SymEig, axpy, check_window, damped_inverse, dot, forward_residual_rms};
 use crate::params::{check_dims, check_f64, check_rcond, resolve_scales};
 use crate::window::{Sample, SampleWindow};
 
@@ -214,16 +214,9 @@ impl Broyden {
             return Err(JacobianError::TooFewSamples { have: 0, need: 1 });
         }
         let n = window.len();
-        let residual_rms = (forward_rss(&self.a, window) / n as f64).sqrt();
-        let result = if residual_rms.is_finite() {
-            self.update_inverse()
-        } else {
-            Err(JacobianError::Numerical {
-                stage: "broyden refit",
-                detail: "non-finite residual over the window (sample values overflow)".into(),
-            })
-        };
-        let (rank, condition) = match result {
+        let result = forward_residual_rms(&self.a, window, "broyden refit")
+            .and_then(|rms| Ok((self.update_inverse()?, rms)));
+        let ((rank, condition), residual_rms) = match result {
             Ok(r) => r,
             Err(e) => {
                 if reinit {

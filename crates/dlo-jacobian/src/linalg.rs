@@ -1711,6 +1711,28 @@ pub(crate) fn forward_rss(a: &DMatrix<f64>, window: &SampleWindow) -> f64 {
     rss
 }
 
+/// The RMS of `||dc - A dr||` over a non-empty window, for a recursive estimator's
+/// fit report.
+///
+/// # Errors
+/// [`JacobianError::Numerical`] naming `stage` if it is not finite (sample values
+/// overflow).
+pub(crate) fn forward_residual_rms(
+    a: &DMatrix<f64>,
+    window: &SampleWindow,
+    stage: &'static str,
+) -> Result<f64, JacobianError> {
+    let rms = (forward_rss(a, window) / window.len() as f64).sqrt();
+    if rms.is_finite() {
+        Ok(rms)
+    } else {
+        Err(JacobianError::Numerical {
+            stage,
+            detail: "non-finite residual over the window (sample values overflow)".into(),
+        })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
