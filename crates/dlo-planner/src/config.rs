@@ -376,6 +376,11 @@ fn refit_on_zero_step_default() -> bool {
     true
 }
 
+/// The most interior-point iterations a constrained decision may be given
+/// ([`ConstrainedDecision::max_iterations`](crate::ConstrainedDecision::max_iterations)):
+/// a solve stays within a few milliseconds.
+const MAX_DECISION_ITERATIONS: u32 = 1000;
+
 impl PlannerConfig {
     /// A configuration with `goals`, `initial_paths` and every other parameter at its
     /// default (documented on each field).
@@ -501,9 +506,13 @@ impl PlannerConfig {
         }
         self.shape_filter.validate()?;
         if let DecisionRule::Constrained(c) = &self.decision
-            && c.max_iterations == 0
+            && !(1..=MAX_DECISION_ITERATIONS).contains(&c.max_iterations)
         {
-            return Err(invalid("decision.max_iterations", 0, "must be at least 1"));
+            return Err(invalid(
+                "decision.max_iterations",
+                c.max_iterations,
+                "must be in 1..=1000 (a decision's solve is bounded)",
+            ));
         }
         if let WindowRule::Adaptive(w) = &self.window
             && let Some((field, value, rule)) = w.check(self.n_max)

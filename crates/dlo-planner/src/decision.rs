@@ -51,7 +51,7 @@ pub struct ConstrainedDecision {
     /// Whether the tracking points' clearances ([`PointClearance`]) become rows
     /// through the model. Default `true`.
     pub tracking_points: bool,
-    /// Interior-point iteration cap of the solver. Default 50.
+    /// Interior-point iteration cap of the solver (1 to 1000). Default 50.
     pub max_iterations: u32,
 }
 

@@ -180,3 +180,16 @@ fn adaptive_window_settings_are_checked() {
     let err = Planner::new(c, TestLs::boxed(2, 6)).unwrap_err();
     assert!(err.to_string().contains("window.min"), "{err}");
 }
+
+#[test]
+fn a_decisions_iteration_cap_is_bounded() {
+    for bad in [0, 1001] {
+        let mut c = config(100, true);
+        c.decision = dlo_planner::DecisionRule::Constrained(dlo_planner::ConstrainedDecision {
+            max_iterations: bad,
+            ..Default::default()
+        });
+        let err = Planner::new(c, TestLs::boxed(2, 6)).unwrap_err();
+        assert!(err.to_string().contains("decision.max_iterations"), "{err}");
+    }
+}

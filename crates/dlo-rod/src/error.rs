@@ -91,6 +91,14 @@ pub enum RodError {
         /// Number of nodes of the rod.
         num_nodes: usize,
     },
+    /// More tracking points asked for than [`Rod::MAX_TRACKING_POINTS`](crate::Rod::MAX_TRACKING_POINTS).
+    #[error("n_t = {n_t} tracking points is too many (rule: at most {max})")]
+    TooManyTrackingPoints {
+        /// The number asked for.
+        n_t: usize,
+        /// The limit.
+        max: usize,
+    },
     /// `PointLoad` or similar refers to a node that does not exist.
     #[error("node index {index} is out of range (the rod has {num_nodes} nodes)")]
     NodeOutOfRange {

@@ -141,7 +141,7 @@
 //! assert!(lowest < 10.0);
 //! assert!((rod.nodes()[60] - Point3::new(150.0, 70.0, 30.0)).norm() < 1e-9);
 //! // 85 tracking points uniformly spaced by arc length (the thesis's c(t)).
-//! assert_eq!(rod.tracking_points(85).len(), 85);
+//! assert_eq!(rod.tracking_points(85)?.len(), 85);
 //! # Ok::<(), Box<dyn std::error::Error>>(())
 //! ```
 

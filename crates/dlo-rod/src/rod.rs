@@ -2154,22 +2154,44 @@ impl Rod {
     /// `n_t` points uniformly spaced by arc length along the current centreline (the polyline of
     /// the nodes), from node 0 to node `N - 1` inclusive: the thesis's `c(t) ∈ R^{N_t x 3}`.
     /// `n_t = 1` gives node 0; `n_t = 0` gives no points.
-    pub fn tracking_points(&self, n_t: usize) -> Vec<Point3<f64>> {
-        let mut out = Vec::with_capacity(n_t);
-        self.tracking_points_into(n_t, &mut out);
-        out
+    ///
+    /// # Errors
+    /// [`RodError::TooManyTrackingPoints`] if `n_t` exceeds
+    /// [`Rod::MAX_TRACKING_POINTS`]; nothing is allocated then.
+    pub fn tracking_points(&self, n_t: usize) -> Result<Vec<Point3<f64>>, RodError> {
+        let mut out = Vec::new();
+        self.tracking_points_into(n_t, &mut out)?;
+        Ok(out)
     }
 
+    /// The most tracking points [`Rod::tracking_points`] gives: as many as a rod may
+    /// have nodes ([`RodParams::MAX_NODES`](crate::RodParams::MAX_NODES)).
+    pub const MAX_TRACKING_POINTS: usize = crate::RodParams::MAX_NODES;
+
     /// As [`Rod::tracking_points`], writing into `out` (cleared first).
-    pub fn tracking_points_into(&self, n_t: usize, out: &mut Vec<Point3<f64>>) {
+    ///
+    /// # Errors
+    /// As [`Rod::tracking_points`]; `out` is then left as it was.
+    pub fn tracking_points_into(
+        &self,
+        n_t: usize,
+        out: &mut Vec<Point3<f64>>,
+    ) -> Result<(), RodError> {
+        if n_t > Self::MAX_TRACKING_POINTS {
+            return Err(RodError::TooManyTrackingPoints {
+                n_t,
+                max: Self::MAX_TRACKING_POINTS,
+            });
+        }
         out.clear();
+        out.reserve(n_t);
         let x = &self.state.x;
         if n_t == 0 {
-            return;
+            return Ok(());
         }
         if n_t == 1 {
             out.push(x[0]);
-            return;
+            return Ok(());
         }
         let total: f64 = x.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
         let mut seg = 0;
@@ -2193,6 +2215,7 @@ impl Rod {
             };
             out.push(x[seg] + (x[seg + 1] - x[seg]) * u);
         }
+        Ok(())
     }
 }
 

@@ -370,7 +370,7 @@ fn equilibrium_is_covariant_under_rigid_motions() {
 #[test]
 fn tracking_points_are_uniform_in_arc_length() {
     let rod = hanging(31);
-    let pts = rod.tracking_points(85);
+    let pts = rod.tracking_points(85).unwrap();
     assert_eq!(pts.len(), 85);
     assert_eq!(pts[0], rod.nodes()[0]);
     assert_eq!(pts[84], rod.nodes()[30]);
@@ -398,8 +398,12 @@ fn tracking_points_are_uniform_in_arc_length() {
             arc(p)
         );
     }
-    assert!(rod.tracking_points(0).is_empty());
-    assert_eq!(rod.tracking_points(1), vec![x[0]]);
+    assert!(rod.tracking_points(0).unwrap().is_empty());
+    assert!(matches!(
+        rod.tracking_points(usize::MAX),
+        Err(dlo_rod::RodError::TooManyTrackingPoints { .. })
+    ));
+    assert_eq!(rod.tracking_points(1).unwrap(), vec![x[0]]);
 }
 
 #[test]

@@ -177,6 +177,13 @@ impl Simulation {
     /// [`ScenarioError::Scene`] if the simulator refuses the parameters or the poses.
     pub fn new(s: &Scenario, seed: u64) -> Result<Self, ScenarioError> {
         let scene = |e: &dyn std::fmt::Display| ScenarioError::Scene(e.to_string());
+        if s.tracking_points > Rod::MAX_TRACKING_POINTS {
+            return Err(ScenarioError::Invalid {
+                field: "tracking_points".into(),
+                value: s.tracking_points.to_string(),
+                rule: format!("must be at most {}", Rod::MAX_TRACKING_POINTS),
+            });
+        }
         let params = rod_params(s);
         let grippers: Vec<Gripper> = s
             .grippers
@@ -431,8 +438,10 @@ impl Simulation {
 
     /// The tracking points now, without sensor noise.
     pub fn tracking(&self) -> Vec<[f64; 3]> {
+        // `n_t` was checked against the rod's limit when the simulation was built.
         self.rod
             .tracking_points(self.n_t)
+            .unwrap_or_default()
             .iter()
             .map(|p| [p.x, p.y, p.z])
             .collect()

@@ -122,7 +122,7 @@ impl Simulation {
         let Some(contacts) = &self.contacts else {
             return Vec::new();
         };
-        let points = self.rod.tracking_points(self.n_t);
+        let points = self.rod.tracking_points(self.n_t).unwrap_or_default();
         let mut out = Vec::new();
         let Some((lo, hi)) = dlo_rod::contact::bounding_box(&points) else {
             return out;
