@@ -1,0 +1,80 @@
+//! SVG figures in the thesis's forms: MSE trends (Figures 3.3, 3.10, 3.18, 3.19),
+//! top views of cable shapes (Figures 3.4, 3.11, 3.17) and success heat maps.
+//!
+//! Figures are drawn with plotters' SVG backend (no system fonts needed) and
+//! written atomically. This module holds the figures' shared types and colours; each
+//! submodule draws one kind of figure (`mse`: curves against samples, `shapes`: top
+//! views, `heat`: heat maps).
+
+use plotters::prelude::*;
+
+use crate::error::ScenarioError;
+
+mod heat;
+mod mse;
+mod shapes;
+
+pub use heat::heat_map;
+pub use mse::{mse_plot, rate_plot};
+pub use shapes::shapes_plot;
+
+/// One MSE curve: `(sample index, mse)` points.
+#[derive(Debug, Clone)]
+pub struct MseSeries {
+    /// Legend label.
+    pub label: String,
+    /// The points, in sample order.
+    pub points: Vec<(f64, f64)>,
+}
+
+/// A vertical marker on an MSE plot (a goal change).
+#[derive(Debug, Clone)]
+pub struct Marker {
+    /// Sample index.
+    pub at: f64,
+    /// Label drawn beside it.
+    pub label: String,
+}
+
+/// A circle in a top view (a peg seen from above).
+#[derive(Debug, Clone, Copy)]
+pub struct Disc {
+    /// Centre x.
+    pub x: f64,
+    /// Centre y.
+    pub y: f64,
+    /// Radius.
+    pub r: f64,
+}
+
+/// One panel of a shapes figure: the start, goal and achieved configurations of one
+/// goal, as `(x, y)` polylines (top view).
+#[derive(Debug, Clone)]
+pub struct ShapePanel {
+    /// Panel title.
+    pub title: String,
+    /// The configuration the goal started from (c_initial or c_A,i-1), green.
+    pub start: Vec<(f64, f64)>,
+    /// The goal c_D,i, blue.
+    pub goal: Vec<(f64, f64)>,
+    /// The achieved c_A,i, red (empty if the goal was not reached).
+    pub achieved: Vec<(f64, f64)>,
+}
+
+pub(crate) fn plot_err(e: impl std::fmt::Display) -> ScenarioError {
+    ScenarioError::Output {
+        path: "<svg>".into(),
+        detail: e.to_string(),
+    }
+}
+
+pub(crate) const PALETTE: [RGBColor; 8] = [
+    RGBColor(31, 119, 180),
+    RGBColor(255, 127, 14),
+    RGBColor(44, 160, 44),
+    RGBColor(214, 39, 40),
+    RGBColor(148, 103, 189),
+    RGBColor(140, 86, 75),
+    RGBColor(227, 119, 194),
+    RGBColor(23, 190, 207),
+];

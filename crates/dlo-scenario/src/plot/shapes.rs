@@ -1,0 +1,102 @@
+//! Top views of cable shapes, one panel per goal (the thesis's Figure 3.17).
+
+use std::path::Path;
+
+use plotters::prelude::*;
+
+use super::{Disc, ShapePanel, plot_err};
+use crate::error::ScenarioError;
+use crate::output::write_atomic;
+
+/// Writes a grid of top views, one panel per goal, with obstacles as grey discs:
+/// start (green), goal (blue), achieved (red), as in the thesis's Figure 3.17.
+///
+/// # Errors
+/// [`ScenarioError::Output`] if drawing or writing fails.
+pub fn shapes_plot(
+    path: &Path,
+    title: &str,
+    panels: &[ShapePanel],
+    discs: &[Disc],
+) -> Result<(), ScenarioError> {
+    let cols = panels.len().clamp(1, 3);
+    let rows = panels.len().div_ceil(cols).max(1);
+    let (w, h) = (320 * cols as u32, 300 * rows as u32 + 40);
+    // One frame for every panel, so the panels compare at a glance.
+    let (mut x0, mut x1, mut y0, mut y1) = (
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+    );
+    let pts = panels
+        .iter()
+        .flat_map(|p| p.start.iter().chain(&p.goal).chain(&p.achieved));
+    for &(x, y) in pts {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
+    }
+    for d in discs {
+        x0 = x0.min(d.x - d.r);
+        x1 = x1.max(d.x + d.r);
+        y0 = y0.min(d.y - d.r);
+        y1 = y1.max(d.y + d.r);
+    }
+    if !x0.is_finite() {
+        (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
+    }
+    // Equal scales on both axes: pad the shorter side.
+    let span = (x1 - x0).max(y1 - y0) * 1.1 + 1e-9;
+    let (cx, cy) = ((x0 + x1) / 2.0, (y0 + y1) / 2.0);
+    let xr = cx - span / 2.0..cx + span / 2.0;
+    let yr = cy - span / 2.0..cy + span / 2.0;
+
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (w, h)).into_drawing_area();
+        root.fill(&WHITE).map_err(plot_err)?;
+        let root = root.titled(title, ("sans-serif", 20)).map_err(plot_err)?;
+        let areas = root.split_evenly((rows, cols));
+        for (panel, area) in panels.iter().zip(areas.iter()) {
+            let mut chart = ChartBuilder::on(area)
+                .caption(&panel.title, ("sans-serif", 14))
+                .margin(6)
+                .x_label_area_size(24)
+                .y_label_area_size(36)
+                .build_cartesian_2d(xr.clone(), yr.clone())
+                .map_err(plot_err)?;
+            chart
+                .configure_mesh()
+                .x_labels(5)
+                .y_labels(5)
+                .draw()
+                .map_err(plot_err)?;
+            for d in discs {
+                let poly: Vec<(f64, f64)> = (0..=32)
+                    .map(|k| {
+                        let a = k as f64 / 32.0 * std::f64::consts::TAU;
+                        (d.x + d.r * a.cos(), d.y + d.r * a.sin())
+                    })
+                    .collect();
+                chart
+                    .draw_series(std::iter::once(Polygon::new(poly, RGBColor(160, 160, 160))))
+                    .map_err(plot_err)?;
+            }
+            for (line, color) in [
+                (&panel.start, RGBColor(44, 160, 44)),
+                (&panel.goal, RGBColor(31, 119, 180)),
+                (&panel.achieved, RGBColor(214, 39, 40)),
+            ] {
+                if !line.is_empty() {
+                    chart
+                        .draw_series(LineSeries::new(line.iter().copied(), color.stroke_width(2)))
+                        .map_err(plot_err)?;
+                }
+            }
+        }
+        root.present().map_err(plot_err)?;
+    }
+    write_atomic(path, svg.as_bytes())
+}
