@@ -11,7 +11,7 @@ use std::time::Duration;
 
 use clap::{Parser, Subcommand};
 use dlo_scenario::spec::{EstimatorSpec, NoiseSpec};
-use dlo_scenario::{LoadedScenario, Progress, RunOptions, ScenarioError};
+use dlo_scenario::{LoadedScenario, Progress, RunOptions, ScenarioError, WriteOptions};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 #[derive(Parser)]
@@ -72,6 +72,9 @@ enum Command {
         /// instead of refusing the move (`simulator.slide_along_obstacles`).
         #[arg(long)]
         slide: bool,
+        /// Do not write `animation.gif`.
+        #[arg(long)]
+        no_animation: bool,
     },
     /// Validate a scenario without running it.
     Check {
@@ -158,6 +161,7 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
             missing,
             decision,
             slide,
+            no_animation,
         } => {
             let estimator = estimator
                 .map(|name| {
@@ -192,7 +196,12 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
             };
             let record = dlo_scenario::run(&loaded, &opts, &mut on_progress)?;
             bar.finish_and_clear();
-            record.write(&dir)?;
+            record.write_with(
+                &dir,
+                &WriteOptions {
+                    animation: !no_animation,
+                },
+            )?;
             println!("{}", record.report());
             println!("results written to {}", dir.display());
             Ok(if record.summary.success {

@@ -13,7 +13,10 @@
 //! - [`teach`]: goals taught as in the thesis (drive the gripper along waypoints,
 //!   record the cable, reset).
 //! - [`run`]: a whole run; [`RunRecord`] writes `trace.csv`, `summary.json`,
-//!   `mse.svg` and `shapes.svg` and prints the thesis-style table.
+//!   `cable.csv` and `grippers.csv` (the [`Snapshot`]s of the scene at the run's
+//!   moments), `mse.svg`, `shapes.svg` and `animation.gif` ([`plot`]), and prints the
+//!   thesis-style table. [`view`] is the scene as figures see it (every obstacle's
+//!   real shape and pose).
 //!
 //! ```no_run
 //! let loaded = dlo_scenario::load("task-a")?;
@@ -32,10 +35,14 @@ mod record;
 mod run;
 mod sim;
 pub mod spec;
+pub mod view;
 
 pub use error::ScenarioError;
 pub use load::{BUILTIN, LoadedScenario, load, load_file, parse, validate};
-pub use record::{GoalSummary, INACCURATE_ACTION_RISE, RunRecord, SimSample, Summary};
+pub use record::{
+    GoalSummary, INACCURATE_ACTION_RISE, INITIAL_SNAPSHOT_EVERY, Moment, RunRecord, SimSample,
+    Snapshot, Summary, WriteOptions,
+};
 pub use run::{Equilibrium, Progress, RunOptions, check, equilibrium, run, teach};
 pub use sim::{
     DEFAULT_CLEARANCE_FRACTION, DEFAULT_CONSTRAINT_RADII, DEFAULT_SEPARATION_RADII, MAX_BISECTIONS,

@@ -1,6 +1,7 @@
 //! The record of a run: the planner's trace, what the simulator saw at each sample,
-//! the shapes, and the summary; and how they are written (`trace.csv`,
-//! `summary.json`, `mse.svg`, `shapes.svg`) and printed (the thesis's table form).
+//! the shapes, the snapshots of the scene (`snapshot`) and the summary; and how they
+//! are written (`trace.csv`, `summary.json`, `cable.csv`, `grippers.csv`, `mse.svg`,
+//! `shapes.svg`, `animation.gif`) and printed (the thesis's table form).
 
 use std::path::Path;
 
@@ -9,7 +10,13 @@ use serde::{Deserialize, Serialize};
 
 use crate::error::ScenarioError;
 use crate::output::{CsvTable, num, write_atomic};
-use crate::plot::{self, Disc, Marker, MseSeries, ShapePanel};
+use crate::plot::{self, AnimationInput, Marker, MseSeries, ShapePanel};
+use crate::view::SceneView;
+
+mod snapshot;
+
+pub(crate) use snapshot::SnapshotTaker;
+pub use snapshot::{INITIAL_SNAPSHOT_EVERY, Moment, Snapshot};
 
 /// A control decision counts as an *inaccurate gripper action* when the MSE to its
 /// goal at the next decision (or at the goal's end) exceeds the MSE when it was made
@@ -137,8 +144,24 @@ pub struct RunRecord {
     /// The cable when each goal was reached (for the goal the run failed on: where the
     /// cable was when it stopped).
     pub achieved: Vec<Option<Vec<[f64; 3]>>>,
-    /// Obstacles seen from above, for plots.
-    pub discs: Vec<Disc>,
+    /// The still scene (obstacles, table), for figures and recordings.
+    pub scene: SceneView,
+    /// The simulated scene at the run's moments (start, initial motions, decisions,
+    /// goals reached, end), in order.
+    pub snapshots: Vec<Snapshot>,
+}
+
+/// Which of the optional outputs [`RunRecord::write_with`] writes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct WriteOptions {
+    /// Write `animation.gif`.
+    pub animation: bool,
+}
+
+impl Default for WriteOptions {
+    fn default() -> Self {
+        Self { animation: true }
+    }
 }
 
 impl RunRecord {
@@ -274,6 +297,19 @@ impl RunRecord {
             t.push(row);
         }
         t.to_csv()
+    }
+
+    /// `cable.csv`: the tracking points of every snapshot in long form, one row per
+    /// point (`sample,event,goal,point,x,y,z`; `goal` 1-based, empty during the
+    /// initial motions).
+    pub fn cable_csv(&self) -> String {
+        snapshot::cable_csv(&self.snapshots)
+    }
+
+    /// `grippers.csv`: the grippers' poses of every snapshot in long form, one row
+    /// per gripper (`sample,event,goal,gripper,x,y,z,roll,pitch,yaw`, degrees).
+    pub fn grippers_csv(&self) -> String {
+        snapshot::grippers_csv(&self.snapshots, &self.scene.grippers)
     }
 
     /// The per-goal table in the thesis's form (Tables 3.2, 3.4, 3.6), as Markdown.
@@ -415,11 +451,20 @@ impl RunRecord {
         (series, markers)
     }
 
-    /// Writes `trace.csv`, `summary.json`, `mse.svg` and `shapes.svg` into `dir`.
+    /// Writes every output into `dir`: `trace.csv`, `summary.json`, `cable.csv`,
+    /// `grippers.csv`, `mse.svg`, `shapes.svg` and `animation.gif`.
     ///
     /// # Errors
     /// [`ScenarioError::Output`] naming the file.
     pub fn write(&self, dir: &Path) -> Result<(), ScenarioError> {
+        self.write_with(dir, &WriteOptions::default())
+    }
+
+    /// As [`RunRecord::write`], the optional outputs as `opts` says.
+    ///
+    /// # Errors
+    /// [`ScenarioError::Output`] naming the file.
+    pub fn write_with(&self, dir: &Path, opts: &WriteOptions) -> Result<(), ScenarioError> {
         write_atomic(&dir.join("trace.csv"), self.trace_csv().as_bytes())?;
         let json =
             serde_json::to_string_pretty(&self.summary).map_err(|e| ScenarioError::Output {
@@ -427,14 +472,18 @@ impl RunRecord {
                 detail: e.to_string(),
             })?;
         write_atomic(&dir.join("summary.json"), json.as_bytes())?;
+        write_atomic(&dir.join("cable.csv"), self.cable_csv().as_bytes())?;
+        write_atomic(&dir.join("grippers.csv"), self.grippers_csv().as_bytes())?;
         let (series, markers) = self.mse_series();
-        plot::mse_plot(
+        plot::run_mse_plot(
             &dir.join("mse.svg"),
             &format!("{}: MSE trend", self.summary.scenario),
             &series,
             &markers,
             &self.trace.eps,
         )?;
+        let outlines: Vec<Vec<(f64, f64)>> =
+            self.scene.obstacles.iter().map(|o| o.outline()).collect();
         plot::shapes_plot(
             &dir.join("shapes.svg"),
             &format!(
@@ -442,8 +491,37 @@ impl RunRecord {
                 self.summary.scenario
             ),
             &self.shape_panels(),
-            &self.discs,
+            &outlines,
+        )?;
+        if opts.animation {
+            self.write_animation(&dir.join("animation.gif"))?;
+        }
+        Ok(())
+    }
+
+    /// Writes the animated top view to `path` (see [`plot::animation`]); returns the
+    /// number of frames.
+    ///
+    /// # Errors
+    /// [`ScenarioError::Output`] naming the file.
+    pub fn write_animation(&self, path: &Path) -> Result<usize, ScenarioError> {
+        plot::animation(
+            path,
+            &AnimationInput {
+                title: &self.summary.scenario,
+                scene: &self.scene,
+                goals: &self.goals,
+                thresholds: &self.trace.eps,
+                snapshots: &self.snapshots,
+            },
         )
+        .map_err(|e| match e {
+            ScenarioError::Output { detail, .. } => ScenarioError::Output {
+                path: path.display().to_string(),
+                detail,
+            },
+            other => other,
+        })
     }
 
     /// One top-view panel per goal: it starts from the previous achieved shape.

@@ -13,9 +13,10 @@ use dlo_planner::{
 use crate::error::ScenarioError;
 use crate::load::LoadedScenario;
 use crate::output::{read_points_csv, write_points_csv};
-use crate::record::{RunRecord, SimSample, Summary};
+use crate::record::{RunRecord, SimSample, SnapshotTaker, Summary};
 use crate::sim::Simulation;
 use crate::spec::{EstimatorSpec, GoalsSpec, NoiseSpec, Scenario};
+use crate::view::SceneView;
 
 /// Overrides of a scenario's settings for one run (the ablation grid uses them).
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -400,11 +401,14 @@ pub fn run(
     let mut min_gap = sim.min_gap();
     let start = Instant::now();
     let mut last_progress = 0;
+    let mut snapshots = SnapshotTaker::start(&sim, |g| true_mse(&sim, g));
     loop {
         let obs = sim.observe_with(planner.wants_constraints());
         observations += 1;
         hidden_points += obs.hidden();
-        match planner.step(&obs) {
+        let command = planner.step(&obs);
+        snapshots.after_step(&planner, &sim, |g| true_mse(&sim, g));
+        match command {
             Command::Move { dr } => {
                 if let Err(e) = sim.apply(dr.as_slice()) {
                     planner.report_plant_error(PlantOperation::Apply, &e);
@@ -450,6 +454,8 @@ pub fn run(
             });
         }
     }
+    // A move the simulator refused failed the run after its step.
+    snapshots.after_step(&planner, &sim, |g| true_mse(&sim, g));
     let wall_seconds = start.elapsed().as_secs_f64();
     let failure = planner.failure().map(|f| f.to_string());
     let trace = planner.into_trace();
@@ -497,7 +503,8 @@ pub fn run(
         initial: initial.tracking(),
         goals,
         achieved,
-        discs: Simulation::discs(s),
+        scene: SceneView::of(s),
+        snapshots: snapshots.snapshots,
         sim: sims,
         trace,
     })

@@ -87,7 +87,7 @@ pub struct Simulation {
 }
 
 /// A pose spec (degrees) as `[x, y, z, roll, pitch, yaw]` in radians.
-fn pose_rad(p: &PoseSpec) -> [f64; 6] {
+pub(crate) fn pose_rad(p: &PoseSpec) -> [f64; 6] {
     [
         p.x,
         p.y,
@@ -383,22 +383,15 @@ impl Simulation {
             .unwrap_or_default()
     }
 
-    /// Obstacles (not the table) seen from above, for plots: vertical cylinders and
-    /// balls as discs.
-    pub fn discs(s: &Scenario) -> Vec<crate::plot::Disc> {
-        s.obstacles
-            .iter()
-            .filter_map(|o| match o.shape {
-                ShapeSpec::Cylinder { radius, .. }
-                | ShapeSpec::Capsule { radius, .. }
-                | ShapeSpec::Ball { radius } => Some(crate::plot::Disc {
-                    x: o.pose.x,
-                    y: o.pose.y,
-                    r: radius,
-                }),
-                _ => None,
-            })
-            .collect()
+    /// The grippers' poses now, `[x, y, z, roll, pitch, yaw]` (radians), in the
+    /// scenario's order.
+    pub fn gripper_poses(&self) -> Vec<[f64; 6]> {
+        self.grippers.iter().map(|g| g.pose).collect()
+    }
+
+    /// The cable's node positions now (the whole rod, not just the tracking points).
+    pub fn nodes(&self) -> Vec<[f64; 3]> {
+        self.rod.nodes().iter().map(|p| [p.x, p.y, p.z]).collect()
     }
 
     /// The tracking points now, without sensor noise.

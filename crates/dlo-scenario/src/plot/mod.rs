@@ -10,12 +10,14 @@ use plotters::prelude::*;
 
 use crate::error::ScenarioError;
 
+mod animation;
 mod heat;
 mod mse;
 mod shapes;
 
+pub use animation::{AnimationInput, MAX_FRAMES, animation, frame_indices};
 pub use heat::heat_map;
-pub use mse::{mse_plot, rate_plot};
+pub use mse::{mse_plot, rate_plot, run_mse_plot};
 pub use shapes::shapes_plot;
 
 /// One MSE curve: `(sample index, mse)` points.
@@ -34,17 +36,6 @@ pub struct Marker {
     pub at: f64,
     /// Label drawn beside it.
     pub label: String,
-}
-
-/// A circle in a top view (a peg seen from above).
-#[derive(Debug, Clone, Copy)]
-pub struct Disc {
-    /// Centre x.
-    pub x: f64,
-    /// Centre y.
-    pub y: f64,
-    /// Radius.
-    pub r: f64,
 }
 
 /// One panel of a shapes figure: the start, goal and achieved configurations of one

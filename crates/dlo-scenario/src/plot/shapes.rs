@@ -4,12 +4,14 @@ use std::path::Path;
 
 use plotters::prelude::*;
 
-use super::{Disc, ShapePanel, plot_err};
+use super::{ShapePanel, plot_err};
 use crate::error::ScenarioError;
 use crate::output::write_atomic;
 
-/// Writes a grid of top views, one panel per goal, with obstacles as grey discs:
-/// start (green), goal (blue), achieved (red), as in the thesis's Figure 3.17.
+/// Writes a grid of top views, one panel per goal, with each obstacle as its grey
+/// outline seen from above (`outlines`: closed polygons, e.g.
+/// [`ObstacleView::outline`](crate::view::ObstacleView::outline)): start (green),
+/// goal (blue), achieved (red), as in the thesis's Figure 3.17.
 ///
 /// # Errors
 /// [`ScenarioError::Output`] if drawing or writing fails.
@@ -17,7 +19,7 @@ pub fn shapes_plot(
     path: &Path,
     title: &str,
     panels: &[ShapePanel],
-    discs: &[Disc],
+    outlines: &[Vec<(f64, f64)>],
 ) -> Result<(), ScenarioError> {
     let cols = panels.len().clamp(1, 3);
     let rows = panels.len().div_ceil(cols).max(1);
@@ -38,11 +40,11 @@ pub fn shapes_plot(
         y0 = y0.min(y);
         y1 = y1.max(y);
     }
-    for d in discs {
-        x0 = x0.min(d.x - d.r);
-        x1 = x1.max(d.x + d.r);
-        y0 = y0.min(d.y - d.r);
-        y1 = y1.max(d.y + d.r);
+    for &(x, y) in outlines.iter().flatten() {
+        x0 = x0.min(x);
+        x1 = x1.max(x);
+        y0 = y0.min(y);
+        y1 = y1.max(y);
     }
     if !x0.is_finite() {
         (x0, x1, y0, y1) = (0.0, 1.0, 0.0, 1.0);
@@ -73,15 +75,12 @@ pub fn shapes_plot(
                 .y_labels(5)
                 .draw()
                 .map_err(plot_err)?;
-            for d in discs {
-                let poly: Vec<(f64, f64)> = (0..=32)
-                    .map(|k| {
-                        let a = k as f64 / 32.0 * std::f64::consts::TAU;
-                        (d.x + d.r * a.cos(), d.y + d.r * a.sin())
-                    })
-                    .collect();
+            for poly in outlines {
                 chart
-                    .draw_series(std::iter::once(Polygon::new(poly, RGBColor(160, 160, 160))))
+                    .draw_series(std::iter::once(Polygon::new(
+                        poly.clone(),
+                        RGBColor(160, 160, 160),
+                    )))
                     .map_err(plot_err)?;
             }
             for (line, color) in [
