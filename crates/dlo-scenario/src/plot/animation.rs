@@ -446,13 +446,15 @@ fn mse_line(input: &AnimationInput<'_>, snap: &Snapshot) -> String {
         }
     };
     match (snap.mse, eps) {
-        (Some(m), Some(e)) => format!(
-            "MSE {} {} eps {} (Cfg {})",
-            fmt(m),
-            if m <= e { "<=" } else { ">" },
-            fmt(e),
-            snap.mse_goal() + 1
-        ),
+        (Some(m), Some(e)) => {
+            // Close to the threshold, enough digits to tell them apart.
+            let (mut a, mut b) = (fmt(m), fmt(e));
+            if a == b && m != e {
+                (a, b) = (format!("{m:.6e}"), format!("{e:.6e}"));
+            }
+            let cmp = if m <= e { "<=" } else { ">" };
+            format!("MSE {a} {cmp} eps {b} (Cfg {})", snap.mse_goal() + 1)
+        }
         _ => format!("true MSE {}", fmt(snap.true_mse)),
     }
 }

@@ -109,6 +109,21 @@ fn mse_range(series: &[MseSeries], thresholds: &[f64]) -> (f64, f64, f64) {
     (x_max, y_min * 0.5, y_max * 2.0)
 }
 
+/// The run's curves: matplotlib's ten "tab10" colours (the initial motions and nine
+/// goals all differ).
+const TAB10: [RGBColor; 10] = [
+    PALETTE[0],
+    PALETTE[1],
+    PALETTE[2],
+    PALETTE[3],
+    PALETTE[4],
+    PALETTE[5],
+    PALETTE[6],
+    RGBColor(127, 127, 127),
+    RGBColor(188, 189, 34),
+    PALETTE[7],
+];
+
 /// Width of the legend column beside a run's MSE trend.
 const LEGEND_WIDTH: u32 = 190;
 
@@ -173,7 +188,7 @@ pub fn run_mse_plot(
                 .map_err(plot_err)?;
         }
         for (k, s) in series.iter().enumerate() {
-            let color = PALETTE[k % PALETTE.len()];
+            let color = TAB10[k % TAB10.len()];
             let pts: Vec<(f64, f64)> = s
                 .points
                 .iter()
