@@ -75,6 +75,10 @@ enum Command {
         /// Do not write `animation.gif`.
         #[arg(long)]
         no_animation: bool,
+        /// Also write the run as a recording for the rerun viewer (`rerun FILE`).
+        #[cfg(feature = "rerun")]
+        #[arg(long, value_name = "FILE")]
+        rerun: Option<PathBuf>,
     },
     /// Validate a scenario without running it.
     Check {
@@ -162,6 +166,8 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
             decision,
             slide,
             no_animation,
+            #[cfg(feature = "rerun")]
+            rerun,
         } => {
             let estimator = estimator
                 .map(|name| {
@@ -202,6 +208,14 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
                     animation: !no_animation,
                 },
             )?;
+            #[cfg(feature = "rerun")]
+            if let Some(file) = &rerun {
+                record.write_rerun(file)?;
+                println!(
+                    "recording written to {0} (open it with `rerun {0}`)",
+                    file.display()
+                );
+            }
             println!("{}", record.report());
             println!("results written to {}", dir.display());
             Ok(if record.summary.success {

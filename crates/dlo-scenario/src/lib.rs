@@ -16,7 +16,8 @@
 //!   `cable.csv` and `grippers.csv` (the [`Snapshot`]s of the scene at the run's
 //!   moments), `mse.svg`, `shapes.svg` and `animation.gif` ([`plot`]), and prints the
 //!   thesis-style table. [`view`] is the scene as figures see it (every obstacle's
-//!   real shape and pose).
+//!   real shape and pose). With the `rerun` feature, `RunRecord::write_rerun` writes
+//!   the run as a recording for the rerun viewer.
 //!
 //! ```no_run
 //! let loaded = dlo_scenario::load("task-a")?;
@@ -43,6 +44,8 @@ pub use record::{
     GoalSummary, INACCURATE_ACTION_RISE, INITIAL_SNAPSHOT_EVERY, Moment, RunRecord, SimSample,
     Snapshot, Summary, WriteOptions,
 };
+#[cfg(feature = "rerun")]
+pub use record::{RERUN_APPLICATION_ID, RERUN_TIMELINE};
 pub use run::{Equilibrium, Progress, RunOptions, check, equilibrium, run, teach};
 pub use sim::{
     DEFAULT_CLEARANCE_FRACTION, DEFAULT_CONSTRAINT_RADII, DEFAULT_SEPARATION_RADII, MAX_BISECTIONS,

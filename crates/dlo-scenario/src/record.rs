@@ -13,8 +13,12 @@ use crate::output::{CsvTable, num, write_atomic};
 use crate::plot::{self, AnimationInput, Marker, MseSeries, ShapePanel};
 use crate::view::SceneView;
 
+#[cfg(feature = "rerun")]
+mod recording;
 mod snapshot;
 
+#[cfg(feature = "rerun")]
+pub use recording::{RERUN_APPLICATION_ID, RERUN_TIMELINE};
 pub(crate) use snapshot::SnapshotTaker;
 pub use snapshot::{INITIAL_SNAPSHOT_EVERY, Moment, Snapshot};
 

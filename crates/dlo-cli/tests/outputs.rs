@@ -1,0 +1,85 @@
+//! `dlo run`'s outputs from the command line: the animation by default,
+//! `--no-animation`, and `--rerun FILE` with the `rerun` feature (rejected without).
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn dlo() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_dlo"))
+}
+
+fn scratch(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("dlo-cli-outputs-{name}-{}", std::process::id()));
+    std::fs::remove_dir_all(&dir).ok();
+    dir
+}
+
+fn run_task_a(out: &Path, extra: &[&str]) -> std::process::Output {
+    dlo()
+        .args(["run", "task-a", "--quiet", "--out"])
+        .arg(out)
+        .args(extra)
+        .output()
+        .expect("dlo runs")
+}
+
+#[test]
+fn run_writes_the_animation_unless_told_not_to() {
+    let with = scratch("with");
+    let out = run_task_a(&with, &[]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let gif = std::fs::read(with.join("animation.gif")).expect("animation.gif");
+    assert_eq!(&gif[..6], b"GIF89a");
+    for f in [
+        "cable.csv",
+        "grippers.csv",
+        "trace.csv",
+        "mse.svg",
+        "shapes.svg",
+    ] {
+        assert!(with.join(f).exists(), "{f} missing");
+    }
+    let without = scratch("without");
+    let out = run_task_a(&without, &["--no-animation"]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(!without.join("animation.gif").exists());
+    // The same run either way.
+    let trace = |d: &Path| std::fs::read_to_string(d.join("trace.csv")).unwrap();
+    assert_eq!(trace(&with), trace(&without));
+    std::fs::remove_dir_all(&with).ok();
+    std::fs::remove_dir_all(&without).ok();
+}
+
+#[cfg(feature = "rerun")]
+#[test]
+fn rerun_flag_writes_a_recording() {
+    let dir = scratch("rerun");
+    let file = dir.join("task-a.rrd");
+    let out = run_task_a(&dir, &["--no-animation", "--rerun", file.to_str().unwrap()]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let bytes = std::fs::read(&file).expect("the recording");
+    assert_eq!(&bytes[..4], b"RRF2", "an .rrd file");
+    assert!(bytes.len() > 10_000, "{} bytes", bytes.len());
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[cfg(not(feature = "rerun"))]
+#[test]
+fn rerun_flag_needs_the_feature() {
+    let dir = scratch("no-rerun");
+    let out = run_task_a(&dir, &["--rerun", "x.rrd"]);
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--rerun"));
+}
