@@ -11,7 +11,7 @@ use std::time::Duration;
 
 use clap::{Parser, Subcommand};
 use dlo_scenario::spec::{EstimatorSpec, NoiseSpec};
-use dlo_scenario::{LoadedScenario, Progress, RunOptions, ScenarioError};
+use dlo_scenario::{LoadedScenario, Progress, RunOptions, ScenarioError, WriteOptions};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
 #[derive(Parser)]
@@ -76,6 +76,13 @@ enum Command {
         /// instead of refusing the move (`simulator.slide_along_obstacles`).
         #[arg(long)]
         slide: bool,
+        /// Do not write `animation.gif`.
+        #[arg(long)]
+        no_animation: bool,
+        /// Also write the run as a recording for the rerun viewer (`rerun FILE`).
+        #[cfg(feature = "rerun")]
+        #[arg(long, value_name = "FILE")]
+        rerun: Option<PathBuf>,
     },
     /// Validate a scenario without running it.
     Check {
@@ -164,6 +171,9 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
             decision,
             window,
             slide,
+            no_animation,
+            #[cfg(feature = "rerun")]
+            rerun,
         } => {
             let estimator = estimator
                 .map(|name| {
@@ -201,7 +211,20 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
             };
             let record = dlo_scenario::run(&loaded, &opts, &mut on_progress)?;
             bar.finish_and_clear();
-            record.write(&dir)?;
+            record.write_with(
+                &dir,
+                &WriteOptions {
+                    animation: !no_animation,
+                },
+            )?;
+            #[cfg(feature = "rerun")]
+            if let Some(file) = &rerun {
+                record.write_rerun(file)?;
+                println!(
+                    "recording written to {0} (open it with `rerun {0}`)",
+                    file.display()
+                );
+            }
             println!("{}", record.report());
             println!("results of {} written to {}", loaded.origin, dir.display());
             Ok(if record.summary.success {
