@@ -14,10 +14,10 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::{Context, Result, bail};
-use dlo_planner::{AdaptiveWindow, ConstrainedDecision, DecisionRule, WindowRule};
+use dlo_planner::{AdaptiveWindow, ConstrainedDecision, DecisionRule, PriorUse, WindowRule};
 use dlo_scenario::output::{CsvTable, write_atomic};
 use dlo_scenario::plot::{self, MseSeries};
-use dlo_scenario::spec::{EstimatorSpec, NoiseSpec};
+use dlo_scenario::spec::{EstimatorSpec, NoiseSpec, PriorSpec, RigiditySpec};
 use dlo_scenario::{RunOptions, Summary};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
@@ -41,6 +41,12 @@ pub(crate) const UNCONSTRAINED: &str = "unconstrained";
 pub(crate) const FIXED: &str = "fixed";
 /// The adaptive window, at most n_max samples.
 pub(crate) const ADAPTIVE: &str = "adaptive";
+/// `PlannerSpec::prior`'s names in the grid: no prior, the scenario's initial
+/// motions (the default).
+pub(crate) const NO_PRIOR: &str = "none";
+/// The diminishing-rigidity prior with its default use (the model before the first
+/// fit and the target of every fit), and no initial motion.
+pub(crate) const RIGIDITY: &str = "diminishing-rigidity";
 /// Most points of a cell's stored MSE trend.
 const TREND_POINTS: usize = 400;
 
@@ -67,6 +73,13 @@ pub(crate) struct Cell {
     /// The window rule: `fixed` or `adaptive`.
     #[serde(default = "fixed")]
     pub(crate) window: String,
+    /// The prior: `none` or `diminishing-rigidity` (then without initial motions).
+    #[serde(default = "no_prior")]
+    pub(crate) prior: String,
+}
+
+fn no_prior() -> String {
+    NO_PRIOR.into()
 }
 
 fn constrained() -> String {
@@ -117,6 +130,9 @@ impl Cell {
         if self.window != FIXED {
             id = format!("{id}__{}", self.window);
         }
+        if self.prior != NO_PRIOR {
+            id = format!("{id}__prior-{}", self.prior);
+        }
         id
     }
 
@@ -142,6 +158,9 @@ impl Cell {
             if name != default {
                 label = format!("{label}, {name}");
             }
+        }
+        if self.prior != NO_PRIOR {
+            label = format!("{label}, prior {}", self.prior);
         }
         label
     }
@@ -222,6 +241,8 @@ pub(crate) struct Axes {
     pub(crate) decisions: Vec<String>,
     /// Window rules.
     pub(crate) windows: Vec<String>,
+    /// Priors.
+    pub(crate) priors: Vec<String>,
     /// Noise levels.
     pub(crate) noise: Vec<f64>,
     /// Seeds per cell.
@@ -240,9 +261,19 @@ impl Axes {
             t_max: vec![t_max],
             decisions: vec![CONSTRAINED.into()],
             windows: vec![FIXED.into()],
+            priors: vec![NO_PRIOR.into()],
             noise: vec![0.0],
             repeats: 1,
         }
+    }
+
+    /// Every combination of decision, window and prior.
+    fn rules(&self) -> impl Iterator<Item = (&String, &String, &String)> + '_ {
+        self.decisions.iter().flat_map(move |d| {
+            self.windows
+                .iter()
+                .flat_map(move |w| self.priors.iter().map(move |p| (d, w, p)))
+        })
     }
 
     /// The cells, sorted, without duplicates.
@@ -255,11 +286,7 @@ impl Axes {
                     .iter()
                     .flat_map(|n| self.t_max.iter().map(move |t| (n, t)))
                 {
-                    for (decision, window) in self
-                        .decisions
-                        .iter()
-                        .flat_map(|d| self.windows.iter().map(move |w| (d, w)))
-                    {
+                    for (decision, window, prior) in self.rules() {
                         for &sigma in &self.noise {
                             for repeat in 0..self.repeats.max(1) {
                                 cells.push(Cell {
@@ -269,6 +296,7 @@ impl Axes {
                                     t_max: t,
                                     decision: decision.clone(),
                                     window: window.clone(),
+                                    prior: prior.clone(),
                                     noise: Noise(sigma),
                                     repeat,
                                 });
@@ -282,6 +310,14 @@ impl Axes {
         cells.dedup();
         cells
     }
+}
+
+/// The diminishing-rigidity prior with its default constants, used as `usage` says.
+fn rigidity(usage: PriorUse) -> PriorSpec {
+    PriorSpec::DiminishingRigidity(RigiditySpec {
+        usage,
+        ..RigiditySpec::default()
+    })
 }
 
 /// Runs one cell of a built-in task. Errors become failures.
@@ -344,8 +380,21 @@ fn run_cell_inner(
     extras: NoiseExtras,
 ) -> Result<CellResult> {
     let loaded = dlo_scenario::load(&cell.task)?;
-    let estimator = EstimatorSpec::from_name(&cell.estimator)
-        .with_context(|| format!("unknown estimator `{}`", cell.estimator))?;
+    // The prior alone is an estimator of its own in the grid: the estimator it
+    // replaces is never asked for a model.
+    let alone = cell.estimator == RIGIDITY;
+    let estimator = if alone {
+        EstimatorSpec::from_name("forward-ls")
+    } else {
+        EstimatorSpec::from_name(&cell.estimator)
+    }
+    .with_context(|| format!("unknown estimator `{}`", cell.estimator))?;
+    let prior = match (cell.prior.as_str(), alone) {
+        (_, true) => Some(rigidity(PriorUse::Alone)),
+        (NO_PRIOR, false) => None,
+        (RIGIDITY, false) => Some(rigidity(PriorUse::default())),
+        (other, _) => bail!("unknown prior `{other}` (none or diminishing-rigidity)"),
+    };
     let decision = match cell.decision.as_str() {
         CONSTRAINED => DecisionRule::Constrained(ConstrainedDecision::default()),
         UNCONSTRAINED => DecisionRule::Unconstrained,
@@ -372,6 +421,8 @@ fn run_cell_inner(
         }),
         decision: Some(decision),
         window: Some(window),
+        skip_initial_motions: prior.is_some(),
+        prior,
     };
     let record = dlo_scenario::run(&loaded, &opts, &mut |_| {})?;
     let s: &Summary = &record.summary;
@@ -507,6 +558,7 @@ pub(crate) fn cells_csv(results: &[CellResult]) -> String {
         "repeat",
         "decision",
         "window",
+        "prior",
         "success",
         "failure",
     ]
@@ -536,6 +588,7 @@ pub(crate) fn cells_csv(results: &[CellResult]) -> String {
             r.cell.repeat.to_string(),
             r.cell.decision.clone(),
             r.cell.window.clone(),
+            r.cell.prior.clone(),
             r.success.to_string(),
             r.failure.clone().unwrap_or_default(),
         ];
@@ -932,6 +985,7 @@ mod tests {
             repeat: 0,
             decision: CONSTRAINED.into(),
             window: FIXED.into(),
+            prior: NO_PRIOR.into(),
         });
         cells.sort();
         let out = tmp("fail");
@@ -983,6 +1037,7 @@ mod tests {
                 repeat: 0,
                 decision: CONSTRAINED.into(),
                 window: FIXED.into(),
+                prior: NO_PRIOR.into(),
             },
             Some(10),
             None,

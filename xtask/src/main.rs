@@ -55,6 +55,12 @@ struct AblationArgs {
     /// model stops predicting, at most n_max) or both, comma-separated [default: fixed].
     #[arg(long, value_delimiter = ',')]
     window: Vec<String>,
+    /// Priors: `none` (the scenario's initial motions, then the estimator) or
+    /// `diminishing-rigidity` (no initial motion: the prior is the model until the
+    /// first fit), comma-separated [default: none]. The prior alone is the estimator
+    /// `diminishing-rigidity`.
+    #[arg(long, value_delimiter = ',')]
+    prior: Vec<String>,
     /// Worker threads [default: all cores].
     #[arg(long)]
     threads: Option<usize>,
@@ -204,6 +210,7 @@ fn run_ablation(args: AblationArgs) -> Result<()> {
         ablation::DEFAULT_DECISIONS.iter().map(|s| s.to_string()),
     );
     let windows = or_default(args.window, [ablation::FIXED.to_string()]);
+    let priors = or_default(args.prior, [ablation::NO_PRIOR.to_string()]);
     let cells = ablation::Axes {
         tasks,
         estimators,
@@ -211,6 +218,7 @@ fn run_ablation(args: AblationArgs) -> Result<()> {
         t_max,
         decisions,
         windows,
+        priors,
         noise,
         repeats: args.seeds,
     }

@@ -72,6 +72,14 @@ enum Command {
         /// `adaptive` (cut when the model stops predicting, at most n_max samples).
         #[arg(long)]
         window: Option<WindowArg>,
+        /// Give the planner the diminishing-rigidity prior, with its default constants:
+        /// `start` (the model until the first fit), `regularised` (every fit pulled
+        /// towards it) or `alone` (never fitted), in place of the scenario's.
+        #[arg(long)]
+        prior: Option<PriorArg>,
+        /// Skip the scenario's initial motions (needs a prior: the scenario's or --prior).
+        #[arg(long)]
+        no_initial_motions: bool,
         /// Let the simulated gripper slide along an obstacle it is driven into,
         /// instead of refusing the move (`simulator.slide_along_obstacles`).
         #[arg(long)]
@@ -170,6 +178,8 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
             missing,
             decision,
             window,
+            prior,
+            no_initial_motions,
             slide,
             no_animation,
             #[cfg(feature = "rerun")]
@@ -192,6 +202,8 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
                     .transpose()?,
                 decision: decision.map(DecisionArg::rule),
                 window: window.map(WindowArg::rule),
+                prior: prior.map(PriorArg::spec),
+                skip_initial_motions: no_initial_motions,
                 ..RunOptions::default()
             };
             let mut loaded = dlo_scenario::load(&scenario)?;
@@ -297,6 +309,30 @@ impl WindowArg {
                 dlo_planner::WindowRule::Adaptive(dlo_planner::AdaptiveWindow::default())
             }
         }
+    }
+}
+
+/// `--prior`.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum PriorArg {
+    Start,
+    Regularised,
+    Alone,
+}
+
+impl PriorArg {
+    fn spec(self) -> dlo_scenario::spec::PriorSpec {
+        let usage = match self {
+            Self::Start => dlo_planner::PriorUse::Start,
+            Self::Regularised => {
+                dlo_planner::PriorUse::Regularised(dlo_planner::Regularisation::default())
+            }
+            Self::Alone => dlo_planner::PriorUse::Alone,
+        };
+        dlo_scenario::spec::PriorSpec::DiminishingRigidity(dlo_scenario::spec::RigiditySpec {
+            usage,
+            ..Default::default()
+        })
     }
 }
 

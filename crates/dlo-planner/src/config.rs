@@ -4,6 +4,7 @@ use dlo_jacobian::DofScales;
 use serde::{Deserialize, Serialize};
 
 use crate::decision::DecisionRule;
+use crate::prior::Prior;
 use crate::shape::ShapeFilterConfig;
 use crate::window::WindowRule;
 
@@ -263,7 +264,8 @@ pub struct PlannerConfig {
     pub goals: Vec<Goal>,
     /// The initial motions `r_initial`: paths of waypoints (each length `m`, absolute
     /// gripper configurations), driven in order along straight lines from wherever
-    /// the grippers are. May be empty only if the estimator already holds a model.
+    /// the grippers are. May be empty only if the estimator already holds a model
+    /// or a [`prior`](Self::prior) is given.
     pub initial_paths: Vec<Vec<Vec<f64>>>,
     /// `n_max`: samples kept in the window; older ones are dropped first. Default 2000
     /// (Task A of the reference; B uses 3000, C 5000).
@@ -370,6 +372,12 @@ pub struct PlannerConfig {
     /// predicting and grown back up to `n_max` ([`WindowRule::Adaptive`]).
     #[serde(default)]
     pub window: WindowRule,
+    /// A model from the cable's geometry that needs no samples ([`Prior`]): the
+    /// model before the first fit, the target the fits are pulled towards, or the
+    /// only model. `None` (the default): the estimator's fits alone. With a prior,
+    /// [`initial_paths`](Self::initial_paths) may be empty.
+    #[serde(default)]
+    pub prior: Option<Prior>,
 }
 
 fn refit_on_zero_step_default() -> bool {
@@ -404,6 +412,7 @@ impl PlannerConfig {
             shape_filter: ShapeFilterConfig::default(),
             decision: DecisionRule::Unconstrained,
             window: WindowRule::Fixed,
+            prior: None,
         }
     }
 
@@ -518,6 +527,9 @@ impl PlannerConfig {
             && let Some((field, value, rule)) = w.check(self.n_max)
         {
             return Err(invalid(field, value, rule));
+        }
+        if let Some(prior) = &self.prior {
+            prior.validate(m, d)?;
         }
         if let Some(stall) = &self.stall {
             if stall.window == 0 {

@@ -12,6 +12,7 @@ use crate::decision::{
 };
 use crate::excitation::{Dither, project};
 use crate::failure::{EstimatorStage, Failure, PlantOperation};
+use crate::model::Model;
 use crate::observation::{Observation, mse};
 use crate::plant::{Outcome, Plant};
 use crate::shape::{SampleSource, ShapeEstimate, UpdateStats};
@@ -113,7 +114,8 @@ fn observed_mse(obs: &Observation, goal: &[f64]) -> f64 {
 #[derive(Debug)]
 pub struct Planner {
     config: PlannerConfig,
-    estimator: Box<dyn Estimator>,
+    /// The estimator, joined with the prior if the config has one.
+    estimator: Model,
     window: SampleWindow,
     m: usize,
     d: usize,
@@ -181,8 +183,8 @@ impl Planner {
                 waypoint: 0,
             }
         };
-        let trace = Trace {
-            estimator: estimator.name().to_owned(),
+        let mut trace = Trace {
+            estimator: String::new(),
             m,
             d,
             n_max: config.n_max,
@@ -194,6 +196,16 @@ impl Planner {
         };
         let watch =
             matches!(config.window, WindowRule::Adaptive(_)).then(|| PredictionWatch::new(m, d));
+        let estimator = match &config.prior {
+            Some(prior) => Model::with_prior(
+                estimator,
+                prior.clone(),
+                scales.clone(),
+                config.sample_increment,
+            ),
+            None => Model::plain(estimator),
+        };
+        trace.estimator = estimator.name().to_owned();
         Ok(Self {
             config,
             estimator,
@@ -285,7 +297,7 @@ impl Planner {
 
     /// The estimator, e.g. to read the learned `G`.
     pub fn estimator(&self) -> &dyn Estimator {
-        self.estimator.as_ref()
+        &self.estimator
     }
 
     /// The sample window.
@@ -386,7 +398,7 @@ impl Planner {
         Outcome {
             result,
             trace: self.trace,
-            estimator: self.estimator,
+            estimator: Box::new(self.estimator),
         }
     }
 
@@ -572,7 +584,7 @@ impl Planner {
         };
         let pushed = record(
             &mut self.window,
-            self.estimator.as_mut(),
+            &mut self.estimator,
             dr.as_slice(),
             dc.as_slice(),
         )
@@ -859,10 +871,11 @@ impl Planner {
                     }
                 }
                 Phase::Tracking { goal } => {
-                    if !self.goal_started
-                        && let Some(f) = self.start_goal(goal, current)
-                    {
-                        return self.fail(f);
+                    if !self.goal_started {
+                        self.estimator.update_geometry(estimate.as_slice());
+                        if let Some(f) = self.start_goal(goal, current) {
+                            return self.fail(f);
+                        }
                     }
                     if let Some(dec) = self.decision.as_mut()
                         && dec.remaining > 0
@@ -958,6 +971,10 @@ impl Planner {
             if let Err(e) = self.refit(None, current) {
                 return Some(self.estimator_failure(EstimatorStage::InitialFit, &e));
             }
+            if self.config.prior.is_some() {
+                // The prior may be the model now, without a fit having succeeded.
+                self.update_prediction_model();
+            }
             self.since_refit = 0;
         }
         info!(
@@ -1018,11 +1035,8 @@ impl Planner {
         else {
             return;
         };
-        let Some(error) = watch.verdict(
-            self.estimator.as_ref(),
-            &self.scales,
-            self.config.step_bound,
-        ) else {
+        let Some(error) = watch.verdict(&self.estimator, &self.scales, self.config.step_bound)
+        else {
             return;
         };
         let from = self.window.len();
@@ -1077,6 +1091,7 @@ impl Planner {
         let target = DVector::from_column_slice(&self.config.goals[goal].points);
         // The cable state the decision is planned from: the shape estimate.
         let state = estimate;
+        self.estimator.update_geometry(state.as_slice());
         let dc = target - state;
         let mut proposal = self
             .estimator
@@ -1195,7 +1210,7 @@ impl Planner {
             min_step: self.config.min_step,
             limits: &self.config.limits,
             constraints: obs.constraints.as_ref(),
-            estimator: self.estimator.as_ref(),
+            estimator: &self.estimator,
         };
         let bounded = settings
             .decide_with(&problem, &mut self.decision_cache)

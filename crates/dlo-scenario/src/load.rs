@@ -7,7 +7,7 @@ use crate::error::ScenarioError;
 use crate::limits::{self, at_most};
 use crate::spec::{
     CableSpec, Dof, EstimatorSpec, GoalsSpec, GripperSpec, MassSpec, NoiseSpec, ObstacleSpec,
-    PlannerSpec, PoseSpec, Scenario, ShapeSpec, ShearSpec,
+    PlannerSpec, PoseSpec, PriorSpec, RigiditySpec, Scenario, ShapeSpec, ShearSpec,
 };
 
 /// The scenarios shipped with dlo, embedded in the binary: `(name, file name, text)`:
@@ -264,6 +264,14 @@ pub fn validate(s: &Scenario) -> Result<(), ScenarioError> {
         limits::MAX_WAYPOINTS,
         "waypoints over all paths",
     )?;
+    if s.initial_motions.is_empty() && s.planner.prior.is_none() {
+        return Err(invalid(
+            "initial_motions",
+            "[]",
+            "the first fit needs samples: give an initial motion, or a model that needs \
+             none (planner.prior: DiminishingRigidity())",
+        ));
+    }
     for (p, path) in s.initial_motions.iter().enumerate() {
         if path.waypoints.is_empty() {
             return Err(invalid(
@@ -613,6 +621,9 @@ fn validate_planner(p: &PlannerSpec, m: usize) -> Result<(), ScenarioError> {
             limits::magnitude(&format!("planner.excitation[{k}]"), *v)?;
         }
     }
+    if let Some(prior) = &p.prior {
+        validate_prior(prior)?;
+    }
     for (field, v) in [
         ("planner.max_samples_per_goal", p.max_samples_per_goal),
         ("planner.max_samples_total", p.max_samples_total),
@@ -628,6 +639,44 @@ fn validate_planner(p: &PlannerSpec, m: usize) -> Result<(), ScenarioError> {
                 limits::MAX_SAMPLES,
                 "the trace keeps about half a kilobyte per sample",
             )?;
+        }
+    }
+    Ok(())
+}
+
+/// The prior's constants and, when regularised, its weight.
+fn validate_prior(prior: &PriorSpec) -> Result<(), ScenarioError> {
+    let PriorSpec::DiminishingRigidity(r) = prior;
+    for (field, k) in [
+        ("planner.prior.translation", r.translation),
+        ("planner.prior.rotation", r.rotation),
+    ] {
+        if !(k.is_finite() && (0.0..=RigiditySpec::MAX_DECAY).contains(&k)) {
+            return Err(invalid(
+                field,
+                k,
+                format!(
+                    "must be finite and in [0, {}] (e-foldings over the cable's length)",
+                    RigiditySpec::MAX_DECAY
+                ),
+            ));
+        }
+    }
+    if let dlo_planner::PriorUse::Regularised(w) = r.usage {
+        if !(w.samples.is_finite() && w.samples > 0.0) {
+            return Err(invalid(
+                "planner.prior.usage.samples",
+                w.samples,
+                "must be finite and > 0",
+            ));
+        }
+        limits::magnitude("planner.prior.usage.samples", w.samples)?;
+        if w.half_life.is_nan() || w.half_life <= 0.0 {
+            return Err(invalid(
+                "planner.prior.usage.half_life",
+                w.half_life,
+                "must be > 0 (inf: the weight never decays)",
+            ));
         }
     }
     Ok(())

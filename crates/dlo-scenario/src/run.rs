@@ -15,7 +15,7 @@ use crate::load::LoadedScenario;
 use crate::output::{read_points_csv, write_points_csv};
 use crate::record::{RunRecord, SimSample, SnapshotTaker, Summary};
 use crate::sim::Simulation;
-use crate::spec::{EstimatorSpec, GoalsSpec, NoiseSpec, Scenario};
+use crate::spec::{EndSpec, EstimatorSpec, GoalsSpec, NoiseSpec, PriorSpec, Scenario};
 use crate::view::SceneView;
 
 /// Overrides of a scenario's settings for one run (the ablation grid uses them).
@@ -39,6 +39,10 @@ pub struct RunOptions {
     pub decision: Option<dlo_planner::DecisionRule>,
     /// How long the sample window is (`PlannerSpec::window`).
     pub window: Option<dlo_planner::WindowRule>,
+    /// A prior model, in place of the scenario's (`PlannerSpec::prior`).
+    pub prior: Option<PriorSpec>,
+    /// Skip the scenario's initial motions (needs a prior).
+    pub skip_initial_motions: bool,
 }
 
 /// Where a run is, reported to the caller's progress callback.
@@ -243,8 +247,20 @@ fn planner_for(
         .zip(thresholds)
         .map(|(g, eps)| Goal::new(g.iter().flatten().copied().collect::<Vec<f64>>(), *eps))
         .collect();
-    let paths: Vec<Vec<Vec<f64>>> = s
-        .initial_motions
+    let motions = if opts.skip_initial_motions {
+        &[][..]
+    } else {
+        &s.initial_motions[..]
+    };
+    let prior_spec = opts.prior.or(p.prior);
+    if motions.is_empty() && prior_spec.is_none() {
+        return Err(ScenarioError::Invalid {
+            field: "initial_motions".into(),
+            value: "[]".into(),
+            rule: "the first fit needs samples: give an initial motion, or a prior".into(),
+        });
+    }
+    let paths: Vec<Vec<Vec<f64>>> = motions
         .iter()
         .map(|path| {
             path.waypoints
@@ -261,6 +277,7 @@ fn planner_for(
     }
     config.decision = opts.decision.clone().unwrap_or_else(|| p.decision_rule());
     config.window = opts.window.or(p.window).unwrap_or_default();
+    config.prior = prior_spec.map(|spec| prior_for(s, &spec));
     config.step_bound = p.step_bound;
     config.min_step = p.min_step;
     config.sample_increment = p.sample_increment;
@@ -349,6 +366,53 @@ fn planner_for(
     })
 }
 
+/// The planner's prior for `spec` on the scenario's cable: the tracking points
+/// uniformly spaced from arc length 0 to `L`, each gripper holding its end of the
+/// cable, each actuated DOF a translation along or a rotation about its world axis.
+fn prior_for(s: &Scenario, spec: &PriorSpec) -> dlo_planner::Prior {
+    let PriorSpec::DiminishingRigidity(r) = *spec;
+    let length = s.cable.length;
+    let n_t = s.tracking_points;
+    let point_arc_lengths = (0..n_t)
+        .map(|i| {
+            if n_t > 1 {
+                length * i as f64 / (n_t - 1) as f64
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let mut grasps = Vec::new();
+    let mut dofs = Vec::new();
+    for (g, gripper) in s.grippers.iter().enumerate() {
+        grasps.push(match gripper.end {
+            EndSpec::Start => 0.0,
+            EndSpec::End => length,
+        });
+        for d in &gripper.actuated {
+            let mut axis = [0.0; 3];
+            axis[d.index() % 3] = 1.0;
+            dofs.push(if d.is_rotation() {
+                dlo_planner::DofMotion::Rotation { gripper: g, axis }
+            } else {
+                dlo_planner::DofMotion::Translation { gripper: g, axis }
+            });
+        }
+    }
+    dlo_planner::Prior {
+        model: dlo_planner::DiminishingRigidity {
+            translation: r.translation / length,
+            rotation: r.rotation / length,
+        },
+        geometry: dlo_planner::CableGeometry {
+            point_arc_lengths,
+            grasps,
+            dofs,
+        },
+        usage: r.usage,
+    }
+}
+
 /// Runs a scenario end to end: builds the simulator, teaches the goals, resets the
 /// simulator to the initial cable and drives the planner over it.
 ///
@@ -396,6 +460,12 @@ pub fn run(
     let decision_name = match planner.config().decision {
         dlo_planner::DecisionRule::Unconstrained => "unconstrained",
         dlo_planner::DecisionRule::Constrained(_) => "constrained",
+    };
+    let prior_name = match planner.config().prior.as_ref().map(|p| p.usage) {
+        None => "none",
+        Some(dlo_planner::PriorUse::Start) => "start",
+        Some(dlo_planner::PriorUse::Regularised(_)) => "regularised",
+        Some(dlo_planner::PriorUse::Alone) => "alone",
     };
     let window_name = match planner.config().window {
         dlo_planner::WindowRule::Fixed => "fixed",
@@ -514,6 +584,7 @@ pub fn run(
         gripper_corrections: sim.gripper_corrections(),
         decision: decision_name.into(),
         window: window_name.into(),
+        prior: prior_name.into(),
         window_cuts: trace
             .events
             .iter()

@@ -403,6 +403,53 @@ pub struct PlannerSpec {
     /// all optional). Absent: `Fixed`.
     #[serde(default)]
     pub window: Option<dlo_planner::WindowRule>,
+    /// A model from the cable's geometry that needs no samples
+    /// (`PlannerConfig::prior`): `DiminishingRigidity(..)` ([`PriorSpec`]). With a
+    /// prior, `initial_motions` may be empty. Absent: none.
+    #[serde(default)]
+    pub prior: Option<PriorSpec>,
+}
+
+/// A prior model of the cable ([`PlannerSpec::prior`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum PriorSpec {
+    /// Berenson's diminishing rigidity (`dlo_planner::DiminishingRigidity`), its two
+    /// constants given per cable length.
+    DiminishingRigidity(RigiditySpec),
+}
+
+/// The diminishing-rigidity prior's settings, every field optional.
+///
+/// The constants are per cable length: a tracking point at arc length `s` from the
+/// gripper moves with weight `exp(-translation * s / L)` when the gripper translates
+/// and `exp(-rotation * s / L)` (times the lever arm) when it rotates, `L` the cable's
+/// `length`. Each must be finite, `>= 0` and at most [`RigiditySpec::MAX_DECAY`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct RigiditySpec {
+    /// e-foldings of a translation's effect over the cable's length. Default 2.
+    pub translation: f64,
+    /// e-foldings of a rotation's effect over the cable's length. Default 2.
+    pub rotation: f64,
+    /// How the planner uses it (`dlo_planner::PriorUse`): `Regularised(samples: ..,
+    /// half_life: ..)` (every fit pulled towards it, the default), `Start` (the model
+    /// until the first fit) or `Alone` (never fitted).
+    pub usage: dlo_planner::PriorUse,
+}
+
+impl RigiditySpec {
+    /// The largest decay constant accepted: `exp(-50)` is below any cable's relevance.
+    pub const MAX_DECAY: f64 = 50.0;
+}
+
+impl Default for RigiditySpec {
+    fn default() -> Self {
+        Self {
+            translation: 2.0,
+            rotation: 2.0,
+            usage: dlo_planner::PriorUse::default(),
+        }
+    }
 }
 
 impl PlannerSpec {

@@ -182,6 +182,9 @@ fn names_a_place(e: &ScenarioError) -> bool {
     }
 }
 
+/// Seconds after which a check counts as hung.
+const HANG: u64 = 30;
+
 /// Runs one case; `Ok(true)` if the mutated scenario was accepted.
 fn run_case(task: usize, mutations: &[(u8, usize, usize)]) -> Result<bool, TestCaseError> {
     let (name, file, original) = BUILTIN[task % BUILTIN.len()];
@@ -199,8 +202,11 @@ fn run_case(task: usize, mutations: &[(u8, usize, usize)]) -> Result<bool, TestC
         check(&loaded)
     });
     let took = start.elapsed();
+    // A guard against hangs, not a benchmark: the slowest check of these cases takes
+    // about 1 s in this debug profile on an idle 2-core machine, and more on a loaded
+    // one; a hang or an unbounded loop takes far longer than this bound.
     prop_assert!(
-        took < Duration::from_secs(1),
+        took < Duration::from_secs(HANG),
         "{name} {mutations:?}: {took:?}"
     );
     if let Err(e) = &outcome {
