@@ -216,7 +216,10 @@ pub use failure::{EstimatorStage, Failure, PlantOperation};
 pub use observation::{Observation, mse};
 pub use planner::{Command, Phase, Planner, ZERO_STEP_RELATIVE};
 pub use plant::{Outcome, Plant};
-pub use prior::{CableGeometry, DiminishingRigidity, DofMotion, Prior, PriorUse, Regularisation};
+pub use prior::{
+    CableGeometry, DiminishingRigidity, DofMotion, Prior, PriorUse, Regularisation,
+    least_squares_inverse,
+};
 pub use shape::{SampleSource, ShapeEstimate, ShapeFilterConfig, UpdateStats};
 pub use trace::{Event, GoalRow, SampleRecord, Stage, Trace};
 pub use window::{AdaptiveWindow, WindowRule};

@@ -15,7 +15,7 @@ use nalgebra::DMatrix;
 
 #[cfg(test)]
 use crate::prior::Regularisation;
-use crate::prior::{Prior, PriorUse};
+use crate::prior::{Prior, PriorUse, least_squares_inverse};
 
 /// The estimator and, optionally, the prior (see the module documentation).
 #[derive(Debug)]
@@ -160,7 +160,7 @@ impl PriorState {
             }
             _ => a0.clone(),
         };
-        if let Some(g) = inverse_of(&a, &self.scales) {
+        if let Some(g) = least_squares_inverse(&a, &self.scales) {
             self.model = Some((a, g));
         }
     }
@@ -187,21 +187,6 @@ fn regularised(
     ));
     let a = a_s * inv_s;
     a.iter().all(|v| v.is_finite()).then_some(a)
-}
-
-/// `G` (`m x d`) from `A`: the minimum-norm least-squares inverse in scaled `dr`,
-/// singular values below `1e-9` of the largest cut. `None` for a zero or non-finite `A`.
-fn inverse_of(a: &DMatrix<f64>, scales: &[f64]) -> Option<DMatrix<f64>> {
-    let s = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(scales));
-    let a_s = a * &s;
-    let svd = a_s.svd(true, true);
-    let max = svd.singular_values.max();
-    if !(max.is_finite() && max > 0.0) {
-        return None;
-    }
-    let g_s = svd.pseudo_inverse(1e-9 * max).ok()?;
-    let g = s * g_s;
-    g.iter().all(|v| v.is_finite()).then_some(g)
 }
 
 /// The estimator's forward model: its own `A`, or the pseudo-inverse of its `G`.
@@ -374,9 +359,9 @@ mod tests {
         let mut rng = ChaCha8Rng::seed_from_u64(3);
         let a = random(12, 3, &mut rng);
         let scales = [1.0, 10.0, 0.1];
-        let g = inverse_of(&a, &scales).unwrap();
+        let g = least_squares_inverse(&a, &scales).unwrap();
         // Full column rank: G A = I whatever the scales.
         assert!((&g * &a - DMatrix::identity(3, 3)).amax() < 1e-12);
-        assert!(inverse_of(&DMatrix::zeros(12, 3), &scales).is_none());
+        assert!(least_squares_inverse(&DMatrix::zeros(12, 3), &scales).is_none());
     }
 }

@@ -215,6 +215,26 @@ impl DiminishingRigidity {
     }
 }
 
+/// The inverse model `G` (`m x d`) of a forward model `A` (`d x m`), e.g. the prior's:
+/// the minimum-norm least-squares inverse in scaled `dr` (`dr_i / scales_i`), singular
+/// values below `1e-9` of the largest cut. `None` for a zero or non-finite `A`, or
+/// `scales` not of length `m`.
+pub fn least_squares_inverse(a: &DMatrix<f64>, scales: &[f64]) -> Option<DMatrix<f64>> {
+    if scales.len() != a.ncols() {
+        return None;
+    }
+    let s = DMatrix::from_diagonal(&nalgebra::DVector::from_column_slice(scales));
+    let a_s = a * &s;
+    let svd = a_s.svd(true, true);
+    let max = svd.singular_values.max();
+    if !(max.is_finite() && max > 0.0) {
+        return None;
+    }
+    let g_s = svd.pseudo_inverse(1e-9 * max).ok()?;
+    let g = s * g_s;
+    g.iter().all(|v| v.is_finite()).then_some(g)
+}
+
 /// The point at arc length `s` along the polyline through the tracking points, linear
 /// between them and extrapolated along the first or last segment beyond them.
 fn grasp_point(arc: &[f64], points: &[f64], s: f64) -> Vector3<f64> {
