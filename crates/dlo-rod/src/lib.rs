@@ -148,10 +148,6 @@
 mod band;
 pub mod contact;
 mod energy;
-#[cfg(test)]
-mod energy_reference;
-#[cfg(test)]
-mod energy_tests;
 mod error;
 mod params;
 mod rod;

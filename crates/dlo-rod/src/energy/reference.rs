@@ -4,13 +4,13 @@
 //! Jacobian and weighted Hessian, each director's Jacobian and weighted Hessian) in the most
 //! direct way. The solver uses the lean [`Stencil::hessian`], written with plain arrays and
 //! only the lower triangle; the test here holds the two equal to rounding, below what the
-//! finite-difference checks of `energy_tests` can resolve.
+//! finite-difference checks of `tests.rs` can resolve.
 
 use nalgebra::{SMatrix, SVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
-use crate::energy::*;
+use super::*;
 
 type V6 = SVector<f64, 6>;
 type M6 = SMatrix<f64, 6, 6>;

@@ -4,9 +4,9 @@ use nalgebra::Point3;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 
+use super::reference::{M8, V8, local_to_stencil};
+use super::*;
 use crate::band::BandMatrix;
-use crate::energy::*;
-use crate::energy_reference::{M8, V8, local_to_stencil};
 
 struct Setup {
     model: Model,
