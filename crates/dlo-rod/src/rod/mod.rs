@@ -24,6 +24,7 @@ mod assembly;
 mod build;
 mod chord;
 mod clamp;
+mod factor;
 mod increment;
 mod newton;
 mod predict;

@@ -3,6 +3,7 @@
 
 use tracing::debug;
 
+use super::newton::Iteration;
 use super::{HALF_BANDWIDTH, Rod};
 
 /// Multiple of the estimated rounding floor of a gradient component added to its tolerance.
@@ -74,7 +75,7 @@ impl Rod {
 
     /// Ends Newton at the current iterate, converged to within the rounding floor of the
     /// gradient (its Hessian is in `hess`, kept for the tangent predictor).
-    pub(super) fn stop_at_floor(&mut self, iter: usize, res: (f64, f64)) -> (usize, (f64, f64)) {
+    pub(super) fn stop_at_floor(&mut self, iter: usize, res: (f64, f64)) -> Iteration {
         debug!(
             iter,
             force = res.0,
@@ -84,7 +85,7 @@ impl Rod {
         );
         self.ws.eff_tol = self.ws.floor_tol;
         self.ws.tangent_valid = true;
-        (iter, res)
+        Iteration::Converged(iter, res)
     }
 }
 
