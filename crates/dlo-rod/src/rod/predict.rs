@@ -16,18 +16,17 @@ impl Rod {
     /// Prediction of the free DOFs: the tangent (first-order sensitivity) predictor
     /// `δq_f = -H_ff⁻¹ H_fc δq_c` from the Hessian of the last converged state when available.
     /// Without extra terms it is used as is; with terms it is corrected by them
-    /// ([`PositionTerm::correct_prediction`](crate::PositionTerm::correct_prediction)), scaled back to their
-    /// [`PositionTerm::max_jump`](crate::PositionTerm::max_jump), and the admissible one with the lowest energy of it, a
-    /// blend of the grippers' rigid motions along the rod and the free DOFs left where they
-    /// are is taken. Returns the energy of the new state on the trials' scale when it is
-    /// exactly that of the chosen prediction (the tangent one), else `None`.
+    /// ([`PositionTerm::correct_prediction`](crate::PositionTerm::correct_prediction)),
+    /// scaled back to their [`PositionTerm::max_jump`](crate::PositionTerm::max_jump), and
+    /// the admissible one with the lowest energy of it, a blend of the grippers' rigid motions
+    /// along the rod and the free DOFs left where they are is taken. Returns the energy of the
+    /// new state on the trials' scale when it is exactly that of the chosen prediction (the
+    /// tangent one), else `None`.
     pub(super) fn apply_increment(
         &mut self,
         prev: &[Option<Isometry3<f64>>; 2],
         next: &[Option<Isometry3<f64>>; 2],
     ) -> Result<Option<f64>, FailureReason> {
-        let n = self.state.x.len();
-        let ne = n - 1;
         let motion: [Option<Isometry3<f64>>; 2] = [0, 1].map(|c| match (&prev[c], &next[c]) {
             (Some(a), Some(b)) => Some(b * a.inverse()),
             _ => None,
@@ -42,26 +41,45 @@ impl Rod {
                 })
             });
         base_frames_hinted(&self.state, &mut self.ws.frames, &self.ws.trial_frames);
-        // With extra terms (contacts) the uncorrected tangent prediction comes first: it is
-        // taken if it is admissible and within every term's `max_jump`. Otherwise every term
-        // corrects it for what is not linear in it (`PositionTerm::correct_prediction`: a
-        // contact sliding around a curved obstacle keeps its gap, a node on the board stays
-        // on it) and it is scaled back to the `max_jump`s; only if that is not admissible
-        // either, the blend and clamp-only candidates compete on energy. (Until the secant
-        // stiffness of the Newton step (`PositionTerm::stiffen_step`), the corrected, the
-        // uncorrected and the rigid candidates all competed on energy: around a peg the
-        // correction can pull a node off its neighbours, and the barrier's tangent could
-        // not take up the loads of an uncorrected start. Now Newton does from the
-        // uncorrected tangent what it did from the best of them, in as many iterations, and
-        // a re-solve saves a correction and up to three trial energies: the two-peg bench,
-        // the random walks, Tasks A-C and the ablation converge as before.)
+        let (kind, e_kind) = self.best_prediction(&motion, &clamp_pts, next)?;
+        let e_kind = e_kind + self.gravity_rebase();
+        self.accept_trial();
+        let exact = self.turn_twists(kind, &motion, next);
+        if self.state.theta.iter().all(|v| v.is_finite()) {
+            Ok(exact.then_some(e_kind))
+        } else {
+            Err(FailureReason::NonFinite)
+        }
+    }
+
+    /// The prediction of the increment and its energy, left in the trial.
+    ///
+    /// With extra terms (contacts) the uncorrected tangent prediction comes first: it is
+    /// taken if it is admissible and within every term's `max_jump`. Otherwise every term
+    /// corrects it for what is not linear in it (`PositionTerm::correct_prediction`: a
+    /// contact sliding around a curved obstacle keeps its gap, a node on the board stays on
+    /// it) and it is scaled back to the `max_jump`s; only if that is not admissible either,
+    /// the blend and clamp-only candidates compete on energy. (Until the secant stiffness of
+    /// the Newton step (`PositionTerm::stiffen_step`), the corrected, the uncorrected and the
+    /// rigid candidates all competed on energy: around a peg the correction can pull a node
+    /// off its neighbours, and the barrier's tangent could not take up the loads of an
+    /// uncorrected start. Now Newton does from the uncorrected tangent what it did from the
+    /// best of them, in as many iterations, and a re-solve saves a correction and up to three
+    /// trial energies: the two-peg bench, the random walks, Tasks A-C and the ablation
+    /// converge as before.)
+    fn best_prediction(
+        &mut self,
+        motion: &[Option<Isometry3<f64>>; 2],
+        clamp_pts: &[Option<(Point3<f64>, Point3<f64>)>; 2],
+        next: &[Option<Isometry3<f64>>; 2],
+    ) -> Result<(Predictor, f64), FailureReason> {
         let with_terms = !self.terms.is_empty();
-        let tangent = self.ws.tangent_valid && self.tangent_step(&clamp_pts, next);
+        let tangent = self.ws.tangent_valid && self.tangent_step(clamp_pts, next);
         self.ws.tangent_valid = false;
         let mut best: Option<(Predictor, f64)> = None;
         let mut last = None;
         if with_terms && tangent {
-            self.fill_prediction(Predictor::TangentRaw, &motion, &clamp_pts);
+            self.fill_prediction(Predictor::TangentRaw, motion, clamp_pts);
             last = Some(Predictor::TangentRaw);
             if self.trial_jump_fraction() >= 1.0
                 && let Some(e) = self.trial_energy()
@@ -76,7 +94,7 @@ impl Rod {
         let tangent_ok = tangent
             && best.is_none()
             && (!with_terms || {
-                fitted = self.fit_tangent_to_terms(&motion, &clamp_pts);
+                fitted = self.fit_tangent_to_terms(motion, clamp_pts);
                 fitted
             });
         for kind in [Predictor::Tangent, Predictor::Blend, Predictor::ClampOnly] {
@@ -91,7 +109,7 @@ impl Rod {
                 break;
             }
             if !(kind == Predictor::Tangent && fitted) {
-                self.fill_prediction(kind, &motion, &clamp_pts);
+                self.fill_prediction(kind, motion, clamp_pts);
             }
             last = Some(kind);
             if let Some(e) = self.trial_energy()
@@ -114,9 +132,21 @@ impl Rod {
         if last != Some(kind) {
             self.ws.restore_best_trial();
         }
-        let e_kind = e_kind + self.gravity_rebase();
-        self.accept_trial();
-        // Clamped twist angles, and for the blend the blended twist of the free edges.
+        Ok((kind, e_kind))
+    }
+
+    /// Turns the clamped edges to their clamp angles for the poses `next`, and for the blend
+    /// the free edges by the blended turns. Returns whether the prediction `kind` had already
+    /// turned the clamped edges (the tangent prediction, up to rounding): its energy is then
+    /// that of the state, and Newton need not evaluate it.
+    fn turn_twists(
+        &mut self,
+        kind: Predictor,
+        motion: &[Option<Isometry3<f64>>; 2],
+        next: &[Option<Isometry3<f64>>; 2],
+    ) -> bool {
+        let n = self.state.x.len();
+        let ne = n - 1;
         let mut dtheta = [0.0; 2];
         for (c, j) in [(0usize, 0usize), (1, ne - 1)] {
             if let Some(pose) = &next[c] {
@@ -126,8 +156,6 @@ impl Rod {
                 self.state.theta[j] = new;
             }
         }
-        // The tangent prediction already turned the clamped edges to their clamp angles (up
-        // to rounding): its energy is then that of the state, and Newton need not evaluate it.
         let exact = matches!(kind, Predictor::Tangent | Predictor::TangentRaw)
             && [(0usize, 0usize), (1, ne - 1)]
                 .iter()
@@ -137,15 +165,11 @@ impl Rod {
                 if (j == 0 && next[0].is_some()) || (j == ne - 1 && next[1].is_some()) {
                     continue;
                 }
-                let (w0, w1) = blend_weights(&motion, (j as f64 + 0.5) / (n - 1) as f64);
+                let (w0, w1) = blend_weights(motion, (j as f64 + 0.5) / (n - 1) as f64);
                 self.state.theta[j] += w0 * dtheta[0] + w1 * dtheta[1];
             }
         }
-        if self.state.theta.iter().all(|v| v.is_finite()) {
-            Ok(exact.then_some(e_kind))
-        } else {
-            Err(FailureReason::NonFinite)
-        }
+        exact
     }
 
     /// Twist angle of edge `j` (relative to its current reference frame) that makes its `m1`
