@@ -1,7 +1,10 @@
-//! The contact report: who touches what, gaps, penetration and contact forces.
+//! The contact report: who touches what, gaps, penetration and contact forces, and how
+//! [`ContactSet::report`] finds them.
 
 use nalgebra::{Point3, Vector3};
 use serde::{Deserialize, Serialize};
+
+use super::{ContactError, ContactSet, bounding_box, check_finite};
 
 /// The part of the cable in a contact pair.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -78,4 +81,111 @@ pub struct ContactReport {
     pub touches_forbidden: bool,
     /// The touch tolerance used.
     pub touch_tolerance: f64,
+}
+
+impl ContactSet {
+    /// Contact state of the configuration `x`: contacts, gaps, penetration and forces.
+    /// Gaps are exact for every element of an obstacle near the cable; an obstacle whose
+    /// bounding box is farther from the cable's than twice the listing band plus the
+    /// radius has no contact, and its `min_gap` is computed only if its box distance
+    /// could make it the smallest gap (else `None`: it is larger than
+    /// [`ContactReport::min_gap`]).
+    ///
+    /// # Errors
+    /// [`ContactError::NonFinitePosition`] if a node position is not finite.
+    pub fn report(&self, x: &[Point3<f64>]) -> Result<ContactReport, ContactError> {
+        check_finite(x)?;
+        let list_below = self.params.activation_distance.max(self.touch_tolerance);
+        let mut contacts = Vec::new();
+        let mut obstacles = Vec::with_capacity(self.obstacles.len());
+        let mut node_forces = vec![Vector3::zeros(); x.len()];
+        let (lo, hi) = bounding_box(x).unwrap_or_default();
+        // Broad phase: an obstacle whose box is farther from the cable's than the listing
+        // band (twice, against rounding) has no contact; its gap is computed only if it
+        // could be the smallest one.
+        let far_margin = 2.0 * (list_below + self.radius);
+        let far: Vec<bool> = self
+            .obstacles
+            .iter()
+            .map(|o| o.far_from_box(&lo, &hi, far_margin))
+            .collect();
+        let mut near_min = f64::INFINITY;
+        for (oi, o) in self.obstacles.iter().enumerate() {
+            let mut summary = ObstacleReport {
+                name: o.name().to_owned(),
+                forbidden: o.forbidden(),
+                min_gap: None,
+                closest: None,
+                touching: false,
+                force: Vector3::zeros(),
+            };
+            if far[oi] {
+                obstacles.push(summary);
+                continue;
+            }
+            for eg in self.element_gaps(oi, x) {
+                if summary.min_gap.is_none_or(|m| eg.gap < m) {
+                    summary.min_gap = Some(eg.gap);
+                    summary.closest = Some(eg.element);
+                }
+                if eg.gap >= list_below {
+                    continue;
+                }
+                let force = if eg.gap > 0.0 {
+                    eg.normal * -self.params.derivative(eg.gap)
+                } else {
+                    Vector3::zeros()
+                };
+                match eg.element {
+                    ContactElement::Node(k) => node_forces[k] += force,
+                    ContactElement::Segment { index, s } => {
+                        node_forces[index] += force * (1.0 - s);
+                        node_forces[index + 1] += force * s;
+                    }
+                }
+                let touching = eg.gap < self.touch_tolerance;
+                summary.touching |= touching;
+                summary.force += force;
+                contacts.push(Contact {
+                    obstacle: oi,
+                    element: eg.element,
+                    gap: eg.gap,
+                    point: eg.point,
+                    normal: eg.normal,
+                    force,
+                    touching,
+                });
+            }
+            near_min = summary.min_gap.map_or(near_min, |g| near_min.min(g));
+            obstacles.push(summary);
+        }
+        // A far obstacle's gap is at least its box distance less the radius (less a
+        // relative 1e-9 against rounding): computed only if that is below the others'.
+        for (oi, o) in self.obstacles.iter().enumerate() {
+            let bound = (o.box_distance(&lo, &hi) - self.radius) * (1.0 - 1e-9);
+            if far[oi] && bound < near_min {
+                let summary = &mut obstacles[oi];
+                for eg in self.element_gaps(oi, x) {
+                    if summary.min_gap.is_none_or(|m| eg.gap < m) {
+                        summary.min_gap = Some(eg.gap);
+                        summary.closest = Some(eg.element);
+                    }
+                }
+            }
+        }
+        let min_gap = obstacles
+            .iter()
+            .filter_map(|s| s.min_gap)
+            .fold(None, |m: Option<f64>, g| Some(m.map_or(g, |m| m.min(g))));
+        Ok(ContactReport {
+            force_per_obstacle: obstacles.iter().map(|s| s.force).collect(),
+            touches_forbidden: obstacles.iter().any(|s| s.forbidden && s.touching),
+            max_penetration: min_gap.map_or(0.0, |g| (-g).max(0.0)),
+            min_gap,
+            obstacles,
+            contacts,
+            node_forces,
+            touch_tolerance: self.touch_tolerance,
+        })
+    }
 }
