@@ -314,13 +314,15 @@ impl Obstacle {
     }
 
     /// The underlying parry shape (in the local frame; place it with
-    /// [`Obstacle::parry_pose`]).
-    pub fn parry_shape(&self) -> &dyn Shape {
+    /// [`Obstacle::parry_pose`]), for the tests that check our distances against parry's.
+    #[cfg(test)]
+    pub(crate) fn parry_shape(&self) -> &dyn Shape {
         shape_ref(&self.geometry)
     }
 
-    /// The pose as a parry pose.
-    pub fn parry_pose(&self) -> parry3d_f64::math::Pose {
+    /// The pose as a parry pose (for the tests, as [`Obstacle::parry_shape`]).
+    #[cfg(test)]
+    pub(crate) fn parry_pose(&self) -> parry3d_f64::math::Pose {
         pose_to_parry(&self.pose)
     }
 
