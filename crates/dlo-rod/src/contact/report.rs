@@ -25,7 +25,7 @@ pub enum ContactElement {
 /// One cable element near one obstacle.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Contact {
-    /// Index of the obstacle in the [`ContactSet`](super::ContactSet).
+    /// Index of the obstacle in the [`ContactSet`].
     pub obstacle: usize,
     /// The cable element.
     pub element: ContactElement,

@@ -4,6 +4,8 @@
 
 use nalgebra::{Point3, Vector3};
 
+#[cfg(doc)]
+use super::Obstacle;
 use super::pairs::Active;
 use super::segment::segment_distance;
 use super::{

@@ -127,7 +127,7 @@ pub(crate) fn add_stretch_projection(
 }
 
 /// Adds the gradient (and Hessian) of the chosen built-in terms at the base point `state`
-/// (frames `frames` from [`base_frames`]) into `grad` (length `4N - 1`, interleaved DOFs) and
+/// (frames `frames` from [`base_frames`](super::base_frames)) into `grad` (length `4N - 1`, interleaved DOFs) and
 /// `hess`; returns the energy (gravity relative to `state`, i.e. zero).
 pub(crate) fn assemble(
     model: &Model,

@@ -7,9 +7,13 @@ use tracing::trace;
 use super::Rod;
 use crate::band::BandMatrix;
 use crate::energy::{Frame, Parts, V3, assemble, base_frames_hinted, energy_trial};
+#[cfg(doc)]
+use crate::params::SolverSettings;
 use crate::term::HessianSink;
+#[cfg(doc)]
+use crate::term::PositionTerm;
 
-/// Writes node-position Hessian blocks of a [`PositionTerm`](crate::PositionTerm) into the interleaved band matrix.
+/// Writes node-position Hessian blocks of a [`PositionTerm`] into the interleaved band matrix.
 struct BandSink<'a> {
     band: &'a mut BandMatrix,
 }

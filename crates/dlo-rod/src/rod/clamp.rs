@@ -5,6 +5,8 @@ use nalgebra::{Isometry3, Point3, Vector3};
 
 use super::{End, Rod};
 use crate::error::RodError;
+#[cfg(doc)]
+use crate::term::PositionTerm;
 
 pub(super) fn pose_is_finite(p: &Isometry3<f64>) -> bool {
     p.translation.vector.iter().all(|v| v.is_finite())

@@ -8,6 +8,8 @@ use tracing::debug;
 use super::{End, Rod, SolveReport};
 use crate::energy::{base_frames, gravity_energy_abs};
 use crate::error::{FailureReason, SolveError};
+#[cfg(doc)]
+use crate::params::SolverSettings;
 
 /// Interpolates between two poses: linear in translation, along the shortest arc in rotation.
 fn interpolate(a: &Isometry3<f64>, b: &Isometry3<f64>, s: f64) -> Isometry3<f64> {

@@ -10,6 +10,8 @@ use tracing::trace;
 use super::Rod;
 use crate::energy::gravity_energy_abs;
 use crate::error::{FailureReason, SolveError};
+#[cfg(doc)]
+use crate::term::PositionTerm;
 
 /// Slowly contracting shifted steps in a row after which Newton switches to the modified
 /// Cholesky factorisation.

@@ -5,6 +5,8 @@ use tracing::debug;
 
 use super::newton::Iteration;
 use super::{HALF_BANDWIDTH, Rod};
+#[cfg(doc)]
+use crate::params::SolverSettings;
 
 /// Multiple of the estimated rounding floor of a gradient component added to its tolerance.
 const NOISE_FACTOR: f64 = 2.0;

@@ -3,28 +3,44 @@
 //! tolerances), allocated once with the rod.
 
 use super::HALF_BANDWIDTH;
+#[cfg(doc)]
+use super::Rod;
 use crate::band::BandMatrix;
 use crate::energy::{Frame, State, V3};
+#[cfg(doc)]
+use crate::params::SolverSettings;
 
 /// The buffers and caches of the solver, sized for the rod once.
 #[derive(Clone, Debug)]
 pub(super) struct Workspace {
     /// Newton iterations left in the current solve ([`SolverSettings::max_total_iterations`]).
     pub(super) budget: usize,
+    /// The frames of the current state's edges (re-based at every accepted step).
     pub(super) frames: Vec<Frame>,
+    /// The trial's frames, transported from `frames`, and its reference twists.
     pub(super) trial_frames: Vec<Frame>,
     pub(super) trial_twist: Vec<f64>,
+    /// The trial: positions and angles of a prediction or a line-search point (its `d1`
+    /// and `twist` are unused; see `trial_frames` and `trial_twist`).
     pub(super) trial: State,
     /// The lowest-energy predictor so far while they are compared (positions, angles and
     /// the twists of its trial in `twist`) and its trial frames.
     pub(super) best_trial: State,
     pub(super) best_frames: Vec<Frame>,
+    /// The state before the solve, restored when it fails.
     pub(super) backup: State,
+    /// The gradient at the current state (fixed DOFs zeroed).
     pub(super) grad: Vec<f64>,
+    /// The gradient at the last trial whose residual was asked (`Rod::trial_residual`),
+    /// or the tangent predictor's clamp increments.
     pub(super) grad2: Vec<f64>,
+    /// The terms' gradient by node (scratch of the assemblies).
     pub(super) node_grad: Vec<V3>,
+    /// The node part of the step `dir` (or a predictor's node moves).
     pub(super) dx: Vec<V3>,
+    /// The Newton (or chord) step over all DOFs.
     pub(super) dir: Vec<f64>,
+    /// The diagonal shift of the last factorisation.
     pub(super) shift: Vec<f64>,
     /// Per-DOF stagnation tolerance: the force (moment) tolerance plus the rounding floor of
     /// that gradient component (see `Rod::update_tolerances`).
@@ -37,7 +53,9 @@ pub(super) struct Workspace {
     /// The last assembled Hessian, unpinned (the factorisations pin the fixed DOFs in their
     /// copy); exact, also after a factorisation that needed the stretch projection.
     pub(super) hess: BandMatrix,
+    /// The factor of the Newton matrix (see `factor_ok`).
     pub(super) factor: BandMatrix,
+    /// The DOFs the clamps fix.
     pub(super) fixed: Vec<bool>,
     /// `hess` holds the Hessian at (or one Newton step before) the current state (for the
     /// tangent predictor).
