@@ -51,8 +51,9 @@ struct AblationArgs {
     /// law) or both, comma-separated [default: constrained].
     #[arg(long, value_delimiter = ',')]
     decision: Vec<String>,
-    /// Window rules: `fixed` (the newest n_max samples), `adaptive` (cut when the
-    /// model stops predicting, at most n_max) or both, comma-separated [default: fixed].
+    /// Window rules: `adaptive` (cut when the model stops predicting, at most n_max
+    /// samples), `fixed` (the newest n_max samples, the thesis's) or both,
+    /// comma-separated [default: adaptive].
     #[arg(long, value_delimiter = ',')]
     window: Vec<String>,
     /// Priors: `none` (the scenario's initial motions, then the estimator) or
@@ -209,7 +210,7 @@ fn run_ablation(args: AblationArgs) -> Result<()> {
         args.decision,
         ablation::DEFAULT_DECISIONS.iter().map(|s| s.to_string()),
     );
-    let windows = or_default(args.window, [ablation::FIXED.to_string()]);
+    let windows = or_default(args.window, [ablation::ADAPTIVE.to_string()]);
     let priors = or_default(args.prior, [ablation::NO_PRIOR.to_string()]);
     let cells = ablation::Axes {
         tasks,
