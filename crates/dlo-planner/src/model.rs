@@ -110,7 +110,15 @@ impl Model {
         Ok(report)
     }
 
-    /// The report of a "fit" with [`PriorUse::Alone`]: the prior on the window.
+    /// Whether a fit on `window` is the prior's alone: with [`PriorUse::Alone`], or an
+    /// empty window (a task started without initial motions) before any fit.
+    fn prior_only(&self, window: &SampleWindow) -> bool {
+        self.prior.as_ref().is_some_and(|s| {
+            matches!(s.prior.usage, PriorUse::Alone) || (window.is_empty() && !s.fitted)
+        })
+    }
+
+    /// The report of a "fit" that is the prior's alone: the prior on the window.
     fn alone_report(&self, window: &SampleWindow) -> Result<FitReport, JacobianError> {
         let Some((a, _)) = self.prior.as_ref().and_then(|s| s.model.as_ref()) else {
             return Err(JacobianError::InvalidParameter {
@@ -245,7 +253,7 @@ impl Estimator for Model {
     }
 
     fn refit(&mut self, window: &SampleWindow) -> Result<FitReport, JacobianError> {
-        if matches!(&self.prior, Some(s) if matches!(s.prior.usage, PriorUse::Alone)) {
+        if self.prior_only(window) {
             return self.alone_report(window);
         }
         let fit = self.inner.refit(window);
@@ -253,7 +261,7 @@ impl Estimator for Model {
     }
 
     fn refit_afresh(&mut self, window: &SampleWindow) -> Result<FitReport, JacobianError> {
-        if matches!(&self.prior, Some(s) if matches!(s.prior.usage, PriorUse::Alone)) {
+        if self.prior_only(window) {
             return self.alone_report(window);
         }
         let fit = self.inner.refit_afresh(window);
