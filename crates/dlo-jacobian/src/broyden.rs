@@ -30,10 +30,11 @@
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{JacobianError, check_samples};
+use crate::error::{JacobianError, check_samples, check_window};
 use crate::estimator::{DofScales, Estimator, FitReport};
 use crate::forward_ls::batch_forward;
-use crate::linalg::{SymEig, axpy, check_window, damped_inverse, dot, forward_residual_rms};
+use crate::forward_model::{damped_inverse, forward_residual_rms};
+use crate::linalg::{SymEig, axpy, dot};
 use crate::params::{check_dims, check_f64, check_rcond, resolve_scales};
 use crate::window::{Sample, SampleWindow};
 

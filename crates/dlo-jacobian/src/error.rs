@@ -125,3 +125,26 @@ pub(crate) fn check_samples(
     }
     Ok(())
 }
+
+/// Checks that `window` was built for `(m, d)`.
+pub(crate) fn check_window(
+    window: &crate::SampleWindow,
+    m: usize,
+    d: usize,
+) -> Result<(), JacobianError> {
+    if window.m() != m {
+        return Err(JacobianError::DimensionMismatch {
+            field: "window.m",
+            expected: m,
+            got: window.m(),
+        });
+    }
+    if window.d() != d {
+        return Err(JacobianError::DimensionMismatch {
+            field: "window.d",
+            expected: d,
+            got: window.d(),
+        });
+    }
+    Ok(())
+}

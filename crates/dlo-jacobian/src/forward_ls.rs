@@ -28,9 +28,11 @@
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{JacobianError, check_samples};
+use crate::error::{JacobianError, check_samples, check_window};
 use crate::estimator::{DofScales, Estimator, FitReport};
-use crate::linalg::{Moments, SymEig, check_window, damped_inverse, forward_from_moments};
+use crate::forward_model::{damped_inverse, forward_from_moments};
+use crate::linalg::SymEig;
+use crate::moments::Moments;
 use crate::params::{check_at_least, check_dims, check_f64, check_rcond, resolve_scales};
 use crate::window::{Sample, SampleWindow};
 

@@ -97,12 +97,12 @@ use faer::Mat;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{JacobianError, check_samples};
+use crate::error::{JacobianError, check_samples, check_window};
 use crate::estimator::{DofScales, Estimator, FitReport};
 use crate::linalg::{
-    Lanczos, Moments, SymEig, check_window, dot, gram_condition, gram_rank_floor,
-    llt_solve_in_place, sym_lower_matvec,
+    Lanczos, SymEig, dot, gram_condition, gram_rank_floor, llt_solve_in_place, sym_lower_matvec,
 };
+use crate::moments::Moments;
 use crate::params::{check_at_least, check_dims, check_f64, check_rcond, resolve_scales};
 use crate::window::{Sample, SampleWindow};
 

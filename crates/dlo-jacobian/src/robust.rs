@@ -32,9 +32,10 @@ use faer::Mat;
 use nalgebra::DMatrix;
 use serde::{Deserialize, Serialize};
 
-use crate::error::{JacobianError, check_samples};
+use crate::error::{JacobianError, check_samples, check_window};
 use crate::estimator::{DofScales, Estimator, FitReport};
-use crate::linalg::{SymEig, axpy, check_window, damped_inverse, dot, gram_condition, gram_rank};
+use crate::forward_model::damped_inverse;
+use crate::linalg::{SymEig, axpy, dot, gram_condition, gram_rank};
 use crate::params::{check_at_least, check_dims, check_f64, check_rcond, resolve_scales};
 use crate::window::{Sample, SampleWindow};
 
