@@ -29,7 +29,6 @@ pub(crate) fn forward_from_moments(
     a_out: &mut DMatrix<f64>,
 ) -> Result<(usize, f64, f64), JacobianError> {
     let m = scales.len();
-    let d = xty.len() / m;
     let mut g = Mat::<f64>::zeros(m, m);
     for k in 0..m {
         for l in 0..m {
@@ -48,7 +47,23 @@ pub(crate) fn forward_from_moments(
         });
     }
     debug_assert_eq!(first, 0);
-    // (Y_sᵀY_s)⁻¹ = V diag(1/λ) Vᵀ, then A_s[:, k] = Σ_l inv[k, l] (XᵀY_s)[:, l].
+    let inv = gram_inverse(eig);
+    let a = jacobian_from_inverse(&inv, xty, scales);
+    let rss = rss_from_moments(a.as_slice(), yty, xty, xx, m);
+    if a.as_slice().iter().any(|v| !v.is_finite()) {
+        return Err(JacobianError::Numerical {
+            stage: "forward least squares",
+            detail: "non-finite Jacobian".into(),
+        });
+    }
+    a_out.as_mut_slice().copy_from_slice(a.as_slice());
+    Ok((rank, cond, rss.max(0.0)))
+}
+
+/// `(Y_sᵀY_s)⁻¹ = V diag(1/λ) Vᵀ` from the decomposition in `eig` (every
+/// eigenvalue kept), row-major `m x m`.
+fn gram_inverse(eig: &SymEig) -> Vec<f64> {
+    let m = eig.n();
     let v = &eig.vectors;
     let mut inv = vec![0.0; m * m];
     for k in 0..m {
@@ -60,7 +75,14 @@ pub(crate) fn forward_from_moments(
             inv[k * m + l] = s;
         }
     }
-    // Unscaled A[:, k] = A_s[:, k] / s_k, A_s[:, k] = Σ_l inv[k,l] xty[:, l] / s_l.
+    inv
+}
+
+/// The unscaled `A` (`d x m`) from `inv = (Y_sᵀY_s)⁻¹` and `XᵀY`:
+/// `A_s[:, k] = Σ_l inv[k, l] (XᵀY_s)[:, l]`, then `A[:, k] = A_s[:, k] / s_k`.
+fn jacobian_from_inverse(inv: &[f64], xty: &[f64], scales: &[f64]) -> DMatrix<f64> {
+    let m = scales.len();
+    let d = xty.len() / m;
     let mut a = DMatrix::<f64>::zeros(d, m);
     for k in 0..m {
         let col = &mut a.as_mut_slice()[k * d..(k + 1) * d];
@@ -69,25 +91,23 @@ pub(crate) fn forward_from_moments(
             axpy(col, c, &xty[l * d..(l + 1) * d]);
         }
     }
+    a
+}
+
+/// `||X - Y Aᵀ||²` from the moments, for `a` the column-major `d x m` Jacobian.
+fn rss_from_moments(a: &[f64], yty: &[f64], xty: &[f64], xx: f64, m: usize) -> f64 {
+    let d = xty.len() / m;
     // RSS = Σx² - 2 <A, XᵀY> + <AᵀA ... > = xx - 2 tr(Aᵀ XᵀY) + tr(Aᵀ... YᵀY) in unscaled terms:
     // ||X - Y Aᵀ||² = xx - 2 Σ_k <A[:,k], xty[:,k]> + Σ_{k,l} yty[k,l] <A[:,k], A[:,l]>.
     let mut rss = xx;
-    let a_sl = a.as_slice();
     for k in 0..m {
-        let ak = &a_sl[k * d..(k + 1) * d];
+        let ak = &a[k * d..(k + 1) * d];
         rss -= 2.0 * dot(ak, &xty[k * d..(k + 1) * d]);
         for l in 0..m {
-            rss += yty[k * m + l] * dot(ak, &a_sl[l * d..(l + 1) * d]);
+            rss += yty[k * m + l] * dot(ak, &a[l * d..(l + 1) * d]);
         }
     }
-    if a.as_slice().iter().any(|v| !v.is_finite()) {
-        return Err(JacobianError::Numerical {
-            stage: "forward least squares",
-            detail: "non-finite Jacobian".into(),
-        });
-    }
-    a_out.as_mut_slice().copy_from_slice(a.as_slice());
-    Ok((rank, cond, rss.max(0.0)))
+    rss
 }
 
 /// The damped pseudo-inverse of a forward Jacobian, in scaled coordinates:
@@ -108,14 +128,7 @@ pub(crate) fn damped_inverse(
 ) -> Result<(usize, f64), JacobianError> {
     let (d, m) = a.shape();
     let sl = a.as_slice();
-    let mut ata = Mat::<f64>::zeros(m, m);
-    for k in 0..m {
-        for l in 0..=k {
-            let v = dot(&sl[k * d..(k + 1) * d], &sl[l * d..(l + 1) * d]) * scales[k] * scales[l];
-            ata[(k, l)] = v;
-            ata[(l, k)] = v;
-        }
-    }
+    let ata = scaled_gram(sl, d, scales);
     eig.compute(ata.as_ref(), "damped pseudo-inverse: eigen of AᵀA")?;
     let (first, rank, cond) = gram_rank(eig, rcond);
     if rank == 0 {
@@ -163,6 +176,21 @@ pub(crate) fn damped_inverse(
         }
     }
     Ok((rank, cond))
+}
+
+/// `A_sᵀA_s` (`m x m`, both triangles) for the column-major `d x m` Jacobian
+/// `a` and `A_s = A diag(s)`.
+fn scaled_gram(a: &[f64], d: usize, scales: &[f64]) -> Mat<f64> {
+    let m = scales.len();
+    let mut ata = Mat::<f64>::zeros(m, m);
+    for k in 0..m {
+        for l in 0..=k {
+            let v = dot(&a[k * d..(k + 1) * d], &a[l * d..(l + 1) * d]) * scales[k] * scales[l];
+            ata[(k, l)] = v;
+            ata[(l, k)] = v;
+        }
+    }
+    ata
 }
 
 /// Sum over the window of `||dc - A dr||²` (unscaled), streaming the raw samples.

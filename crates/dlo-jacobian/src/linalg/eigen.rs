@@ -172,69 +172,16 @@ impl SymEig {
         let n = self.n;
         let mut w = [0.0f64; JACOBI_MAX * JACOBI_MAX];
         let mut v = [0.0f64; JACOBI_MAX * JACOBI_MAX];
-        let mut frob = 0.0;
-        for j in 0..n {
-            for i in j..n {
-                let x = a[(i, j)];
-                if !x.is_finite() {
-                    return Err(JacobianError::Numerical {
-                        stage,
-                        detail: format!("non-finite matrix entry {x}"),
-                    });
-                }
-                w[i * n + j] = x;
-                w[j * n + i] = x;
-                frob += if i == j { x * x } else { 2.0 * x * x };
-            }
-            v[j * n + j] = 1.0;
-        }
+        let frob = jacobi_load(a, n, &mut w, &mut v, stage)?;
         // Rotate (p, q) unless |a_pq| is negligible against the diagonal
         // (relative accuracy, Demmel and Veselić) or against the whole matrix;
         // converged when a sweep rotates nothing.
         let negligible = f64::EPSILON * f64::EPSILON * frob.sqrt();
         let mut converged = false;
-        for _sweep in 0..60 {
-            let mut rotated = false;
-            for p in 0..n {
-                for q in (p + 1)..n {
-                    let apq = w[p * n + q];
-                    let (app, aqq) = (w[p * n + p], w[q * n + q]);
-                    if apq.abs() <= negligible
-                        || apq.abs() <= f64::EPSILON * (app.abs() * aqq.abs()).sqrt()
-                    {
-                        continue;
-                    }
-                    rotated = true;
-                    let theta = (aqq - app) / (2.0 * apq);
-                    let t = if theta.abs() > 1e150 {
-                        0.5 / theta
-                    } else {
-                        theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt())
-                    };
-                    let c = 1.0 / (t * t + 1.0).sqrt();
-                    let s = t * c;
-                    for k in 0..n {
-                        let (wkp, wkq) = (w[k * n + p], w[k * n + q]);
-                        w[k * n + p] = c * wkp - s * wkq;
-                        w[k * n + q] = s * wkp + c * wkq;
-                    }
-                    for k in 0..n {
-                        let (wpk, wqk) = (w[p * n + k], w[q * n + k]);
-                        w[p * n + k] = c * wpk - s * wqk;
-                        w[q * n + k] = s * wpk + c * wqk;
-                    }
-                    w[p * n + q] = 0.0;
-                    w[q * n + p] = 0.0;
-                    for k in 0..n {
-                        let (vkp, vkq) = (v[k * n + p], v[k * n + q]);
-                        v[k * n + p] = c * vkp - s * vkq;
-                        v[k * n + q] = s * vkp + c * vkq;
-                    }
-                }
-            }
-            if !rotated {
+        for sweep in 0..60 {
+            if !jacobi_sweep(&mut w, &mut v, n, negligible) {
                 converged = true;
-                self.sweeps = _sweep;
+                self.sweeps = sweep;
                 break;
             }
         }
@@ -244,6 +191,14 @@ impl SymEig {
                 detail: "Jacobi eigensolver did not converge in 60 sweeps".into(),
             });
         }
+        self.store_sorted(&w, &v);
+        Ok(())
+    }
+
+    /// Stores the eigenvalues (the diagonal of `w`) in ascending order and the
+    /// matching columns of `v` as the eigenvectors.
+    fn store_sorted(&mut self, w: &[f64], v: &[f64]) {
+        let n = self.n;
         // Sort ascending (insertion sort on indices; n is small).
         let mut order = [0usize; JACOBI_MAX];
         for (i, o) in order.iter_mut().enumerate().take(n) {
@@ -263,7 +218,6 @@ impl SymEig {
                 self.vectors[(k, dst)] = v[k * n + src];
             }
         }
-        Ok(())
     }
 
     /// Eigenvalue `i` (nondecreasing in `i`).
@@ -273,6 +227,86 @@ impl SymEig {
 
     pub(crate) fn n(&self) -> usize {
         self.n
+    }
+}
+
+/// Copies the lower triangle of `a` into `w` as a full row-major `n x n`
+/// matrix and sets `v` to the identity; returns `||a||_F²`.
+///
+/// # Errors
+/// [`JacobianError::Numerical`] naming `stage` on a non-finite entry.
+fn jacobi_load(
+    a: MatRef<'_, f64>,
+    n: usize,
+    w: &mut [f64],
+    v: &mut [f64],
+    stage: &'static str,
+) -> Result<f64, JacobianError> {
+    let mut frob = 0.0;
+    for j in 0..n {
+        for i in j..n {
+            let x = a[(i, j)];
+            if !x.is_finite() {
+                return Err(JacobianError::Numerical {
+                    stage,
+                    detail: format!("non-finite matrix entry {x}"),
+                });
+            }
+            w[i * n + j] = x;
+            w[j * n + i] = x;
+            frob += if i == j { x * x } else { 2.0 * x * x };
+        }
+        v[j * n + j] = 1.0;
+    }
+    Ok(frob)
+}
+
+/// One cyclic sweep over the pairs `(p, q)`, `p < q`, of the row-major `w`,
+/// accumulating the rotations in `v`; returns whether it rotated anything.
+fn jacobi_sweep(w: &mut [f64], v: &mut [f64], n: usize, negligible: f64) -> bool {
+    let mut rotated = false;
+    for p in 0..n {
+        for q in (p + 1)..n {
+            let apq = w[p * n + q];
+            let (app, aqq) = (w[p * n + p], w[q * n + q]);
+            if apq.abs() <= negligible || apq.abs() <= f64::EPSILON * (app.abs() * aqq.abs()).sqrt()
+            {
+                continue;
+            }
+            rotated = true;
+            let theta = (aqq - app) / (2.0 * apq);
+            let t = if theta.abs() > 1e150 {
+                0.5 / theta
+            } else {
+                theta.signum() / (theta.abs() + (theta * theta + 1.0).sqrt())
+            };
+            let c = 1.0 / (t * t + 1.0).sqrt();
+            let s = t * c;
+            jacobi_rotate(w, v, n, p, q, c, s);
+        }
+    }
+    rotated
+}
+
+/// Applies the rotation `(c, s)` in the plane `(p, q)`: `w ← Jᵀ w J` (with
+/// `w_pq = w_qp = 0` set exactly) and `v ← v J`.
+fn jacobi_rotate(w: &mut [f64], v: &mut [f64], n: usize, p: usize, q: usize, c: f64, s: f64) {
+    for k in 0..n {
+        let (wkp, wkq) = (w[k * n + p], w[k * n + q]);
+        w[k * n + p] = c * wkp - s * wkq;
+        w[k * n + q] = s * wkp + c * wkq;
+    }
+    for k in 0..n {
+        let (wpk, wqk) = (w[p * n + k], w[q * n + k]);
+        w[p * n + k] = c * wpk - s * wqk;
+        w[q * n + k] = s * wpk + c * wqk;
+    }
+    w[p * n + q] = 0.0;
+    w[q * n + p] = 0.0;
+    for k in 0..n {
+        let (vkp, vkq) = (v[k * n + p], v[k * n + q]);
+        v[k * n + p] = c * vkp - s * vkq;
+        v[k * n + q] = s * vkp + c * vkq;
     }
 }
 

@@ -246,46 +246,54 @@ impl WithSimd for LltSolve<'_> {
     type Output = ();
     #[inline(always)]
     fn with_simd<S: Simd>(self, simd: S) {
-        let (l, r, x) = (self.l, self.inv_diag, self.x);
-        let n = x.len();
-        let full = n / 4 * 4;
-        let at = |i: usize, j: usize| l.col_as_slice(j)[i];
-        // Forward: L y = x.
-        for jb in (0..full).step_by(4) {
-            let x0 = x[jb] * r[jb];
-            let x1 = (x[jb + 1] - at(jb + 1, jb) * x0) * r[jb + 1];
-            let x2 = (x[jb + 2] - at(jb + 2, jb) * x0 - at(jb + 2, jb + 1) * x1) * r[jb + 2];
-            let x3 = (x[jb + 3]
-                - at(jb + 3, jb) * x0
-                - at(jb + 3, jb + 1) * x1
-                - at(jb + 3, jb + 2) * x2)
+        llt_forward(simd, self.l, self.inv_diag, self.x);
+        llt_backward(simd, self.l, self.inv_diag, self.x);
+    }
+}
+
+/// The forward half of [`LltSolve`]: `x ← L⁻¹ x` (`r[j] = 1 / L_jj`).
+#[inline(always)]
+fn llt_forward<S: Simd>(simd: S, l: &Mat<f64>, r: &[f64], x: &mut [f64]) {
+    let n = x.len();
+    let full = n / 4 * 4;
+    let at = |i: usize, j: usize| l.col_as_slice(j)[i];
+    for jb in (0..full).step_by(4) {
+        let x0 = x[jb] * r[jb];
+        let x1 = (x[jb + 1] - at(jb + 1, jb) * x0) * r[jb + 1];
+        let x2 = (x[jb + 2] - at(jb + 2, jb) * x0 - at(jb + 2, jb + 1) * x1) * r[jb + 2];
+        let x3 =
+            (x[jb + 3] - at(jb + 3, jb) * x0 - at(jb + 3, jb + 1) * x1 - at(jb + 3, jb + 2) * x2)
                 * r[jb + 3];
-            x[jb..jb + 4].copy_from_slice(&[x0, x1, x2, x3]);
-            let cols = [0, 1, 2, 3].map(|c| &l.col_as_slice(jb + c)[jb + 4..n]);
-            sub_axpy4_simd(simd, &mut x[jb + 4..], [x0, x1, x2, x3], cols);
-        }
-        for j in full..n {
-            let xj = x[j] * r[j];
-            x[j] = xj;
-            axpy_simd(simd, &mut x[j + 1..], -xj, &l.col_as_slice(j)[j + 1..n]);
-        }
-        // Backward: Lᵀ z = y.
-        for j in (full..n).rev() {
-            let s = dot_simd(simd, &l.col_as_slice(j)[j + 1..n], &x[j + 1..]);
-            x[j] = (x[j] - s) * r[j];
-        }
-        for jb in (0..full).step_by(4).rev() {
-            let cols = [0, 1, 2, 3].map(|c| &l.col_as_slice(jb + c)[jb + 4..n]);
-            let s = dot4_simd(simd, cols, &x[jb + 4..]);
-            let x3 = (x[jb + 3] - s[3]) * r[jb + 3];
-            let x2 = (x[jb + 2] - s[2] - at(jb + 3, jb + 2) * x3) * r[jb + 2];
-            let x1 =
-                (x[jb + 1] - s[1] - at(jb + 2, jb + 1) * x2 - at(jb + 3, jb + 1) * x3) * r[jb + 1];
-            let x0 =
-                (x[jb] - s[0] - at(jb + 1, jb) * x1 - at(jb + 2, jb) * x2 - at(jb + 3, jb) * x3)
-                    * r[jb];
-            x[jb..jb + 4].copy_from_slice(&[x0, x1, x2, x3]);
-        }
+        x[jb..jb + 4].copy_from_slice(&[x0, x1, x2, x3]);
+        let cols = [0, 1, 2, 3].map(|c| &l.col_as_slice(jb + c)[jb + 4..n]);
+        sub_axpy4_simd(simd, &mut x[jb + 4..], [x0, x1, x2, x3], cols);
+    }
+    for j in full..n {
+        let xj = x[j] * r[j];
+        x[j] = xj;
+        axpy_simd(simd, &mut x[j + 1..], -xj, &l.col_as_slice(j)[j + 1..n]);
+    }
+}
+
+/// The backward half of [`LltSolve`]: `x ← L⁻ᵀ x` (`r[j] = 1 / L_jj`).
+#[inline(always)]
+fn llt_backward<S: Simd>(simd: S, l: &Mat<f64>, r: &[f64], x: &mut [f64]) {
+    let n = x.len();
+    let full = n / 4 * 4;
+    let at = |i: usize, j: usize| l.col_as_slice(j)[i];
+    for j in (full..n).rev() {
+        let s = dot_simd(simd, &l.col_as_slice(j)[j + 1..n], &x[j + 1..]);
+        x[j] = (x[j] - s) * r[j];
+    }
+    for jb in (0..full).step_by(4).rev() {
+        let cols = [0, 1, 2, 3].map(|c| &l.col_as_slice(jb + c)[jb + 4..n]);
+        let s = dot4_simd(simd, cols, &x[jb + 4..]);
+        let x3 = (x[jb + 3] - s[3]) * r[jb + 3];
+        let x2 = (x[jb + 2] - s[2] - at(jb + 3, jb + 2) * x3) * r[jb + 2];
+        let x1 = (x[jb + 1] - s[1] - at(jb + 2, jb + 1) * x2 - at(jb + 3, jb + 1) * x3) * r[jb + 1];
+        let x0 = (x[jb] - s[0] - at(jb + 1, jb) * x1 - at(jb + 2, jb) * x2 - at(jb + 3, jb) * x3)
+            * r[jb];
+        x[jb..jb + 4].copy_from_slice(&[x0, x1, x2, x3]);
     }
 }
 

@@ -53,21 +53,7 @@ impl Lanczos {
     ) -> Option<f64> {
         let n = self.n;
         let kmax = LANCZOS_MAX_STEPS.min(n);
-        // Start: splitmix64 values in [-1, 1), normalised.
-        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
-        {
-            let q0 = self.q.col_as_slice_mut(0);
-            for v in q0.iter_mut() {
-                state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
-                let mut z = state;
-                z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
-                z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
-                z ^= z >> 31;
-                *v = (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0;
-            }
-            let norm = norm2(q0);
-            q0.iter_mut().for_each(|v| *v /= norm);
-        }
+        self.start();
         let mut theta = 0.0;
         let mut previous = 0.0;
         self.steps = 0;
@@ -76,21 +62,7 @@ impl Lanczos {
             if self.w.iter().any(|v| !v.is_finite()) {
                 return None;
             }
-            let w = &mut self.w;
-            let a = dot(self.q.col_as_slice(k), w);
-            self.alpha[k] = a;
-            axpy(w, -a, self.q.col_as_slice(k));
-            if k > 0 {
-                axpy(w, -self.beta[k - 1], self.q.col_as_slice(k - 1));
-            }
-            // Full reorthogonalisation against every Lanczos vector so far.
-            for i in 0..=k {
-                let qi = self.q.col_as_slice(i);
-                let c = dot(qi, w);
-                axpy(w, -c, qi);
-            }
-            let b = norm2(w);
-            self.beta[k] = b;
+            let b = self.orthogonalise(k);
             theta = tridiagonal_largest(&self.alpha[..=k], &self.beta[..k]);
             self.steps = k + 1;
             if !theta.is_finite() {
@@ -109,6 +81,44 @@ impl Lanczos {
             previous = theta;
         }
         (theta > 0.0).then_some(theta)
+    }
+
+    /// The start vector `q_0`: splitmix64 values in [-1, 1), normalised.
+    fn start(&mut self) {
+        let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+        let q0 = self.q.col_as_slice_mut(0);
+        for v in q0.iter_mut() {
+            state = state.wrapping_add(0x9e37_79b9_7f4a_7c15);
+            let mut z = state;
+            z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+            z ^= z >> 31;
+            *v = (z >> 11) as f64 / (1u64 << 52) as f64 - 1.0;
+        }
+        let norm = norm2(q0);
+        q0.iter_mut().for_each(|v| *v /= norm);
+    }
+
+    /// Step `k` of the recurrence on `w = A q_k`: stores `α_k = q_kᵀ w`,
+    /// orthogonalises `w` against `q_k`, `q_{k-1}` and then every Lanczos
+    /// vector so far, and stores and returns `β_k = ||w||`.
+    fn orthogonalise(&mut self, k: usize) -> f64 {
+        let w = &mut self.w;
+        let a = dot(self.q.col_as_slice(k), w);
+        self.alpha[k] = a;
+        axpy(w, -a, self.q.col_as_slice(k));
+        if k > 0 {
+            axpy(w, -self.beta[k - 1], self.q.col_as_slice(k - 1));
+        }
+        // Full reorthogonalisation against every Lanczos vector so far.
+        for i in 0..=k {
+            let qi = self.q.col_as_slice(i);
+            let c = dot(qi, w);
+            axpy(w, -c, qi);
+        }
+        let b = norm2(w);
+        self.beta[k] = b;
+        b
     }
 }
 
