@@ -133,14 +133,7 @@ impl SymEig {
     /// lower triangle of `s` in place. `None` if `s` is not numerically positive
     /// definite (then `s` is clobbered and `b` unspecified).
     pub(crate) fn cholesky_solve(&mut self, s: &mut Mat<f64>, b: &mut Mat<f64>) -> Option<()> {
-        llt_factor::cholesky_in_place(
-            s.as_mut(),
-            Default::default(),
-            Par::Seq,
-            MemStack::new(&mut self.values_buffer),
-            Default::default(),
-        )
-        .ok()?;
+        self.cholesky_factor(s)?;
         llt_solve::solve_in_place(
             s.as_ref(),
             b.as_mut(),

@@ -385,15 +385,18 @@ fn block_columns<S: Simd, const NR: usize>(
 /// `S += Σ_k σ_k x_k x_kᵀ` on [`super::PackedSym`]'s storage, block by
 /// block, in register tiles (`3 x 8` vectors with AVX-512, `3 x 4` with
 /// AVX2).
-struct PackedBatch<'a> {
-    data: &'a mut [f64],
-    n: usize,
-    np: usize,
+pub(crate) struct PackedBatch<'a> {
+    /// The storage.
+    pub(crate) data: &'a mut [f64],
+    /// The matrix's order and its padded row count (see [`super::PackedSym`]).
+    pub(crate) n: usize,
+    pub(crate) np: usize,
     /// The queued `x_k`, `count` rows of `np`.
-    xs: &'a [f64],
+    pub(crate) xs: &'a [f64],
     /// Their coefficients by block (see [`super::PackedSym`]).
-    coef: &'a [f64],
-    count: usize,
+    pub(crate) coef: &'a [f64],
+    /// The number of queued terms.
+    pub(crate) count: usize,
 }
 
 impl WithSimd for PackedBatch<'_> {
@@ -455,69 +458,23 @@ pub(crate) fn axpy2(y: &mut [f64], a: f64, x: &[f64], b: f64, z: &[f64]) {
     });
 }
 
-/// The signature of the packed batch kernels: storage, `n`, `np`, the
-/// queued vectors, their coefficients by block, the number of terms.
-pub(crate) type PackedBatchFn = fn(&mut [f64], usize, usize, &[f64], &[f64], usize);
+/// The signature of the packed batch kernels (one per SIMD unit).
+pub(crate) type PackedBatchFn = fn(PackedBatch<'_>);
 
-pub(crate) fn packed_batch(
-    data: &mut [f64],
-    n: usize,
-    np: usize,
-    xs: &[f64],
-    coef: &[f64],
-    count: usize,
-) {
-    dispatch_wide(PackedBatch {
-        data,
-        n,
-        np,
-        xs,
-        coef,
-        count,
-    });
+pub(crate) fn packed_batch(batch: PackedBatch<'_>) {
+    dispatch_wide(batch);
 }
 
 /// Forces the scalar unit (tests: the SIMD paths must give the same bits).
 #[cfg(test)]
-pub(crate) fn packed_batch_scalar(
-    data: &mut [f64],
-    n: usize,
-    np: usize,
-    xs: &[f64],
-    coef: &[f64],
-    count: usize,
-) {
-    Simd::vectorize(
-        pulp::Scalar::new(),
-        PackedBatch {
-            data,
-            n,
-            np,
-            xs,
-            coef,
-            count,
-        },
-    );
+pub(crate) fn packed_batch_scalar(batch: PackedBatch<'_>) {
+    Simd::vectorize(pulp::Scalar::new(), batch);
 }
 
 /// Forces AVX2/FMA when the CPU has it (tests), else scalar.
 #[cfg(test)]
-pub(crate) fn packed_batch_narrow(
-    data: &mut [f64],
-    n: usize,
-    np: usize,
-    xs: &[f64],
-    coef: &[f64],
-    count: usize,
-) {
-    dispatch_narrow(PackedBatch {
-        data,
-        n,
-        np,
-        xs,
-        coef,
-        count,
-    });
+pub(crate) fn packed_batch_narrow(batch: PackedBatch<'_>) {
+    dispatch_narrow(batch);
 }
 
 pub(crate) fn dot(a: &[f64], b: &[f64]) -> f64 {

@@ -133,14 +133,14 @@ impl PackedSym {
             return;
         }
         let (n, np, count) = (self.n, self.np, self.queued);
-        kernel(
-            &mut self.data,
+        kernel(kernels::PackedBatch {
+            data: &mut self.data,
             n,
             np,
-            &self.pending[..count * np],
-            &self.coef,
+            xs: &self.pending[..count * np],
+            coef: &self.coef,
             count,
-        );
+        });
         self.queued = 0;
     }
 
