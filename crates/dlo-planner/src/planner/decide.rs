@@ -1,0 +1,188 @@
+//! The planner's control decision: the model's proposal (eq. 2.11) bounded by the
+//! thesis's law (eq. 2.12) or by the constrained programme, queued as increments.
+
+use dlo_jacobian::Estimator;
+use nalgebra::DVector;
+use tracing::{debug, info};
+
+use super::{Decision, Planner, ZERO_STEP_RELATIVE};
+use crate::decision::{
+    BLOCKED_RELATIVE, ConstrainedDecision, DecisionError, DecisionProblem, DecisionRule,
+};
+use crate::failure::{EstimatorStage, Failure};
+use crate::observation::Observation;
+use crate::trace::Event;
+
+impl Planner {
+    /// Computes the next control decision (eq. 2.11 and 2.12) and queues its increments.
+    pub(super) fn decide(
+        &mut self,
+        goal: usize,
+        obs: &Observation,
+        estimate: &DVector<f64>,
+        current: f64,
+    ) -> Result<(), Failure> {
+        let target = DVector::from_column_slice(&self.config.goals[goal].points);
+        // The cable state the decision is planned from: the shape estimate.
+        let state = estimate;
+        self.estimator.update_geometry(state.as_slice());
+        let dc = target - state;
+        let mut proposal = self
+            .estimator
+            .propose(dc.as_slice())
+            .map_err(|e| self.estimator_failure(EstimatorStage::Propose, &e))?;
+        let u = self.config.step_bound;
+        if self.config.refit_on_zero_step
+            && self.since_refit > 0
+            && let Some(dr) = &proposal
+            && self.scaled_norm(dr) <= ZERO_STEP_RELATIVE * u
+        {
+            // A stale model's stationary point: fit the window again before giving up.
+            info!(
+                goal,
+                sample = self.samples_total,
+                mse = current,
+                "zero step: fitting the model again"
+            );
+            self.since_refit = 0;
+            self.refit(Some(goal), current).ok();
+            proposal = self
+                .estimator
+                .propose(dc.as_slice())
+                .map_err(|e| self.estimator_failure(EstimatorStage::Propose, &e))?;
+        }
+        let Some(dr) = proposal else {
+            return Err(
+                self.estimator_failure(EstimatorStage::Propose, &"no model has been fitted")
+            );
+        };
+        if let Some((i, v)) = dr.iter().enumerate().find(|(_, v)| !v.is_finite()) {
+            return Err(self.estimator_failure(
+                EstimatorStage::Propose,
+                &format!("non-finite proposal: dr[{i}] = {v}"),
+            ));
+        }
+        let proposed_norm = self.scaled_norm(&dr);
+        // `dr` is finite, so the norm is not NaN.
+        if proposed_norm <= ZERO_STEP_RELATIVE * u {
+            return Err(Failure::ZeroStep {
+                goal,
+                norm: proposed_norm,
+                mse: current,
+                eps: self.config.goals[goal].eps,
+            });
+        }
+        let (mut dr, norm) = match &self.config.decision {
+            DecisionRule::Unconstrained => self.bound_unconstrained(dr, proposed_norm),
+            DecisionRule::Constrained(settings) => {
+                let settings = *settings;
+                self.bound_constrained(&settings, goal, obs, &dc, &dr, proposed_norm, current)?
+            }
+        };
+        let increments = ((norm / self.config.sample_increment).ceil() as usize).max(1);
+        dr /= increments as f64;
+        self.decisions_in_goal += 1;
+        debug!(
+            goal,
+            sample = self.samples_total,
+            mse = current,
+            proposed_norm,
+            norm,
+            increments,
+            "decision"
+        );
+        self.trace.events.push(Event::Decision {
+            sample: self.samples_total,
+            goal,
+            mse: current,
+            proposed_norm,
+            norm,
+            increments,
+        });
+        self.decision = Some(Decision {
+            increment: dr,
+            remaining: increments,
+        });
+        Ok(())
+    }
+
+    /// The thesis's bound (eq. 2.12): scaled down to norm `u`, or up to the minimum
+    /// step if one is set. Returns the decision and its (scaled) norm.
+    fn bound_unconstrained(&self, mut dr: DVector<f64>, proposed_norm: f64) -> (DVector<f64>, f64) {
+        let u = self.config.step_bound;
+        let mut norm = proposed_norm;
+        if norm > u {
+            dr *= u / norm;
+            norm = u;
+        } else if let Some(min) = self.config.min_step
+            && norm < min
+        {
+            dr *= min / norm;
+            norm = min;
+        }
+        (dr, norm)
+    }
+
+    /// The constrained decision ([`DecisionRule::Constrained`]); records the active
+    /// constraints in the trace.
+    fn bound_constrained(
+        &mut self,
+        settings: &ConstrainedDecision,
+        goal: usize,
+        obs: &Observation,
+        error: &DVector<f64>,
+        proposal: &DVector<f64>,
+        proposed_norm: f64,
+        current: f64,
+    ) -> Result<(DVector<f64>, f64), Failure> {
+        let problem = DecisionProblem {
+            proposal,
+            error,
+            r: &obs.gripper,
+            scales: &self.scales,
+            step_bound: self.config.step_bound,
+            min_step: self.config.min_step,
+            limits: &self.config.limits,
+            constraints: obs.constraints.as_ref(),
+            estimator: &self.estimator,
+        };
+        let bounded = settings
+            .decide_with(&problem, &mut self.decision_cache)
+            .map_err(|e| match e {
+                DecisionError::Infeasible(binding) => Failure::Infeasible {
+                    goal,
+                    binding,
+                    mse: current,
+                },
+                DecisionError::Solver { status, iterations } => Failure::DecisionSolver {
+                    goal,
+                    status,
+                    iterations,
+                    mse: current,
+                },
+            })?;
+        let norm = self.scaled_norm(&bounded.dr);
+        // Blocked: the constraints cut the step to a sliver of the thesis's step.
+        if !(norm > BLOCKED_RELATIVE * proposed_norm.min(self.config.step_bound)) {
+            return Err(Failure::Blocked {
+                goal,
+                proposed_norm,
+                norm,
+                active: bounded.active,
+                mse: current,
+            });
+        }
+        if !bounded.active.is_empty() {
+            debug!(goal, sample = self.samples_total, active = ?bounded.active, "constrained decision");
+        }
+        self.trace.events.push(Event::ConstrainedDecision {
+            sample: self.samples_total,
+            goal,
+            rows: bounded.rows,
+            active: bounded.active,
+            iterations: bounded.iterations,
+            shape_objective: bounded.shape_objective,
+        });
+        Ok((bounded.dr, norm))
+    }
+}
