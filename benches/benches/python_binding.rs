@@ -9,7 +9,7 @@ use std::time::{Duration, Instant};
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use dlo_jacobian::{EstimatorConfig, SampleWindow, record};
-use dlo_planner::{Command, Goal, Observation, Planner, PlannerConfig};
+use dlo_planner::{Command, Goal, Observation, Planner, PlannerConfig, StepSizes};
 use nalgebra::{DMatrix, DVector};
 
 const M: usize = 4;
@@ -52,7 +52,11 @@ fn planner(a: &DMatrix<f64>) -> Planner {
         vec![1.0, 1.0, 1.0, 0.0],
         vec![1.0, 1.0, 1.0, 0.01],
     ]];
-    let mut config = PlannerConfig::new(goals, paths);
+    let steps = StepSizes {
+        step_bound: 5.0,
+        sample_increment: 0.05,
+    };
+    let mut config = PlannerConfig::new(goals, paths, steps);
     config.n_max = 2000;
     config.t_max = 1000;
     let estimator = EstimatorConfig::default().build(M, 3 * NT).unwrap();

@@ -52,7 +52,7 @@ def planner(a):
     paths = [[[1.0, 0.0, 0.0, 0.0], [1.0, 1.0, 0.0, 0.0], [1.0, 1.0, 1.0, 0.0], [1.0, 1.0, 1.0, 0.01]]]
     config = dlo.PlannerConfig(
         [g.reshape(NT, 3) for g in goals], [1e-3, 1e-3], paths,
-        n_max=2000, t_max=1000, sample_increment=0.05,
+        n_max=2000, t_max=1000, sample_increment=0.05, step_bound=5.0,
     )
     return dlo.Planner(config)
 

@@ -25,7 +25,7 @@
 use dlo_jacobian::{EstimatorConfig, ForwardLsConfig};
 use dlo_planner::{
     ConstrainedDecision, ConstraintKind, Constraints, DecisionRule, Event, Goal, LinearConstraint,
-    Observation, ObstacleId, Outcome, Planner, PlannerConfig, Plant, PointClearance,
+    Observation, ObstacleId, Outcome, Planner, PlannerConfig, Plant, PointClearance, StepSizes,
 };
 use nalgebra::{Rotation2, Vector2};
 
@@ -148,9 +148,11 @@ fn run(rule: DecisionRule) -> Result<(Outcome, Dragged), Box<dyn std::error::Err
     let goal = Goal::new(flat(&points(&Vector2::new(60.0, 0.0))), 1e-3);
     // A small staircase to learn a first model, then the goal.
     let initial = vec![vec![vec![1.0, 0.0], vec![1.0, 1.0]]];
-    let mut config = PlannerConfig::new(vec![goal], initial);
-    config.sample_increment = 0.25;
-    config.step_bound = 3.0;
+    let steps = StepSizes {
+        step_bound: 3.0,
+        sample_increment: 0.25,
+    };
+    let mut config = PlannerConfig::new(vec![goal], initial, steps);
     config.t_max = 20; // refit every 20 samples (the default 1000 is a whole task's)
     config.decision = rule;
     // The rows of the tracking points are only as good as the model's prediction of

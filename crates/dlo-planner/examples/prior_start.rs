@@ -23,7 +23,7 @@
 use dlo_jacobian::{DofScales, ForwardLeastSquares, ForwardLsConfig};
 use dlo_planner::{
     CableGeometry, Command, DiminishingRigidity, DofMotion, Event, Goal, Observation, Planner,
-    PlannerConfig, Prior, PriorUse, Regularisation,
+    PlannerConfig, Prior, PriorUse, Regularisation, StepSizes,
 };
 use nalgebra::Vector2;
 
@@ -90,7 +90,12 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     // One goal: the cable as it is with the gripper at (75, 30) and yawed by 0.6 rad.
     let goal = Goal::new(cable(&[75.0, 30.0, 0.6]), 0.01);
     // No initial motions: an empty list of paths, allowed because there is a prior.
-    let mut config = PlannerConfig::new(vec![goal], Vec::new());
+    // Decisions of at most 5 mm in samples of at most 0.05 mm, as in the thesis.
+    let steps = StepSizes {
+        step_bound: 5.0,
+        sample_increment: 0.05,
+    };
+    let mut config = PlannerConfig::new(vec![goal], Vec::new(), steps);
     config.prior = Some(prior);
     // The same DOF scales for the planner's norms and the estimator: 0.02 rad of yaw
     // (1 mm at a 50 mm lever) counts as much as 1 mm.

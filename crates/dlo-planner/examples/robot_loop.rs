@@ -19,7 +19,7 @@
 //! error if the planner did not reach every goal.
 
 use dlo_jacobian::{DofScales, Estimator, FitReport, JacobianError, Sample, SampleWindow};
-use dlo_planner::{Command, Goal, Observation, Planner, PlannerConfig, mse};
+use dlo_planner::{Command, Goal, Observation, Planner, PlannerConfig, StepSizes, mse};
 use nalgebra::{DMatrix, Vector3};
 
 /// Tracking points on the toy cable.
@@ -85,12 +85,15 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         vec![81.0, 1.0, 0.0],
         vec![81.0, 1.0, 0.05],
     ]];
-    let mut config = PlannerConfig::new(goals, initial);
+    // Each decision: at most 5 units, executed in increments (samples) of at most 0.5.
+    let steps = StepSizes {
+        step_bound: 5.0,
+        sample_increment: 0.5,
+    };
+    let mut config = PlannerConfig::new(goals, initial, steps);
     // Norms mix mm and rad: count 0.02 rad (1 mm at the 50 mm lever of the cable) as
     // one unit of the yaw.
     config.dof_scales = Some(DofScales::new(vec![1.0, 1.0, 0.02])?);
-    config.sample_increment = 0.5; // each executed increment (a sample): at most 0.5 units
-    config.step_bound = 5.0; // each decision: at most 5 units
     config.n_max = 50; // fit on the newest 50 samples...
     config.t_max = 10; // ...every 10 samples: the toy cable is quite nonlinear
     config.max_samples_total = 2_000; // never loop forever
@@ -132,7 +135,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let last = &planner.config().goals[1].points;
     println!(
         "final MSE to goal 1 on the plant: {:.2e} mm^2 after {} samples",
-        mse(&ToyCable::points(robot.r), last),
+        mse(&ToyCable::points(robot.r), last).unwrap(),
         planner.samples()
     );
     if !planner.trace().goal_rows().iter().all(|row| row.reached) {

@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 use crate::decision::DecisionRule;
 use crate::prior::Prior;
 use crate::shape::ShapeFilterConfig;
+use crate::trace::TraceRetention;
 use crate::window::WindowRule;
 
 /// Identifier of an obstacle, as the caller numbers them.
@@ -123,7 +124,7 @@ pub const DEFAULT_HALF_CYCLES: [u32; 14] = [3, 5, 7, 11, 13, 17, 19, 23, 29, 31,
 ///
 /// ```
 /// use dlo_jacobian::{ForwardLeastSquares, ForwardLsConfig};
-/// use dlo_planner::{Excitation, Goal, Observation, Planner, PlannerConfig, Plant};
+/// use dlo_planner::{Excitation, Goal, Observation, Planner, PlannerConfig, Plant, StepSizes};
 ///
 /// /// Two tracking points that move linearly with a 2-DOF gripper.
 /// struct Toy([f64; 2]);
@@ -145,8 +146,8 @@ pub const DEFAULT_HALF_CYCLES: [u32; 14] = [3, 5, 7, 11, 13, 17, 19, 23, 29, 31,
 /// let run = |excitation| {
 ///     let goal = Goal::new(points([20.0, 10.0]), 0.01);
 ///     // One straight segment along x only: y is never excited by it.
-///     let mut config = PlannerConfig::new(vec![goal], vec![vec![vec![5.0, 0.0]]]);
-///     config.sample_increment = 0.1;
+///     let steps = StepSizes { step_bound: 5.0, sample_increment: 0.1 };
+///     let mut config = PlannerConfig::new(vec![goal], vec![vec![vec![5.0, 0.0]]], steps);
 ///     config.excitation = excitation;
 ///     let estimator = ForwardLeastSquares::new(2, 6, ForwardLsConfig::default()).unwrap();
 ///     Planner::with_estimator(config, estimator).unwrap().run(&mut Toy([0.0, 0.0]))
@@ -275,16 +276,17 @@ pub struct PlannerConfig {
     /// counter only at a fit). Default 1000 (all tasks of the reference).
     pub t_max: usize,
     /// `u` of eq. 2.12: a control decision `dr = G (c_D - c_C)` with a norm above `u`
-    /// is scaled down to norm `u`. Default 5 (reference).
+    /// is scaled down to norm `u`. In the gripper configuration's units, so there is
+    /// no default: [`new`](Self::new) takes it ([`StepSizes`]).
     pub step_bound: f64,
     /// Optional minimum decision norm: a smaller nonzero decision is scaled *up* to
     /// it. Off (`None`) by default. The reference forces 2, which makes the grippers
     /// chatter around a goal they cannot settle on.
     pub min_step: Option<f64>,
     /// Largest norm of one executed increment, i.e. of one *sample*. A decision of
-    /// norm `n` is executed as `ceil(n / sample_increment)` equal increments. Default
-    /// 0.05: the reference records a sample per 0.01 s tick, and drives a 5 mm
-    /// decision in about 112 ticks (0.045 mm per tick on average).
+    /// norm `n` is executed as `ceil(n / sample_increment)` equal increments. In the
+    /// gripper configuration's units, so there is no default: [`new`](Self::new)
+    /// takes it ([`StepSizes`]).
     pub sample_increment: f64,
     /// Per-DOF scales for every norm above (see the type's doc); `None` is unit scales.
     pub dof_scales: Option<DofScales>,
@@ -378,6 +380,10 @@ pub struct PlannerConfig {
     /// [`initial_paths`](Self::initial_paths) may be empty.
     #[serde(default)]
     pub prior: Option<Prior>,
+    /// What the planner's [`Trace`](crate::Trace) keeps: every record (default), the
+    /// most recent ones, or none ([`TraceRetention`]). Bound it on a long run.
+    #[serde(default)]
+    pub trace: TraceRetention,
 }
 
 fn refit_on_zero_step_default() -> bool {
@@ -389,23 +395,54 @@ fn refit_on_zero_step_default() -> bool {
 /// a solve stays within a few milliseconds.
 const MAX_DECISION_ITERATIONS: u32 = 1000;
 
+/// The two lengths every configuration needs, in the gripper configuration's units
+/// (see [`PlannerConfig`]'s norms): the library has no default for them, since a
+/// default would fix the unit.
+///
+/// The thesis's tasks, in millimetres, use a step bound of 5 and a sample increment
+/// of 0.05 (its simulator records a sample per 0.01 s tick and drives a 5 mm decision
+/// in about 112 ticks); the scenario layer supplies those values.
+///
+/// ```
+/// use dlo_planner::{Goal, PlannerConfig, StepSizes};
+///
+/// // A cable tracked in metres: 5 mm decisions in 0.05 mm samples.
+/// let steps = StepSizes { step_bound: 0.005, sample_increment: 0.000_05 };
+/// let config = PlannerConfig::new(vec![Goal::new(vec![0.0; 3], 1e-6)], Vec::new(), steps);
+/// assert_eq!(config.step_bound, 0.005);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StepSizes {
+    /// `u` of eq. 2.12, [`PlannerConfig::step_bound`] (> 0).
+    pub step_bound: f64,
+    /// The largest sample, [`PlannerConfig::sample_increment`] (> 0).
+    pub sample_increment: f64,
+}
+
 impl PlannerConfig {
-    /// A configuration with `goals`, `initial_paths` and every other parameter at its
-    /// default (documented on each field).
-    pub fn new(goals: Vec<Goal>, initial_paths: Vec<Vec<Vec<f64>>>) -> Self {
+    /// [`max_samples_per_goal`](Self::max_samples_per_goal)'s default.
+    pub const DEFAULT_MAX_SAMPLES_PER_GOAL: usize = 50_000;
+    /// [`max_samples_total`](Self::max_samples_total)'s default.
+    pub const DEFAULT_MAX_SAMPLES_TOTAL: usize = 500_000;
+
+    /// A configuration with `goals`, `initial_paths`, the step sizes `steps` and every
+    /// other parameter at its default (documented on each field; none of them is a
+    /// length).
+    pub fn new(goals: Vec<Goal>, initial_paths: Vec<Vec<Vec<f64>>>, steps: StepSizes) -> Self {
         Self {
             goals,
             initial_paths,
             n_max: 2000,
             t_max: 1000,
-            step_bound: 5.0,
+            step_bound: steps.step_bound,
             min_step: None,
-            sample_increment: 0.05,
+            sample_increment: steps.sample_increment,
             dof_scales: None,
             limits: Vec::new(),
             forbidden: Vec::new(),
-            max_samples_per_goal: 50_000,
-            max_samples_total: 500_000,
+            max_samples_per_goal: Self::DEFAULT_MAX_SAMPLES_PER_GOAL,
+            max_samples_total: Self::DEFAULT_MAX_SAMPLES_TOTAL,
             stall: Some(StallConfig::default()),
             excitation: None,
             refit_on_zero_step: refit_on_zero_step_default(),
@@ -413,6 +450,7 @@ impl PlannerConfig {
             decision: DecisionRule::Unconstrained,
             window: WindowRule::Fixed,
             prior: None,
+            trace: TraceRetention::Full,
         }
     }
 
@@ -530,6 +568,9 @@ impl PlannerConfig {
         }
         if let Some(prior) = &self.prior {
             prior.validate(m, d)?;
+        }
+        if let Some((field, value, rule)) = self.trace.check() {
+            return Err(invalid(field, value, rule));
         }
         if let Some(stall) = &self.stall {
             if stall.window == 0 {

@@ -172,8 +172,9 @@
 //! let goal = Goal::new(ToyCable::points([20.0, 10.0]), 0.01);
 //! // Initial motion: one path of two waypoints, to excite both DOF.
 //! let initial = vec![vec![vec![1.0, 0.0], vec![1.0, 1.0]]];
-//! let mut config = PlannerConfig::new(vec![goal], initial);
-//! config.sample_increment = 0.5; // each sample: an increment of at most 0.5
+//! // Decisions of at most 5 units, executed in samples (increments) of at most 0.5.
+//! let steps = StepSizes { step_bound: 5.0, sample_increment: 0.5 };
+//! let config = PlannerConfig::new(vec![goal], initial, steps);
 //! // Any dlo_jacobian::Estimator works; this is the thesis's inverse least squares.
 //! let estimator = EstimatorConfig::default().build(2, 6)?;
 //! let planner = Planner::new(config, estimator)?;
@@ -205,7 +206,7 @@ mod window;
 
 pub use config::{
     ConfigError, DEFAULT_HALF_CYCLES, DofLimit, Excitation, Goal, ObstacleId, PlannerConfig,
-    StallConfig,
+    StallConfig, StepSizes,
 };
 pub use constraint::{ConstraintKind, Constraints, LinearConstraint, PointClearance};
 pub use decision::{
@@ -213,7 +214,7 @@ pub use decision::{
     DecisionProblem, DecisionRule,
 };
 pub use failure::{EstimatorStage, Failure, PlantOperation};
-pub use observation::{Observation, mse};
+pub use observation::{MseError, Observation, mse};
 pub use planner::{Command, Phase, Planner, ZERO_STEP_RELATIVE};
 pub use plant::{Outcome, Plant};
 pub use prior::{
@@ -221,5 +222,5 @@ pub use prior::{
     least_squares_inverse,
 };
 pub use shape::{SampleSource, ShapeEstimate, ShapeFilterConfig, UpdateStats};
-pub use trace::{Event, GoalRow, SampleRecord, Stage, Trace};
+pub use trace::{Event, GoalRow, SampleRecord, Stage, Trace, TraceRetention};
 pub use window::{AdaptiveWindow, WindowRule};

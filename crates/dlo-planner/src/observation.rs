@@ -115,11 +115,54 @@ impl Observation {
 /// `N_t x 3` arrays, which averages over all `3 N_t` entries and so is a third of
 /// this value; thresholds taken from it must be multiplied by 3 to mean the same.
 ///
-/// Returns NaN if the lengths differ or are not a positive multiple of 3.
-pub fn mse(current: &[f64], desired: &[f64]) -> f64 {
-    if current.len() != desired.len() || current.is_empty() || !current.len().is_multiple_of(3) {
-        return f64::NAN;
+/// ```
+/// use dlo_planner::{MseError, mse};
+///
+/// // Two points at distances 1 and 2 from their goals: (1 + 4) / 2.
+/// let goal = [1.0, 0.0, 0.0, 1.0, 1.0, 3.0];
+/// assert_eq!(mse(&[0.0, 0.0, 0.0, 1.0, 1.0, 1.0], &goal), Ok(2.5));
+/// assert_eq!(mse(&[0.0; 3], &goal), Err(MseError::LengthMismatch { current: 3, desired: 6 }));
+/// ```
+///
+/// # Errors
+/// [`MseError`] if the lengths differ or are not a positive multiple of 3.
+pub fn mse(current: &[f64], desired: &[f64]) -> Result<f64, MseError> {
+    if current.len() != desired.len() {
+        return Err(MseError::LengthMismatch {
+            current: current.len(),
+            desired: desired.len(),
+        });
     }
+    if current.is_empty() || !current.len().is_multiple_of(3) {
+        return Err(MseError::NotPoints { len: current.len() });
+    }
+    Ok(point_mse(current, desired))
+}
+
+/// Why [`mse`] has no answer.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+pub enum MseError {
+    /// The two shapes have different lengths.
+    #[error("the shapes have {current} and {desired} coordinates: they must be equal")]
+    LengthMismatch {
+        /// `current.len()`.
+        current: usize,
+        /// `desired.len()`.
+        desired: usize,
+    },
+    /// The length is not that of at least one point.
+    #[error(
+        "a shape of {len} coordinates: it must be a positive multiple of 3 (x, y, z per point)"
+    )]
+    NotPoints {
+        /// The length of both shapes.
+        len: usize,
+    },
+}
+
+/// [`mse`] of two shapes of the same length, a positive multiple of 3 (checked by the
+/// caller).
+pub(crate) fn point_mse(current: &[f64], desired: &[f64]) -> f64 {
     let sum: f64 = current
         .iter()
         .zip(desired)
@@ -137,9 +180,16 @@ mod tests {
         // Two points: distances 1 and 2 -> (1 + 4) / 2.
         let c = [0.0, 0.0, 0.0, 1.0, 1.0, 1.0];
         let d = [1.0, 0.0, 0.0, 1.0, 1.0, 3.0];
-        assert_eq!(mse(&c, &d), 2.5);
-        assert!(mse(&c, &d[..3]).is_nan());
-        assert!(mse(&[], &[]).is_nan());
+        assert_eq!(mse(&c, &d), Ok(2.5));
+        assert_eq!(
+            mse(&c, &d[..3]),
+            Err(MseError::LengthMismatch {
+                current: 6,
+                desired: 3
+            })
+        );
+        assert_eq!(mse(&[], &[]), Err(MseError::NotPoints { len: 0 }));
+        assert_eq!(mse(&c[..4], &d[..4]), Err(MseError::NotPoints { len: 4 }));
     }
 
     #[test]

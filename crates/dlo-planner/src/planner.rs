@@ -10,7 +10,7 @@ use crate::decision::{DecisionCache, DecisionRule};
 use crate::excitation::{Dither, project};
 use crate::failure::{EstimatorStage, Failure, PlantOperation};
 use crate::model::Model;
-use crate::observation::{Observation, mse};
+use crate::observation::{Observation, point_mse};
 use crate::plant::{Outcome, Plant};
 use crate::shape::{SampleSource, ShapeEstimate, UpdateStats};
 use crate::trace::{Event, SampleRecord, Stage, Trace};
@@ -19,12 +19,14 @@ use crate::window::{PredictionWatch, WindowRule};
 mod decide;
 mod goal;
 
+use goal::GoalProgress;
+
 /// A proposal whose (scaled) norm is at most this fraction of the step bound is a
 /// zero step ([`Failure::ZeroStep`]).
 pub const ZERO_STEP_RELATIVE: f64 = 1e-12;
 
 /// Where the planner is in Algorithm 2.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Phase {
     /// Driving the initial motions: moving towards waypoint `waypoint` of path `path`.
     InitialMotion {
@@ -40,8 +42,8 @@ pub enum Phase {
     },
     /// Every goal was reached.
     Done,
-    /// The run failed; [`Planner::failure`] says why.
-    Failed,
+    /// The run failed, for this reason.
+    Failed(Failure),
 }
 
 /// The planner's answer to one observation.
@@ -93,7 +95,7 @@ struct Decision {
 fn observed_mse(obs: &Observation, goal: &[f64]) -> f64 {
     if obs.hidden() == 0 {
         // The same operations as the estimate's MSE, so the same bits noise-free.
-        return mse(obs.points.as_slice(), goal);
+        return point_mse(obs.points.as_slice(), goal);
     }
     let (sum, count) = (0..obs.points.len() / 3)
         .filter(|&i| obs.is_visible(i))
@@ -121,7 +123,8 @@ pub struct Planner {
     d: usize,
     scales: Vec<f64>,
     phase: Phase,
-    goal_started: bool,
+    /// The tracked goal's progress; reset when a goal starts.
+    progress: GoalProgress,
     segment: Option<Segment>,
     decision: Option<Decision>,
     issued: Option<Issued>,
@@ -134,17 +137,11 @@ pub struct Planner {
     observed_mse: Option<f64>,
     current_mse: Option<f64>,
     samples_total: usize,
-    samples_in_goal: usize,
-    decisions_in_goal: usize,
     since_refit: usize,
-    stall_reference: f64,
-    stall_reference_sample: usize,
-    best_mse: f64,
     /// The adaptive window's watch ([`WindowRule::Adaptive`]); `None` with a fixed one.
     watch: Option<PredictionWatch>,
     /// The constrained decision's solver, kept for the next decision of its shape.
     decision_cache: DecisionCache,
-    failure: Option<Failure>,
     trace: Trace,
 }
 
@@ -184,15 +181,13 @@ impl Planner {
             }
         };
         let mut trace = Trace {
-            estimator: String::new(),
             m,
             d,
             n_max: config.n_max,
             t_max: config.t_max,
             eps: config.goals.iter().map(|g| g.eps).collect(),
             excitation: config.excitation.clone(),
-            samples: Vec::new(),
-            events: Vec::new(),
+            ..Trace::with_retention(config.trace)
         };
         let watch =
             matches!(config.window, WindowRule::Adaptive(_)).then(|| PredictionWatch::new(m, d));
@@ -214,7 +209,7 @@ impl Planner {
             d,
             scales,
             phase,
-            goal_started: false,
+            progress: GoalProgress::default(),
             segment: None,
             decision: None,
             issued: None,
@@ -224,15 +219,9 @@ impl Planner {
             observed_mse: None,
             current_mse: None,
             samples_total: 0,
-            samples_in_goal: 0,
-            decisions_in_goal: 0,
             since_refit: 0,
-            stall_reference: f64::INFINITY,
-            stall_reference_sample: 0,
-            best_mse: f64::INFINITY,
             watch,
             decision_cache: DecisionCache::default(),
-            failure: None,
             trace,
         })
     }
@@ -249,8 +238,8 @@ impl Planner {
     }
 
     /// Where the planner is.
-    pub fn phase(&self) -> Phase {
-        self.phase
+    pub fn phase(&self) -> &Phase {
+        &self.phase
     }
 
     /// The goal being tracked, if the planner is tracking one.
@@ -316,13 +305,16 @@ impl Planner {
         match self.phase {
             Phase::Tracking { .. } => self.decision.as_ref().is_none_or(|d| d.remaining == 0),
             Phase::InitialMotion { .. } => self.segment.as_ref().is_none_or(|s| s.remaining == 0),
-            Phase::Done | Phase::Failed => false,
+            Phase::Done | Phase::Failed(_) => false,
         }
     }
 
     /// The failure, once the planner has failed.
     pub fn failure(&self) -> Option<&Failure> {
-        self.failure.as_ref()
+        match &self.phase {
+            Phase::Failed(failure) => Some(failure),
+            _ => None,
+        }
     }
 
     /// The trace so far.
@@ -345,15 +337,9 @@ impl Planner {
     /// observations, forbidden contacts, exhausted budgets, stalls and estimator
     /// failures end the run with [`Command::Failed`].
     pub fn step(&mut self, obs: &Observation) -> Command {
-        match self.phase {
+        match &self.phase {
             Phase::Done => return Command::Done,
-            Phase::Failed => {
-                return Command::Failed(
-                    self.failure
-                        .clone()
-                        .expect("a failed planner holds its failure"),
-                );
-            }
+            Phase::Failed(failure) => return Command::Failed(failure.clone()),
             _ => {}
         }
         if let Err(f) = self.validate(obs) {
@@ -361,7 +347,8 @@ impl Planner {
         }
         let (estimate, stats) = self.update_shape(obs);
         let goal = self.mse_goal();
-        let current = mse(estimate.as_slice(), &self.config.goals[goal].points);
+        // Validated: the estimate and every goal have `d` coordinates.
+        let current = point_mse(estimate.as_slice(), &self.config.goals[goal].points);
         self.current_mse = Some(current);
         self.observed_mse = Some(observed_mse(obs, &self.config.goals[goal].points));
         if let Some(issued) = self.issued.take()
@@ -429,7 +416,7 @@ impl Planner {
         operation: PlantOperation,
         error: &dyn std::error::Error,
     ) -> Failure {
-        if let Some(f) = &self.failure {
+        if let Some(f) = self.failure() {
             return f.clone();
         }
         let mut message = error.to_string();
@@ -463,7 +450,7 @@ impl Planner {
             Phase::InitialMotion { path, waypoint } => Stage::InitialMotion { path, waypoint },
             Phase::Tracking { goal } => Stage::Tracking { goal },
             // A sample is recorded before the phase can change to Done or Failed.
-            Phase::Done | Phase::Failed => Stage::Tracking {
+            Phase::Done | Phase::Failed(_) => Stage::Tracking {
                 goal: self.mse_goal(),
             },
         }
@@ -600,12 +587,13 @@ impl Planner {
             evicted = pushed.evicted,
             "sample"
         );
-        self.trace.samples.push(SampleRecord {
+        let (stage, observed_mse) = (self.stage(), self.observed_mse.unwrap_or(current));
+        self.trace.push_sample(|| SampleRecord {
             index,
-            stage: self.stage(),
+            stage,
             goal,
             mse: current,
-            observed_mse: self.observed_mse.unwrap_or(current),
+            observed_mse,
             hidden: stats.missing,
             rejected: stats.rejected,
             commanded: issued.commanded,
@@ -619,16 +607,11 @@ impl Planner {
             if let Some(watch) = self.watch.as_mut() {
                 watch.add(&dr, &dc);
             }
-            self.samples_in_goal += 1;
-            self.best_mse = self.best_mse.min(current);
             let rel = self
                 .config
                 .stall
                 .map_or(0.0, |s| s.min_relative_improvement);
-            if current < self.stall_reference * (1.0 - rel) {
-                self.stall_reference = current;
-                self.stall_reference_sample = self.samples_in_goal;
-            }
+            self.progress.sample(current, rel);
             self.since_refit += 1;
             if self.since_refit >= self.config.t_max {
                 self.since_refit = 0;
@@ -671,7 +654,7 @@ impl Planner {
                     residual_rms = report.residual_rms,
                     "model fitted"
                 );
-                self.trace.events.push(Event::Refit {
+                self.trace.push_event(Event::Refit {
                     sample: self.samples_total,
                     goal,
                     mse: current,
@@ -689,7 +672,7 @@ impl Planner {
                     kept_previous,
                     "model fit failed"
                 );
-                self.trace.events.push(Event::RefitFailed {
+                self.trace.push_event(Event::RefitFailed {
                     sample: self.samples_total,
                     goal,
                     error: e.to_string(),
@@ -731,12 +714,11 @@ impl Planner {
 
     fn fail(&mut self, failure: Failure) -> Command {
         warn!(sample = self.samples_total, %failure, "planner failed");
-        self.trace.events.push(Event::Failed {
+        self.trace.push_event(Event::Failed {
             sample: self.samples_total,
             failure: failure.clone(),
         });
-        self.failure = Some(failure.clone());
-        self.phase = Phase::Failed;
+        self.phase = Phase::Failed(failure.clone());
         self.segment = None;
         self.decision = None;
         Command::Failed(failure)
@@ -761,11 +743,11 @@ impl Planner {
             });
         }
         if let Phase::Tracking { goal } = self.phase
-            && self.samples_in_goal >= self.config.max_samples_per_goal
+            && self.progress.samples >= self.config.max_samples_per_goal
         {
             return Some(Failure::GoalBudgetExhausted {
                 goal,
-                samples: self.samples_in_goal,
+                samples: self.progress.samples,
                 budget: self.config.max_samples_per_goal,
                 mse: current,
                 eps: self.config.goals[goal].eps,
@@ -840,7 +822,7 @@ impl Planner {
                     let seg = self.segment.take().expect("set above");
                     let error = self.scaled_norm(&(&seg.target - r));
                     debug!(path, waypoint, error, "initial waypoint reached");
-                    self.trace.events.push(Event::WaypointReached {
+                    self.trace.push_event(Event::WaypointReached {
                         sample: self.samples_total,
                         path,
                         waypoint,
@@ -863,7 +845,7 @@ impl Planner {
                             mse = current,
                             "initial motions done"
                         );
-                        self.trace.events.push(Event::InitialMotionDone {
+                        self.trace.push_event(Event::InitialMotionDone {
                             sample: self.samples_total,
                             mse: current,
                         });
@@ -871,7 +853,7 @@ impl Planner {
                     }
                 }
                 Phase::Tracking { goal } => {
-                    if !self.goal_started {
+                    if !self.progress.started {
                         self.estimator.update_geometry(estimate.as_slice());
                         if let Some(f) = self.start_goal(goal, current) {
                             return self.fail(f);
@@ -905,9 +887,7 @@ impl Planner {
                     }
                 }
                 Phase::Done => return Command::Done,
-                Phase::Failed => {
-                    return Command::Failed(self.failure.clone().expect("failure is set"));
-                }
+                Phase::Failed(ref failure) => return Command::Failed(failure.clone()),
             }
         }
     }
@@ -937,7 +917,7 @@ impl Planner {
                     straight_length = d.straight_length,
                     "dithered initial segment"
                 );
-                self.trace.events.push(Event::ExcitedSegment {
+                self.trace.push_event(Event::ExcitedSegment {
                     sample: self.samples_total,
                     path,
                     waypoint,

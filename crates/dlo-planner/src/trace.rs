@@ -230,9 +230,99 @@ pub struct GoalRow {
     pub reached: bool,
 }
 
+/// How much of a run the planner's [`Trace`] keeps
+/// ([`PlannerConfig::trace`](crate::PlannerConfig::trace)).
+///
+/// A sample record holds about `3 m + 10` numbers (about 200 bytes at `m = 4`); a
+/// robot sampling at 100 Hz adds some 70 MB an hour to a full trace. The planner's
+/// decisions never read the trace, so what it keeps changes no command.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub enum TraceRetention {
+    /// Every sample and every event (default): the trace of a whole run, bounded by
+    /// [`max_samples_total`](crate::PlannerConfig::max_samples_total).
+    #[default]
+    Full,
+    /// The most recent records: at least the newest `samples` sample records and
+    /// `events` events (both at least 1), and at most twice as many; older ones are
+    /// dropped in batches and counted ([`Trace::dropped_samples`]). Memory stays
+    /// bounded however long the run. Summaries that need a whole goal
+    /// ([`Trace::goal_rows`]) see only what is kept.
+    Recent {
+        /// Sample records kept at least.
+        samples: usize,
+        /// Events kept at least.
+        events: usize,
+    },
+    /// No sample record and no event: only the counters. For a robot that logs
+    /// elsewhere (e.g. through `tracing`); [`Planner::failure`](crate::Planner::failure)
+    /// and [`Planner::phase`](crate::Planner::phase) still say how the run ended.
+    Off,
+}
+
+impl TraceRetention {
+    /// The first rule this breaks, as `(field, value, rule)`.
+    pub(crate) fn check(&self) -> Option<(&'static str, usize, &'static str)> {
+        match *self {
+            Self::Recent { samples: 0, .. } => Some((
+                "trace.samples",
+                0,
+                "must be at least 1 (TraceRetention::Off keeps none)",
+            )),
+            Self::Recent { events: 0, .. } => Some((
+                "trace.events",
+                0,
+                "must be at least 1 (TraceRetention::Off keeps none)",
+            )),
+            _ => None,
+        }
+    }
+
+    /// How many records of a kind to keep at least, `None` for all; `Some(0)` for
+    /// none.
+    fn keep(&self, kind: RecordKind) -> Option<usize> {
+        match (*self, kind) {
+            (Self::Full, _) => None,
+            (Self::Recent { samples, .. }, RecordKind::Sample) => Some(samples),
+            (Self::Recent { events, .. }, RecordKind::Event) => Some(events),
+            (Self::Off, _) => Some(0),
+        }
+    }
+}
+
+/// The two kinds of record a [`Trace`] holds.
+#[derive(Debug, Clone, Copy)]
+enum RecordKind {
+    Sample,
+    Event,
+}
+
+/// Appends `record` to `records` keeping at least the newest `keep` (all for
+/// `None`): when `records` reaches `2 keep`, its oldest `keep` are dropped, so a push
+/// costs O(1) amortised. Returns how many were dropped.
+fn push_bounded<T>(records: &mut Vec<T>, keep: Option<usize>, record: impl FnOnce() -> T) -> usize {
+    match keep {
+        None => {
+            records.push(record());
+            0
+        }
+        Some(0) => 1,
+        Some(keep) => {
+            let mut dropped = 0;
+            if records.len() >= 2 * keep {
+                dropped = records.len() - keep + 1;
+                records.drain(..dropped);
+            }
+            records.push(record());
+            dropped
+        }
+    }
+}
+
 /// Everything that happened in a run, serialisable with serde.
 ///
-/// Memory: about `3 m + 10` numbers per sample.
+/// Memory: about `3 m + 10` numbers per sample kept; what is kept is the config's
+/// [`TraceRetention`].
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Trace {
     /// The estimator's name.
@@ -252,13 +342,44 @@ pub struct Trace {
     /// older traces.
     #[serde(default)]
     pub excitation: Option<Excitation>,
-    /// One record per executed sample, in order.
+    /// One record per executed sample, in order (the newest ones only, with a
+    /// bounded [`retention`](Self::retention)).
     pub samples: Vec<SampleRecord>,
-    /// The events, in order.
+    /// The events, in order (likewise).
     pub events: Vec<Event>,
+    /// What the trace keeps.
+    #[serde(default)]
+    pub retention: TraceRetention,
+    /// Sample records dropped (or never kept) under the retention: `samples[0]` is
+    /// sample `dropped_samples` of the run.
+    #[serde(default)]
+    pub dropped_samples: usize,
+    /// Events dropped (or never kept) under the retention.
+    #[serde(default)]
+    pub dropped_events: usize,
 }
 
 impl Trace {
+    /// An empty trace keeping what `retention` says.
+    pub(crate) fn with_retention(retention: TraceRetention) -> Self {
+        Self {
+            retention,
+            ..Self::default()
+        }
+    }
+
+    /// Records a sample; `record` is called only if it is kept.
+    pub(crate) fn push_sample(&mut self, record: impl FnOnce() -> SampleRecord) {
+        let keep = self.retention.keep(RecordKind::Sample);
+        self.dropped_samples += push_bounded(&mut self.samples, keep, record);
+    }
+
+    /// Records an event.
+    pub(crate) fn push_event(&mut self, event: Event) {
+        let keep = self.retention.keep(RecordKind::Event);
+        self.dropped_events += push_bounded(&mut self.events, keep, || event);
+    }
+
     /// The successful fits: `(samples so far, goal (None for the initial fit), report)`.
     pub fn refits(&self) -> impl Iterator<Item = (usize, Option<usize>, &FitReport)> + '_ {
         self.events.iter().filter_map(|e| match e {

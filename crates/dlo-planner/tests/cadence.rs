@@ -18,7 +18,7 @@ fn multi_goal_refit_every_t_max_and_window_capped_at_n_max() {
         .map(|(t, e)| Goal::new(lin.eval(t), e))
         .collect();
     let (t_max, n_max) = (7, 20);
-    let mut config = PlannerConfig::new(goals, vec![staircase(&r0, 1.2)]);
+    let mut config = PlannerConfig::new(goals, vec![staircase(&r0, 1.2)], common::THESIS_STEPS);
     config.sample_increment = 0.2;
     config.t_max = t_max;
     config.n_max = n_max;
@@ -111,7 +111,7 @@ fn multi_goal_refit_every_t_max_and_window_capped_at_n_max() {
         let refits_in_goal = row.refit_mse.len();
         assert!(refits_in_goal <= row.samples / t_max + 1);
     }
-    assert!(mse(&plant.cable(), &lin.eval(&targets[2])) <= 1e-6);
+    assert!(mse(&plant.cable(), &lin.eval(&targets[2])).unwrap() <= 1e-6);
     let table = trace.goal_table_markdown();
     assert!(table.contains("| 2 | 0.000001 |"), "{table}");
 }
@@ -124,6 +124,7 @@ fn without_refits_the_initial_model_is_kept() {
     let mut config = PlannerConfig::new(
         vec![Goal::new(lin.eval(&[5.0, 5.0]), 1e-6)],
         vec![staircase(&r0, 1.0)],
+        common::THESIS_STEPS,
     );
     config.sample_increment = 0.5;
     config.t_max = 1_000_000;
@@ -143,6 +144,7 @@ fn a_failed_periodic_refit_keeps_the_previous_model() {
     let mut config = PlannerConfig::new(
         vec![Goal::new(lin.eval(&[6.0, 4.0]), 1e-8)],
         vec![staircase(&r0, 1.0)],
+        common::THESIS_STEPS,
     );
     config.sample_increment = 0.2;
     config.t_max = 5;

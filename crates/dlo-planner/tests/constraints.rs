@@ -146,7 +146,11 @@ const START: [f64; 3] = [0.0, 0.3, 0.0];
 
 fn config(plant: &ObstaclePlant, goal_r: [f64; 3], rule: DecisionRule) -> PlannerConfig {
     let goal = Goal::new(plant.points_at(&Vector3::from(goal_r)), 1e-4);
-    let mut config = PlannerConfig::new(vec![goal], vec![staircase(&START, 1.0)]);
+    let mut config = PlannerConfig::new(
+        vec![goal],
+        vec![staircase(&START, 1.0)],
+        common::THESIS_STEPS,
+    );
     config.sample_increment = 0.25;
     config.decision = rule;
     config

@@ -26,7 +26,11 @@ const AMPLITUDE: [f64; 4] = [2.0, 2.0, 2.0, 0.05];
 
 fn task(lin: &Linear, excitation: Option<Excitation>) -> PlannerConfig {
     let goal = Goal::new(lin.eval(&R_GOAL), 1e-4);
-    let mut config = PlannerConfig::new(vec![goal], vec![vec![WAYPOINT.to_vec()]]);
+    let mut config = PlannerConfig::new(
+        vec![goal],
+        vec![vec![WAYPOINT.to_vec()]],
+        common::THESIS_STEPS,
+    );
     config.sample_increment = 0.25;
     config.excitation = excitation;
     config
@@ -197,7 +201,7 @@ fn dithered_motion_reaches_waypoints_exactly_within_the_increment_and_the_limits
     let scales = [1.0, 1.0, 1.0, 0.1];
     let si = 0.2;
     let goal = Goal::new(lin.eval(&[3.0, 4.0, 30.0, 0.1]), 1e-6);
-    let mut config = PlannerConfig::new(vec![goal], paths.clone());
+    let mut config = PlannerConfig::new(vec![goal], paths.clone(), common::THESIS_STEPS);
     config.sample_increment = si;
     config.dof_scales = Some(DofScales::new(scales.to_vec()).unwrap());
     config.limits = vec![None, None, Some(DofLimit::new(29.0, 31.0)), None];

@@ -18,6 +18,7 @@ fn setup(seed: u64, target: [f64; 2], eps: f64) -> (Linear, PlannerConfig) {
         let mut c = PlannerConfig::new(
             vec![Goal::new(lin.eval(&target), eps)],
             vec![staircase(&[0.0, 0.0], 2.0)],
+            common::THESIS_STEPS,
         );
         c.sample_increment = 0.5;
         c
@@ -200,7 +201,7 @@ fn plant_error_reported_by_a_stepping_caller() {
     assert!(
         matches!(&f, Failure::Plant { message, operation: PlantOperation::Observe, .. } if message == "camera lost: usb timeout")
     );
-    assert_eq!(planner.phase(), Phase::Failed);
+    assert!(matches!(planner.phase(), Phase::Failed(f) if Some(f) == planner.failure()));
     // Failure is sticky.
     assert_eq!(
         planner.step(&Observation::from_slices(&lin.eval(&r), &r)),

@@ -38,7 +38,7 @@ fn one_goal_converges_in_distance_over_u_decisions() {
         .sum::<f64>()
         .sqrt();
     let goal = Goal::new(lin.eval(&r_goal), 1e-6);
-    let mut config = PlannerConfig::new(vec![goal], vec![path]);
+    let mut config = PlannerConfig::new(vec![goal], vec![path], common::THESIS_STEPS);
     config.sample_increment = 0.5;
     let planner = Planner::new(config, TestLs::boxed(m, 18)).unwrap();
     let mut plant = lin.plant(r0);
@@ -92,11 +92,15 @@ fn step_by_step_protocol_and_state() {
     let lin = Linear::random(m, 3, 2);
     let mut r = vec![0.0, 0.0];
     let goal = Goal::new(lin.eval(&[3.0, 1.0]), 1e-8);
-    let mut config = PlannerConfig::new(vec![goal], vec![vec![vec![1.0, 0.0], vec![1.0, 1.0]]]);
+    let mut config = PlannerConfig::new(
+        vec![goal],
+        vec![vec![vec![1.0, 0.0], vec![1.0, 1.0]]],
+        common::THESIS_STEPS,
+    );
     config.sample_increment = 0.25;
     let mut planner = Planner::new(config, TestLs::boxed(m, 9)).unwrap();
     assert_eq!(
-        planner.phase(),
+        *planner.phase(),
         Phase::InitialMotion {
             path: 0,
             waypoint: 0
@@ -112,14 +116,14 @@ fn step_by_step_protocol_and_state() {
                 r[1] += dr[1];
             }
             Command::GoalReached { goal, mse } => {
-                assert_eq!(planner.phase(), Phase::Done);
+                assert_eq!(*planner.phase(), Phase::Done);
                 reached = Some((goal, mse));
             }
             Command::Done => break,
             Command::Failed(f) => panic!("{f}"),
         }
         if let Phase::InitialMotion { waypoint, .. } = planner.phase() {
-            assert!(waypoint < 2);
+            assert!(*waypoint < 2);
         }
     }
     let (goal, final_mse) = reached.expect("goal reached");
@@ -139,7 +143,8 @@ fn samples_use_the_observed_configuration() {
     let lin = Linear::random(m, 4, 3);
     let r0 = vec![0.0; m];
     let goal = Goal::new(lin.eval(&[5.0, 2.0, -3.0]), 1e-6);
-    let mut config = PlannerConfig::new(vec![goal], vec![staircase(&r0, 1.0)]);
+    let mut config =
+        PlannerConfig::new(vec![goal], vec![staircase(&r0, 1.0)], common::THESIS_STEPS);
     config.sample_increment = 0.5;
     let planner = Planner::new(config, TestLs::boxed(m, 12)).unwrap();
     let mut plant = lin.plant(r0);
@@ -177,7 +182,8 @@ fn limits_clamp_the_command_and_show_in_the_trace() {
     let r0 = vec![0.0, 0.0, 30.0];
     let target = [6.0, -4.0, 60.0];
     let goal = Goal::new(lin.eval(&target), 1e-6);
-    let mut config = PlannerConfig::new(vec![goal], vec![staircase(&r0, 1.0)]);
+    let mut config =
+        PlannerConfig::new(vec![goal], vec![staircase(&r0, 1.0)], common::THESIS_STEPS);
     config.sample_increment = 0.5;
     config.limits = vec![None, None, Some(DofLimit::new(15.0, 45.0))];
     config.max_samples_per_goal = 2000;
@@ -210,6 +216,7 @@ fn limits_reject_out_of_range_waypoints() {
     let mut config = PlannerConfig::new(
         vec![Goal::new(lin.eval(&[0.0, 0.0]), 1.0)],
         vec![vec![vec![0.0, 50.0]]],
+        common::THESIS_STEPS,
     );
     config.limits = vec![None, Some(DofLimit::new(15.0, 45.0))];
     let err = Planner::new(config, TestLs::boxed(2, 6)).unwrap_err();
@@ -224,7 +231,8 @@ fn two_grippers_m12() {
     let r0 = vec![0.0; m];
     let r_goal: Vec<f64> = (0..m).map(|i| ((i as f64) * 0.7).sin() * 6.0).collect();
     let goal = Goal::new(lin.eval(&r_goal), 1e-6);
-    let mut config = PlannerConfig::new(vec![goal], vec![staircase(&r0, 1.0)]);
+    let mut config =
+        PlannerConfig::new(vec![goal], vec![staircase(&r0, 1.0)], common::THESIS_STEPS);
     config.sample_increment = 0.5;
     let planner = Planner::new(config, TestLs::boxed(m, 3 * n_t)).unwrap();
     let mut plant = lin.plant(r0);
@@ -232,7 +240,7 @@ fn two_grippers_m12() {
     assert!(outcome.is_done(), "{:?}", outcome.result);
     assert_eq!(outcome.trace.m, 12);
     assert!(outcome.trace.samples.iter().all(|s| s.dr.len() == 12));
-    assert!(mse(&plant.cable(), &lin.eval(&r_goal)) <= 1e-6);
+    assert!(mse(&plant.cable(), &lin.eval(&r_goal)).unwrap() <= 1e-6);
 }
 
 #[test]
@@ -241,7 +249,11 @@ fn dof_scales_bound_the_scaled_norm() {
     let m = 2;
     let lin = Linear::random(m, 3, 7);
     let goal = Goal::new(lin.eval(&[0.0, 2.0]), 1e-8);
-    let mut config = PlannerConfig::new(vec![goal], vec![vec![vec![0.2, 0.0], vec![0.2, 0.2]]]);
+    let mut config = PlannerConfig::new(
+        vec![goal],
+        vec![vec![vec![0.2, 0.0], vec![0.2, 0.2]]],
+        common::THESIS_STEPS,
+    );
     config.sample_increment = 0.5;
     config.dof_scales = Some(dlo_jacobian::DofScales::new(vec![1.0, 0.1]).unwrap());
     let planner = Planner::new(config, TestLs::boxed(m, 9)).unwrap();
@@ -268,7 +280,7 @@ fn identical_inputs_give_bit_identical_traces() {
             Goal::new(lin.eval(&[3.0, 1.0, -2.0, 4.0]), 0.5),
             Goal::new(lin.eval(&[-3.0, 5.0, 0.0, 1.0]), 1e-4),
         ];
-        let mut config = PlannerConfig::new(goals, vec![staircase(&r0, 1.5)]);
+        let mut config = PlannerConfig::new(goals, vec![staircase(&r0, 1.5)], common::THESIS_STEPS);
         config.sample_increment = 0.3;
         config.t_max = 13;
         config.n_max = 40;

@@ -76,7 +76,11 @@ const EPS: f64 = 0.3;
 
 fn config(filter: ShapeFilterConfig) -> PlannerConfig {
     let goal = Goal::new(cable(&TARGET), EPS);
-    let mut c = PlannerConfig::new(vec![goal], vec![staircase(&[0.0, 0.0], 2.0)]);
+    let mut c = PlannerConfig::new(
+        vec![goal],
+        vec![staircase(&[0.0, 0.0], 2.0)],
+        common::THESIS_STEPS,
+    );
     c.sample_increment = 0.05;
     c.step_bound = 2.0;
     c.n_max = 2000;
@@ -109,7 +113,7 @@ fn the_shape_estimate_reaches_what_the_raw_observations_cannot() {
         let mut plant = tracked(seed, 0.0, 0);
         let outcome = run(ShapeFilterConfig::for_tracker(SIGMA), &mut plant);
         assert!(outcome.is_done(), "seed {seed}: {:?}", outcome.result);
-        let truth = mse(&plant.cable(), &cable(&TARGET));
+        let truth = mse(&plant.cable(), &cable(&TARGET)).unwrap();
         assert!(truth <= EPS, "seed {seed}: true MSE {truth}");
         // The trace has both: the raw observation is the noisier one.
         let last = outcome.trace.samples.last().unwrap();
@@ -123,7 +127,7 @@ fn outliers_and_hidden_points_are_survived() {
         let mut plant = tracked(seed, 0.02, 3);
         let outcome = run(ShapeFilterConfig::for_tracker(SIGMA), &mut plant);
         assert!(outcome.is_done(), "seed {seed}: {:?}", outcome.result);
-        let truth = mse(&plant.cable(), &cable(&TARGET));
+        let truth = mse(&plant.cable(), &cable(&TARGET)).unwrap();
         assert!(truth <= EPS, "seed {seed}: true MSE {truth}");
         let samples = &outcome.trace.samples;
         assert!(samples.iter().all(|s| s.hidden == 3));

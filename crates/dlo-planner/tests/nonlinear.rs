@@ -30,7 +30,7 @@ fn config(t_max: usize, refit_on_zero_step: bool) -> PlannerConfig {
         vec![start[0] + 1.0, start[1] + 1.0],
         vec![start[0], start[1] + 1.0],
     ]];
-    let mut c = PlannerConfig::new(vec![goal], initial);
+    let mut c = PlannerConfig::new(vec![goal], initial, common::THESIS_STEPS);
     c.sample_increment = 0.25;
     c.step_bound = 2.0;
     c.t_max = t_max;
@@ -59,7 +59,7 @@ fn periodic_refit_is_needed() {
 
     // With a refit every 20 samples the model follows the turning Jacobian.
     assert!(with.is_done(), "{:?}", with.result);
-    assert!(mse(&cable(&r_with), &target) <= 1e-4);
+    assert!(mse(&cable(&r_with), &target).unwrap() <= 1e-4);
     assert!(with.trace.refits().count() > 5);
 
     // With the initial model only, the planner settles on a spurious fixed point where
@@ -74,7 +74,7 @@ fn periodic_refit_is_needed() {
         }
         other => panic!("expected a failure, got {other:?}"),
     }
-    assert!(mse(&cable(&r_without), &target) > 100.0);
+    assert!(mse(&cable(&r_without), &target).unwrap() > 100.0);
     assert_eq!(without.trace.refits().count(), 1);
     // It got stuck: over the last half of its samples the MSE did not improve by 1 %.
     let mses: Vec<f64> = without.trace.goal_samples(0).map(|s| s.mse).collect();
@@ -97,7 +97,7 @@ fn a_refit_at_the_stale_models_stationary_point_gets_there_too() {
     // Fitting the window again there (and at the next such point) gets to the goal.
     let (outcome, r) = run(200, true);
     assert!(outcome.is_done(), "{:?}", outcome.result);
-    assert!(mse(&cable(&r), &target) <= 1e-4);
+    assert!(mse(&cable(&r), &target).unwrap() <= 1e-4);
     assert!(outcome.trace.refits().count() > 2);
 }
 
@@ -126,7 +126,7 @@ fn an_adaptive_window_drops_the_samples_a_turned_jacobian_made_stale() {
         ..AdaptiveWindow::default()
     }));
     assert!(adaptive.is_done(), "{:?}", adaptive.result);
-    assert!(mse(&cable(&r), &target) <= 1e-4);
+    assert!(mse(&cable(&r), &target).unwrap() <= 1e-4);
     let cuts: Vec<(usize, usize)> = adaptive
         .trace
         .events
@@ -152,7 +152,11 @@ fn an_adaptive_window_leaves_a_model_that_predicts_alone() {
     let start = vec![0.0, 0.0];
     let goal = Goal::new(lin.eval(&[6.0, -4.0]), 1e-6);
     let run = |window| {
-        let mut c = PlannerConfig::new(vec![goal.clone()], vec![common::staircase(&start, 1.0)]);
+        let mut c = PlannerConfig::new(
+            vec![goal.clone()],
+            vec![common::staircase(&start, 1.0)],
+            common::THESIS_STEPS,
+        );
         c.window = window;
         let planner = Planner::new(c, TestLs::boxed(2, 6)).unwrap();
         planner.run(&mut lin.plant(start.clone()))

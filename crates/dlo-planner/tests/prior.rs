@@ -146,7 +146,7 @@ fn a_grasp_between_or_beyond_the_points_is_interpolated_or_extrapolated() {
 
 fn config(prior: Option<Prior>, paths: Vec<Vec<Vec<f64>>>) -> PlannerConfig {
     let goal = Goal::new(bending(0.01, 0.02)(&[8.0, -12.0, 0.3]), 1e-3);
-    let mut c = PlannerConfig::new(vec![goal], paths);
+    let mut c = PlannerConfig::new(vec![goal], paths, common::THESIS_STEPS);
     c.sample_increment = 0.1;
     c.step_bound = 2.0;
     c.t_max = 50;
@@ -191,7 +191,7 @@ fn the_prior_starts_a_task_without_an_initial_motion() {
     ] {
         let (outcome, cable) = run(config(Some(prior(usage)), Vec::new()));
         assert!(outcome.is_done(), "{usage:?}: {:?}", outcome.result);
-        assert!(mse(&cable, &goal) <= 1e-3, "{usage:?}");
+        assert!(mse(&cable, &goal).unwrap() <= 1e-3, "{usage:?}");
         // The first decision comes before any sample: from the prior.
         let first = outcome
             .trace

@@ -19,7 +19,7 @@ fn every_estimator_reaches_linear_goals() {
             Goal::new(lin.eval(&targets[0]), 0.5),
             Goal::new(lin.eval(&targets[1]), 1e-3),
         ];
-        let mut config = PlannerConfig::new(goals, vec![staircase(&r0, 2.0)]);
+        let mut config = PlannerConfig::new(goals, vec![staircase(&r0, 2.0)], common::THESIS_STEPS);
         config.sample_increment = 0.5;
         config.t_max = 25;
         config.n_max = 200;
@@ -30,7 +30,7 @@ fn every_estimator_reaches_linear_goals() {
         assert!(outcome.is_done(), "{kind}: {:?}", outcome.result);
         assert_eq!(outcome.trace.estimator, kind.name());
         assert!(
-            mse(&plant.cable(), &lin.eval(&targets[1])) <= 1e-3,
+            mse(&plant.cable(), &lin.eval(&targets[1])).unwrap() <= 1e-3,
             "{kind}"
         );
     }
@@ -61,6 +61,7 @@ fn nonlinear_run(
             vec![start[0] + 1.0, start[1] + 1.0],
             vec![start[0], start[1] + 1.0],
         ]],
+        common::THESIS_STEPS,
     );
     config.sample_increment = 0.25;
     config.step_bound = 2.0;
@@ -73,7 +74,7 @@ fn nonlinear_run(
     let mut plant = MapPlant::new(start, cable);
     let outcome = planner.run(&mut plant);
     let fits = outcome.trace.refits().count();
-    (outcome.result, mse(&plant.cable(), &target), fits)
+    (outcome.result, mse(&plant.cable(), &target).unwrap(), fits)
 }
 
 #[test]

@@ -2,7 +2,9 @@
 //! arrays or nested lists, validated when it is made.
 
 use dlo_jacobian::{DofScales, EstimatorConfig};
-use dlo_planner::{DofLimit, Excitation, Goal, ObstacleId, Planner, PlannerConfig, StallConfig};
+use dlo_planner::{
+    DofLimit, Excitation, Goal, ObstacleId, Planner, PlannerConfig, StallConfig, StepSizes,
+};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
@@ -21,7 +23,9 @@ use crate::fit::estimator_config;
 ///     or a list of waypoints, driven in order along straight lines.
 /// n_max: samples kept in the window. t_max: refit every t_max samples.
 /// sample_increment: the largest norm of one executed increment (one sample).
-/// step_bound: u of eq. 2.12 (default 5). estimator, estimator_options: the
+/// step_bound: u of eq. 2.12, the largest norm of one control decision (keyword,
+///     required: a length has no unit-free default; the thesis uses 5 mm with
+///     sample_increment 0.05 mm). estimator, estimator_options: the
 ///     estimator's name and its configuration's fields (e.g. `{"rcond": 1e-6}`).
 /// dof: gripper DOF m, inferred from the first waypoint (or dof_scales, limits,
 ///     excitation) when not given. dof_scales: per-DOF scales of every norm (also
@@ -105,7 +109,7 @@ impl PyPlannerConfig {
     #[new]
     #[pyo3(signature = (
         goals, thresholds, initial_paths, n_max, t_max, sample_increment, *,
-        step_bound=None, estimator="inverse-ls", estimator_options=None, dof=None,
+        step_bound, estimator="inverse-ls", estimator_options=None, dof=None,
         dof_scales=None, min_step=None, limits=None, forbidden=None, goal_forbidden=None,
         max_samples_per_goal=None, max_samples_total=None, stall=true, stall_window=None,
         stall_min_improvement=None, excitation=None, half_cycles=None,
@@ -118,7 +122,7 @@ impl PyPlannerConfig {
         n_max: usize,
         t_max: usize,
         sample_increment: f64,
-        step_bound: Option<f64>,
+        step_bound: f64,
         estimator: &str,
         estimator_options: Option<&Bound<'_, PyDict>>,
         dof: Option<usize>,
@@ -176,13 +180,13 @@ impl PyPlannerConfig {
             })
             .collect();
 
-        let mut config = PlannerConfig::new(goals, paths);
+        let steps = StepSizes {
+            step_bound,
+            sample_increment,
+        };
+        let mut config = PlannerConfig::new(goals, paths, steps);
         config.n_max = n_max;
         config.t_max = t_max;
-        config.sample_increment = sample_increment;
-        if let Some(u) = step_bound {
-            config.step_bound = u;
-        }
         config.min_step = min_step;
         let scales = dof_scales
             .map(|s| DofScales::new(s).map_err(|e| errors::jacobian(&e)))

@@ -166,5 +166,5 @@ pub(crate) fn fit(
 pub(crate) fn mse(current: &Bound<'_, PyAny>, desired: &Bound<'_, PyAny>) -> PyResult<f64> {
     let c = arrays::points(current, None, "current")?;
     let d = arrays::points(desired, Some(c.len() / 3), "desired")?;
-    Ok(dlo_planner::mse(&c, &d))
+    dlo_planner::mse(&c, &d).map_err(|e| value_error(e.to_string()))
 }

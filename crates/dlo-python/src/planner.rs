@@ -337,7 +337,7 @@ impl PyPlanner {
             Phase::InitialMotion { .. } => "initial_motion",
             Phase::Tracking { .. } => "tracking",
             Phase::Done => "done",
-            Phase::Failed => "failed",
+            Phase::Failed(_) => "failed",
         }
     }
 
@@ -345,7 +345,7 @@ impl PyPlanner {
     #[getter]
     fn initial_waypoint(&self) -> Option<(usize, usize)> {
         match self.lock().phase() {
-            Phase::InitialMotion { path, waypoint } => Some((path, waypoint)),
+            Phase::InitialMotion { path, waypoint } => Some((*path, *waypoint)),
             _ => None,
         }
     }

@@ -33,6 +33,7 @@ def config(**kw):
         n_max=400,
         t_max=100,
         sample_increment=0.2,
+        step_bound=5.0,
     )
     args.update(kw)
     return dlo.PlannerConfig(**args)

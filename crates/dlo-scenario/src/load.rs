@@ -791,7 +791,7 @@ fn validate_sizes(s: &Scenario, m: usize) -> Result<(), ScenarioError> {
     )?;
     let budget = p
         .max_samples_total
-        .unwrap_or(dlo_planner::PlannerConfig::new(Vec::new(), Vec::new()).max_samples_total);
+        .unwrap_or(dlo_planner::PlannerConfig::DEFAULT_MAX_SAMPLES_TOTAL);
     limits::window_memory(p.n_max, budget, m, s.tracking_points)?;
     let d = 3 * s.tracking_points;
     if matches!(p.estimator, EstimatorSpec::InverseLeastSquares(_))

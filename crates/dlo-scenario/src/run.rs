@@ -7,7 +7,7 @@ use std::time::Instant;
 use dlo_jacobian::DofScales;
 use dlo_planner::{
     Command, DofLimit, Excitation, Goal, ObstacleId, Phase, Planner, PlannerConfig, Plant,
-    PlantOperation, ShapeFilterConfig, StallConfig, mse,
+    PlantOperation, ShapeFilterConfig, StallConfig, StepSizes, mse,
 };
 
 use crate::error::ScenarioError;
@@ -269,7 +269,11 @@ fn planner_for(
                 .collect()
         })
         .collect();
-    let mut config = PlannerConfig::new(goals, paths);
+    let steps = StepSizes {
+        step_bound: p.step_bound,
+        sample_increment: p.sample_increment,
+    };
+    let mut config = PlannerConfig::new(goals, paths, steps);
     config.n_max = opts.n_max.unwrap_or(p.n_max);
     config.t_max = opts.t_max.unwrap_or(p.t_max);
     if let Some(b) = opts.refit_on_zero_step.or(p.refit_on_zero_step) {
@@ -278,9 +282,7 @@ fn planner_for(
     config.decision = opts.decision.clone().unwrap_or_else(|| p.decision_rule());
     config.window = opts.window.or(p.window).unwrap_or_default();
     config.prior = prior_spec.map(|spec| prior_for(s, &spec));
-    config.step_bound = p.step_bound;
     config.min_step = p.min_step;
-    config.sample_increment = p.sample_increment;
     let scales = match &p.dof_scales {
         Some(v) => Some(DofScales::new(to_internal(v, &rotations)).map_err(|e| {
             ScenarioError::Invalid {
@@ -480,7 +482,9 @@ pub fn run(
         .collect();
     let true_mse = |sim: &Simulation, goal: usize| {
         let truth: Vec<f64> = sim.tracking().into_iter().flatten().collect();
-        mse(&truth, &flat_goals[goal])
+        // The goals were checked to have the scene's tracking points at load; a
+        // shape that cannot be compared is as far from its goal as can be.
+        mse(&truth, &flat_goals[goal]).unwrap_or(f64::INFINITY)
     };
     let mut observations = 0usize;
     let mut hidden_points = 0usize;
@@ -531,7 +535,7 @@ pub fn run(
                     Phase::InitialMotion { .. } => "initial motions",
                     Phase::Tracking { .. } => "tracking",
                     Phase::Done => "done",
-                    Phase::Failed => "failed",
+                    Phase::Failed(_) => "failed",
                 },
                 goal: planner.current_goal().map_or(0, |g| g + 1),
                 goals: n_goals,

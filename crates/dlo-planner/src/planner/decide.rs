@@ -81,7 +81,7 @@ impl Planner {
         };
         let increments = ((norm / self.config.sample_increment).ceil() as usize).max(1);
         dr /= increments as f64;
-        self.decisions_in_goal += 1;
+        self.progress.decisions += 1;
         debug!(
             goal,
             sample = self.samples_total,
@@ -91,7 +91,7 @@ impl Planner {
             increments,
             "decision"
         );
-        self.trace.events.push(Event::Decision {
+        self.trace.push_event(Event::Decision {
             sample: self.samples_total,
             goal,
             mse: current,
@@ -175,7 +175,7 @@ impl Planner {
         if !bounded.active.is_empty() {
             debug!(goal, sample = self.samples_total, active = ?bounded.active, "constrained decision");
         }
-        self.trace.events.push(Event::ConstrainedDecision {
+        self.trace.push_event(Event::ConstrainedDecision {
             sample: self.samples_total,
             goal,
             rows: bounded.rows,

@@ -5,6 +5,61 @@ use dlo_jacobian::Estimator;
 use tracing::info;
 
 use super::{Command, Phase, Planner};
+
+/// Where the tracked goal stands: whether it was started, what it has cost and the
+/// stall test's reference.
+#[derive(Debug, Clone, PartialEq)]
+pub(super) struct GoalProgress {
+    /// Whether [`Planner::start_goal`] ran for it.
+    pub(super) started: bool,
+    /// Samples executed while tracking it.
+    pub(super) samples: usize,
+    /// Control decisions made for it.
+    pub(super) decisions: usize,
+    /// The MSE the stall test measures improvement against.
+    pub(super) stall_reference: f64,
+    /// `samples` when that reference was set.
+    pub(super) stall_reference_sample: usize,
+    /// The lowest MSE seen on it.
+    pub(super) best_mse: f64,
+}
+
+impl Default for GoalProgress {
+    /// A goal not started yet.
+    fn default() -> Self {
+        Self {
+            started: false,
+            samples: 0,
+            decisions: 0,
+            stall_reference: f64::INFINITY,
+            stall_reference_sample: 0,
+            best_mse: f64::INFINITY,
+        }
+    }
+}
+
+impl GoalProgress {
+    /// A goal started at MSE `current`.
+    fn started_at(current: f64) -> Self {
+        Self {
+            started: true,
+            stall_reference: current,
+            best_mse: current,
+            ..Self::default()
+        }
+    }
+
+    /// Counts a sample that left the MSE at `current`: an improvement by more than
+    /// the relative `min_improvement` on the reference becomes the new reference.
+    pub(super) fn sample(&mut self, current: f64, min_improvement: f64) {
+        self.samples += 1;
+        self.best_mse = self.best_mse.min(current);
+        if current < self.stall_reference * (1.0 - min_improvement) {
+            self.stall_reference = current;
+            self.stall_reference_sample = self.samples;
+        }
+    }
+}
 use crate::failure::{EstimatorStage, Failure};
 use crate::trace::Event;
 use crate::window::WindowRule;
@@ -14,7 +69,7 @@ impl Planner {
     pub(super) fn start_goal(&mut self, goal: usize, current: f64) -> Option<Failure> {
         if goal == 0 {
             if self.config.initial_paths.is_empty() {
-                self.trace.events.push(Event::InitialMotionDone {
+                self.trace.push_event(Event::InitialMotionDone {
                     sample: self.samples_total,
                     mse: current,
                 });
@@ -35,17 +90,12 @@ impl Planner {
             eps = self.config.goals[goal].eps,
             "goal started"
         );
-        self.trace.events.push(Event::GoalStarted {
+        self.trace.push_event(Event::GoalStarted {
             sample: self.samples_total,
             goal,
             mse: current,
         });
-        self.goal_started = true;
-        self.samples_in_goal = 0;
-        self.decisions_in_goal = 0;
-        self.stall_reference = current;
-        self.stall_reference_sample = 0;
-        self.best_mse = current;
+        self.progress = GoalProgress::started_at(current);
         None
     }
 
@@ -54,23 +104,23 @@ impl Planner {
             goal,
             sample = self.samples_total,
             mse = current,
-            samples_in_goal = self.samples_in_goal,
-            decisions = self.decisions_in_goal,
+            samples_in_goal = self.progress.samples,
+            decisions = self.progress.decisions,
             "goal reached"
         );
-        self.trace.events.push(Event::GoalReached {
+        self.trace.push_event(Event::GoalReached {
             sample: self.samples_total,
             goal,
             mse: current,
-            samples_in_goal: self.samples_in_goal,
-            decisions: self.decisions_in_goal,
+            samples_in_goal: self.progress.samples,
+            decisions: self.progress.decisions,
         });
         if goal + 1 < self.config.goals.len() {
             self.phase = Phase::Tracking { goal: goal + 1 };
-            self.goal_started = false;
+            self.progress = GoalProgress::default();
         } else {
             info!(samples = self.samples_total, "all goals reached");
-            self.trace.events.push(Event::Done {
+            self.trace.push_event(Event::Done {
                 sample: self.samples_total,
             });
             self.phase = Phase::Done;
@@ -104,7 +154,7 @@ impl Planner {
             to,
             "window cut"
         );
-        self.trace.events.push(Event::WindowCut {
+        self.trace.push_event(Event::WindowCut {
             sample: self.samples_total,
             goal,
             prediction_error: error,
@@ -118,16 +168,17 @@ impl Planner {
 
     pub(super) fn stall_failure(&self, goal: usize, current: f64) -> Option<Failure> {
         let stall = self.config.stall?;
-        let since = self.samples_in_goal - self.stall_reference_sample;
+        let p = &self.progress;
+        let since = p.samples - p.stall_reference_sample;
         (since >= stall.window).then(|| Failure::Stalled {
             goal,
             window: stall.window,
             min_relative_improvement: stall.min_relative_improvement,
-            reference_mse: self.stall_reference,
-            best_mse: self.best_mse,
+            reference_mse: p.stall_reference,
+            best_mse: p.best_mse,
             mse: current,
             eps: self.config.goals[goal].eps,
-            samples_in_goal: self.samples_in_goal,
+            samples_in_goal: p.samples,
         })
     }
 }

@@ -4,10 +4,16 @@
 #![allow(dead_code, unreachable_pub)]
 
 use dlo_jacobian::{Estimator, FitReport, JacobianError, Sample, SampleWindow};
-use dlo_planner::{Observation, ObstacleId, Plant};
+use dlo_planner::{Observation, ObstacleId, Plant, StepSizes};
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
+
+/// The thesis's step sizes (millimetres): a step bound of 5 in samples of 0.05.
+pub const THESIS_STEPS: StepSizes = StepSizes {
+    step_bound: 5.0,
+    sample_increment: 0.05,
+};
 
 /// Forward least squares over the window (`A = argmin ||R A^T - C||`, via SVD),
 /// then `G = pinv(A)`. Fails with `RankDeficient` when `dR` has rank < m.

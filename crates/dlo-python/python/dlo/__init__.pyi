@@ -48,7 +48,9 @@ class PlannerConfig:
         array or a list of waypoints, driven in order along straight lines.
     n_max: samples kept in the window; t_max: refit every t_max samples.
     sample_increment: the largest norm of one executed increment (one sample).
-    step_bound: u of eq. 2.12 (default 5).
+    step_bound: u of eq. 2.12, the largest norm of one control decision (keyword,
+        required: a length has no unit-free default; the thesis uses 5 mm with
+        sample_increment 0.05 mm).
     estimator, estimator_options: the estimator's name and its configuration's
         fields (e.g. ``{"rcond": 1e-6}``); unknown fields raise ``ValueError``.
     dof: gripper DOF m; inferred from the first waypoint (or dof_scales, limits,
@@ -77,7 +79,7 @@ class PlannerConfig:
         t_max: int,
         sample_increment: float,
         *,
-        step_bound: float | None = None,
+        step_bound: float,
         estimator: EstimatorName | str = "inverse-ls",
         estimator_options: dict[str, Any] | None = None,
         dof: int | None = None,
