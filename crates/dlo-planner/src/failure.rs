@@ -1,4 +1,9 @@
 //! Why a run ended without reaching every goal.
+//!
+//! A failure's fields hold goal *indices* (from 0, as in
+//! [`PlannerConfig::goals`](crate::PlannerConfig::goals)); its message names the goal
+//! both ways, "goal 5 (index 4)", so that it reads beside summaries and tables that
+//! count goals from 1 (the thesis's "Cfg 5").
 
 use serde::{Deserialize, Serialize};
 
@@ -56,7 +61,8 @@ impl std::fmt::Display for PlantOperation {
 pub enum Failure {
     /// The goal used its whole sample budget (`max_samples_per_goal`).
     #[error(
-        "goal index {goal}: sample budget exhausted ({samples} samples, budget {budget}); MSE {mse:.6} still above eps {eps}"
+        "goal {} (index {goal}): sample budget exhausted ({samples} samples, budget {budget}); MSE {mse:.6} still above eps {eps}",
+        .goal + 1
     )]
     GoalBudgetExhausted {
         /// Goal index.
@@ -72,7 +78,8 @@ pub enum Failure {
     },
     /// The run used its whole sample budget (`max_samples_total`).
     #[error(
-        "total sample budget exhausted ({samples} samples, budget {budget}) while working on goal index {goal} (MSE {mse:.6})"
+        "total sample budget exhausted ({samples} samples, budget {budget}) while working on goal {} (index {goal}) (MSE {mse:.6})",
+        .goal + 1
     )]
     TotalBudgetExhausted {
         /// Samples in the run.
@@ -86,7 +93,8 @@ pub enum Failure {
     },
     /// No MSE progress over the stall window (a plateau or an oscillation).
     #[error(
-        "goal index {goal}: stalled: no MSE decrease of {min_relative_improvement} (relative) below {reference_mse:.6} in the last {window} samples (best {best_mse:.6}, now {mse:.6}, eps {eps})"
+        "goal {} (index {goal}): stalled: no MSE decrease of {min_relative_improvement} (relative) below {reference_mse:.6} in the last {window} samples (best {best_mse:.6}, now {mse:.6}, eps {eps})",
+        .goal + 1
     )]
     Stalled {
         /// Goal index.
@@ -147,7 +155,8 @@ pub enum Failure {
     },
     /// The cable touched an obstacle that is forbidden now.
     #[error(
-        "forbidden contact with obstacle {obstacle} (goal {goal:?}, after {samples} samples, MSE {mse:.6})"
+        "forbidden contact with obstacle {obstacle} ({}, after {samples} samples, MSE {mse:.6})",
+        .goal.map_or_else(|| "during the initial motions".to_owned(), |g| format!("goal {} (index {g})", g + 1))
     )]
     ForbiddenContact {
         /// The obstacle touched.
@@ -178,7 +187,8 @@ pub enum Failure {
     /// [`PlannerConfig::refit_on_zero_step`](crate::PlannerConfig::refit_on_zero_step),
     /// also according to the model fitted again at that point).
     #[error(
-        "goal index {goal}: the model proposes a zero step (norm {norm:.3e}) at MSE {mse:.6} above eps {eps}"
+        "goal {} (index {goal}): the model proposes a zero step (norm {norm:.3e}) at MSE {mse:.6} above eps {eps}",
+        .goal + 1
     )]
     ZeroStep {
         /// Goal index.
@@ -192,7 +202,8 @@ pub enum Failure {
     },
     /// No increment keeps every constraint of the constrained decision.
     #[error(
-        "goal index {goal}: no increment keeps every constraint (MSE {mse:.6}); binding: {}",
+        "goal {} (index {goal}): no increment keeps every constraint (MSE {mse:.6}); binding: {}",
+        .goal + 1,
         list(.binding)
     )]
     Infeasible {
@@ -206,7 +217,8 @@ pub enum Failure {
     /// The constraints leave no motion towards the goal: the constrained decision is
     /// (nearly) zero although the model's proposal is not.
     #[error(
-        "goal index {goal}: the constraints block every move towards the goal (proposal norm {proposed_norm:.3e}, allowed {norm:.3e}, MSE {mse:.6}); active: {}",
+        "goal {} (index {goal}): the constraints block every move towards the goal (proposal norm {proposed_norm:.3e}, allowed {norm:.3e}, MSE {mse:.6}); active: {}",
+        .goal + 1,
         list(.active)
     )]
     Blocked {
@@ -223,7 +235,8 @@ pub enum Failure {
     },
     /// The solver of the constrained decision stopped without an answer.
     #[error(
-        "goal index {goal}: the constrained decision's solver stopped with {status} after {iterations} iterations (MSE {mse:.6})"
+        "goal {} (index {goal}): the constrained decision's solver stopped with {status} after {iterations} iterations (MSE {mse:.6})",
+        .goal + 1
     )]
     DecisionSolver {
         /// Goal index.
@@ -245,4 +258,39 @@ pub enum Failure {
         /// The rule it broke.
         rule: String,
     },
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn messages_name_the_goal_from_1_and_its_index() {
+        let stalled = Failure::ZeroStep {
+            goal: 4,
+            norm: 0.0,
+            mse: 2.0,
+            eps: 1.0,
+        };
+        assert!(
+            stalled.to_string().starts_with("goal 5 (index 4): "),
+            "{stalled}"
+        );
+        let touched = |goal| Failure::ForbiddenContact {
+            obstacle: ObstacleId(2),
+            goal,
+            samples: 7,
+            mse: 1.0,
+        };
+        assert!(
+            touched(Some(0))
+                .to_string()
+                .contains("(goal 1 (index 0), after 7 samples")
+        );
+        assert!(
+            touched(None)
+                .to_string()
+                .contains("(during the initial motions, after")
+        );
+    }
 }

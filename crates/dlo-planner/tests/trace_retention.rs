@@ -54,11 +54,7 @@ fn bounded_retention_keeps_the_newest_records_and_changes_no_command() {
         "{}",
         kept.samples.len()
     );
-    assert!(
-        (4..8).contains(&kept.events.len()),
-        "{}",
-        kept.events.len()
-    );
+    assert!((4..8).contains(&kept.events.len()), "{}", kept.events.len());
     assert_eq!(kept.dropped_samples + kept.samples.len(), total);
     assert_eq!(kept.dropped_events + kept.events.len(), events);
     // The records kept are the newest, unchanged; the first is sample `dropped`.
