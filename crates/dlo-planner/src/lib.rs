@@ -137,13 +137,14 @@
 //!
 //! This crate depends on `dlo-jacobian`, `nalgebra`, `clarabel` (the constrained
 //! decision's solver), `serde`, `thiserror` and `tracing` only; never on the
-//! simulator (`dlo-rod`) or on a geometry crate (`parry`). A test (`tests/dependencies.rs`) checks the resolved dependency graph.
+//! simulator (`dlo-rod`) or on a geometry crate (`parry`). `cargo xtask check-deps`
+//! checks the resolved dependency graph (and `cargo test` runs that check).
 //!
 //! # Example: a user's own plant
 //!
 //! ```
 //! use dlo_jacobian::EstimatorConfig;
-//! use dlo_planner::{Goal, Observation, Planner, PlannerConfig, Plant};
+//! use dlo_planner::{Goal, Observation, Planner, PlannerConfig, Plant, StepSizes};
 //!
 //! /// A toy "cable" of two tracking points that moves linearly with a 2-DOF gripper.
 //! struct ToyCable {

@@ -3,7 +3,7 @@
 //! estimate the goal is out of reach (the observed MSE has a floor of `3 sigma^2`,
 //! above the threshold); with it the goal is reached on the *true* shape.
 
-mod common;
+use crate::common;
 
 use common::{MapPlant, staircase};
 use dlo_jacobian::EstimatorKind;

@@ -2,7 +2,7 @@
 //! rigid motion it generalises, and the planner starting, regularised and running on
 //! it alone, without an initial motion, on a plant that bends as the prior says.
 
-mod common;
+use crate::common;
 
 use common::{MapPlant, TestLs};
 use dlo_planner::{

@@ -1,7 +1,7 @@
 //! What the trace keeps ([`TraceRetention`]): every record, the most recent ones, or
 //! none, without changing a command.
 
-mod common;
+use crate::common;
 
 use common::{Linear, TestLs, staircase};
 use dlo_planner::{ConfigError, Goal, Outcome, Planner, PlannerConfig, TraceRetention};

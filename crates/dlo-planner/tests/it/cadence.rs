@@ -1,6 +1,6 @@
 //! Multi-goal runs: per-goal thresholds, the t_max refit cadence and the n_max window.
 
-mod common;
+use crate::common;
 
 use common::{Linear, TestLs, staircase};
 use dlo_planner::{Event, Goal, Planner, PlannerConfig, Stage, mse};

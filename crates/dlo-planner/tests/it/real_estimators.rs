@@ -1,7 +1,7 @@
 //! The planner driving the concrete estimators of dlo-jacobian (built through
 //! `EstimatorConfig`), on a linear and on a nonlinear plant.
 
-mod common;
+use crate::common;
 
 use common::{Linear, MapPlant, staircase};
 use dlo_jacobian::EstimatorKind;
@@ -36,7 +36,7 @@ fn every_estimator_reaches_linear_goals() {
     }
 }
 
-/// The nonlinear plant of `tests/nonlinear.rs`: `(z, z^2 / 10)` with `z = x + i y`.
+/// The nonlinear plant of `tests/it/nonlinear.rs`: `(z, z^2 / 10)` with `z = x + i y`.
 fn cable(r: &[f64]) -> Vec<f64> {
     let (x, y) = (r[0], r[1]);
     vec![x, y, 0.0, (x * x - y * y) / 10.0, 2.0 * x * y / 10.0, 0.0]

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 use std::process::Command;
 
-const BASE: &str = include_str!("../../../scenarios/task_a.ron");
+const BASE: &str = include_str!("../../../../scenarios/task_a.ron");
 
 fn dlo() -> Command {
     Command::new(env!("CARGO_BIN_EXE_dlo"))

@@ -2,7 +2,7 @@
 //! a gripper (3 translation DOF) carrying a rigid "cable" of tracking points, a plant
 //! that refuses every move ending inside an obstacle, as a robot's controller would.
 
-mod common;
+use crate::common;
 
 use common::{PlantError, TestLs, staircase};
 use dlo_jacobian::{Estimator, EstimatorConfig};

@@ -1,6 +1,6 @@
 //! Every failure reason, each caused by a plant built for it.
 
-mod common;
+use crate::common;
 
 use common::{Linear, MapPlant, PlantError, TestLs, staircase};
 use dlo_planner::{

@@ -2,7 +2,7 @@
 //! single straight initial path leaves the forward fit rank-deficient; the dither
 //! makes it full rank while still reaching every waypoint.
 
-mod common;
+use crate::common;
 
 use common::{Linear, MapPlant, TestLs};
 use dlo_jacobian::{

@@ -2,7 +2,7 @@
 //! with hidden points), judged on the simulator's true shape; and the tracker's
 //! determinism.
 
-mod common;
+use crate::common;
 
 use common::first_goals;
 use dlo_scenario::spec::NoiseSpec;

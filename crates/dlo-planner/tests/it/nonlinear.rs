@@ -3,7 +3,7 @@
 //! periodic refit of Algorithm 2 can, and so can a refit when the stale model's step
 //! vanishes.
 
-mod common;
+use crate::common;
 
 use common::{MapPlant, TestLs};
 use dlo_planner::{

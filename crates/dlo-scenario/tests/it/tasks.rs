@@ -1,6 +1,6 @@
 //! The shipped tasks run end to end, reproducibly, and write their outputs.
 
-mod common;
+use crate::common;
 
 use common::first_goals;
 use std::path::PathBuf;

@@ -2,7 +2,7 @@
 //! snapshot, one per decision), `animation.gif` (decodes, one frame per snapshot up
 //! to the cap, small), `shapes.svg` (every obstacle's outline in every panel).
 
-mod common;
+use crate::common;
 
 use std::collections::BTreeMap;
 use std::path::PathBuf;

@@ -2,7 +2,7 @@
 //! initial motion, the scenario syntax is checked before anything runs, and a task
 //! without initial motions needs a prior.
 
-mod common;
+use crate::common;
 
 use common::first_goals;
 use dlo_scenario::spec::{PriorSpec, RigiditySpec};
@@ -52,7 +52,7 @@ fn the_prior_alone_is_named_and_never_fits() {
 }
 
 fn with_planner_field(field: &str) -> String {
-    let text = include_str!("../../../scenarios/task_a.ron");
+    let text = include_str!("../../../../scenarios/task_a.ron");
     let at = text
         .find("planner: PlannerSpec(")
         .expect("task A has a planner");
@@ -126,7 +126,7 @@ fn the_scenario_syntax_has_defaults_and_names_the_field_it_refuses() {
 
 #[test]
 fn no_initial_motion_needs_a_prior() {
-    let text = include_str!("../../../scenarios/task_a.ron");
+    let text = include_str!("../../../../scenarios/task_a.ron");
     let start = text.find("initial_motions: [").unwrap();
     let end = start + text[start..].find("],").unwrap() + 2;
     let empty = format!("{}initial_motions: [],{}", &text[..start], &text[end..]);

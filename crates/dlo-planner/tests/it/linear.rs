@@ -1,6 +1,6 @@
 //! The planner on synthetic linear plants `c = c0 + J r` (exact local model).
 
-mod common;
+use crate::common;
 
 use common::{Linear, TestLs, staircase};
 use dlo_planner::{

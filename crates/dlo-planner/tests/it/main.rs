@@ -1,0 +1,15 @@
+//! dlo-planner's integration tests, one crate (one build, one link): each module one
+//! concern, the shared fixtures in `common`.
+
+mod common;
+
+mod cadence;
+mod constraints;
+mod excitation;
+mod failures;
+mod linear;
+mod noise;
+mod nonlinear;
+mod prior;
+mod real_estimators;
+mod trace_retention;

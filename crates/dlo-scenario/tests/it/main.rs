@@ -1,0 +1,11 @@
+//! dlo-scenario's integration tests, one crate (one build, one link): each module one
+//! concern, the shared fixtures in `common`.
+
+mod common;
+
+mod mutations;
+mod noise;
+mod obstacles;
+mod outputs;
+mod prior;
+mod tasks;
