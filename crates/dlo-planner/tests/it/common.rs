@@ -4,7 +4,7 @@
 #![allow(dead_code, unreachable_pub)]
 
 use dlo_jacobian::{Estimator, FitReport, JacobianError, Sample, SampleWindow};
-use dlo_planner::{Observation, ObstacleId, Plant, StepSizes};
+use dlo_planner::{Goal, Observation, ObstacleId, PlannerConfig, Plant, StepSizes};
 use nalgebra::{DMatrix, DVector};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -254,4 +254,36 @@ pub fn staircase(r0: &[f64], step: f64) -> Vec<Vec<f64>> {
         path.push(r.clone());
     }
     path
+}
+
+/// A nonlinear plant's cable (no rod): two tracking points, `z = x + i y` itself and
+/// `z^2 / 10` (the complex square). The Jacobian of the second point is a rotation by
+/// `arg z`, so it turns by more than 90 degrees between `polar(10, 0)` and
+/// `polar(10, 150)`.
+pub fn complex_square_cable(r: &[f64]) -> Vec<f64> {
+    let (x, y) = (r[0], r[1]);
+    vec![x, y, 0.0, (x * x - y * y) / 10.0, 2.0 * x * y / 10.0, 0.0]
+}
+
+/// The point at `radius` and `angle_deg` degrees.
+pub fn polar(radius: f64, angle_deg: f64) -> Vec<f64> {
+    let a = angle_deg.to_radians();
+    vec![radius * a.cos(), radius * a.sin()]
+}
+
+/// A two-goal run on the linear plant `Linear::random(4, 5, 8)` from the origin: the
+/// plant, its start and the configuration (samples of 0.3, `t_max` 13, `n_max` 40).
+pub fn two_goal_linear_run() -> (Linear, Vec<f64>, PlannerConfig) {
+    let m = 4;
+    let lin = Linear::random(m, 5, 8);
+    let r0 = vec![0.0; m];
+    let goals = vec![
+        Goal::new(lin.eval(&[3.0, 1.0, -2.0, 4.0]), 0.5),
+        Goal::new(lin.eval(&[-3.0, 5.0, 0.0, 1.0]), 1e-4),
+    ];
+    let mut config = PlannerConfig::new(goals, vec![staircase(&r0, 1.5)], THESIS_STEPS);
+    config.sample_increment = 0.3;
+    config.t_max = 13;
+    config.n_max = 40;
+    (lin, r0, config)
 }

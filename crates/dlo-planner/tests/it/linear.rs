@@ -273,18 +273,8 @@ fn dof_scales_bound_the_scaled_norm() {
 #[test]
 fn identical_inputs_give_bit_identical_traces() {
     let run = || {
-        let m = 4;
-        let lin = Linear::random(m, 5, 8);
-        let r0 = vec![0.0; m];
-        let goals = vec![
-            Goal::new(lin.eval(&[3.0, 1.0, -2.0, 4.0]), 0.5),
-            Goal::new(lin.eval(&[-3.0, 5.0, 0.0, 1.0]), 1e-4),
-        ];
-        let mut config = PlannerConfig::new(goals, vec![staircase(&r0, 1.5)], common::THESIS_STEPS);
-        config.sample_increment = 0.3;
-        config.t_max = 13;
-        config.n_max = 40;
-        let planner = Planner::new(config, TestLs::boxed(m, 15)).unwrap();
+        let (lin, r0, config) = common::two_goal_linear_run();
+        let planner = Planner::new(config, TestLs::boxed(4, 15)).unwrap();
         let outcome = planner.run(&mut lin.plant(r0));
         assert!(outcome.is_done());
         serde_json::to_string(&outcome.trace).unwrap()

@@ -5,22 +5,10 @@
 
 use crate::common;
 
-use common::{MapPlant, TestLs};
+use common::{MapPlant, TestLs, complex_square_cable as cable, polar};
 use dlo_planner::{
     AdaptiveWindow, Event, Failure, Goal, Planner, PlannerConfig, StallConfig, WindowRule, mse,
 };
-
-/// Two tracking points: `z = x + i y` itself and `z^2 / 10` (complex square).
-/// The Jacobian of the second point is a rotation by `arg z`.
-fn cable(r: &[f64]) -> Vec<f64> {
-    let (x, y) = (r[0], r[1]);
-    vec![x, y, 0.0, (x * x - y * y) / 10.0, 2.0 * x * y / 10.0, 0.0]
-}
-
-fn polar(radius: f64, angle_deg: f64) -> Vec<f64> {
-    let a = angle_deg.to_radians();
-    vec![radius * a.cos(), radius * a.sin()]
-}
 
 fn config(t_max: usize, refit_on_zero_step: bool) -> PlannerConfig {
     let start = polar(10.0, 0.0);

@@ -3,7 +3,7 @@
 
 use crate::common;
 
-use common::{Linear, MapPlant, staircase};
+use common::{Linear, MapPlant, complex_square_cable as cable, polar, staircase};
 use dlo_jacobian::EstimatorKind;
 use dlo_planner::Failure;
 use dlo_planner::{Goal, Planner, PlannerConfig, mse};
@@ -34,17 +34,6 @@ fn every_estimator_reaches_linear_goals() {
             "{kind}"
         );
     }
-}
-
-/// The nonlinear plant of `tests/it/nonlinear.rs`: `(z, z^2 / 10)` with `z = x + i y`.
-fn cable(r: &[f64]) -> Vec<f64> {
-    let (x, y) = (r[0], r[1]);
-    vec![x, y, 0.0, (x * x - y * y) / 10.0, 2.0 * x * y / 10.0, 0.0]
-}
-
-fn polar(radius: f64, angle_deg: f64) -> Vec<f64> {
-    let a = angle_deg.to_radians();
-    vec![radius * a.cos(), radius * a.sin()]
 }
 
 fn nonlinear_run(

@@ -3,25 +3,15 @@
 
 use crate::common;
 
-use common::{Linear, TestLs, staircase};
+use common::TestLs;
 use dlo_planner::{ConfigError, Goal, Outcome, Planner, PlannerConfig, TraceRetention};
 
 /// A two-goal run on a linear plant with `retention`, and the plant's final gripper
 /// configuration.
 fn run(retention: TraceRetention) -> (Outcome, Vec<f64>) {
-    let m = 4;
-    let lin = Linear::random(m, 5, 8);
-    let r0 = vec![0.0; m];
-    let goals = vec![
-        Goal::new(lin.eval(&[3.0, 1.0, -2.0, 4.0]), 0.5),
-        Goal::new(lin.eval(&[-3.0, 5.0, 0.0, 1.0]), 1e-4),
-    ];
-    let mut config = PlannerConfig::new(goals, vec![staircase(&r0, 1.5)], common::THESIS_STEPS);
-    config.sample_increment = 0.3;
-    config.t_max = 13;
-    config.n_max = 40;
+    let (lin, r0, mut config) = common::two_goal_linear_run();
     config.trace = retention;
-    let planner = Planner::new(config, TestLs::boxed(m, 15)).unwrap();
+    let planner = Planner::new(config, TestLs::boxed(4, 15)).unwrap();
     let mut plant = lin.plant(r0);
     let outcome = planner.run(&mut plant);
     (outcome, plant.r.clone())
