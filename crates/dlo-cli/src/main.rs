@@ -40,7 +40,7 @@ enum Command {
     Run {
         /// A built-in task (task-a to task-d) or a scenario file.
         scenario: String,
-        /// Output folder [default: results/<scenario name>/].
+        /// Output folder [default: results/NAME/, NAME the scenario's name].
         #[arg(long)]
         out: Option<PathBuf>,
         /// Do not show the progress bar.
@@ -102,7 +102,7 @@ enum Command {
     Equilibrium {
         /// A built-in task or a scenario file.
         scenario: String,
-        /// Output folder [default: results/<scenario name>/].
+        /// Output folder [default: results/NAME/, NAME the scenario's name].
         #[arg(long)]
         out: Option<PathBuf>,
     },

@@ -48,7 +48,8 @@ pub enum DecisionRule {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct ConstrainedDecision {
-    /// Whether the tracking points' clearances ([`PointClearance`]) become rows
+    /// Whether the tracking points' clearances
+    /// ([`PointClearance`](crate::PointClearance)) become rows
     /// through the model. Default `true`.
     pub tracking_points: bool,
     /// Interior-point iteration cap of the solver (1 to 1000). Default 50.

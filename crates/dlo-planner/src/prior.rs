@@ -165,9 +165,9 @@ impl DiminishingRigidity {
     /// The forward Jacobian `A` (`d x m`, unscaled `dr`) at the tracking points
     /// `points` (`[x0, y0, z0, x1, ...]`, `d = 3 N_t`) for `geometry`.
     ///
-    /// Validate `geometry` first ([`Prior::validate`] via the planner's config); on a
-    /// geometry that does not match `points` the result is the zero matrix rather
-    /// than a panic.
+    /// Validate `geometry` first (the planner checks it with its config, in
+    /// [`Planner::new`](crate::Planner::new)); on a geometry that does not match
+    /// `points` the result is the zero matrix rather than a panic.
     ///
     /// ```
     /// use dlo_planner::{CableGeometry, DiminishingRigidity, DofMotion};

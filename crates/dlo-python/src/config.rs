@@ -4,6 +4,7 @@
 use dlo_jacobian::{DofScales, EstimatorConfig};
 use dlo_planner::{
     DofLimit, Excitation, Goal, ObstacleId, Planner, PlannerConfig, StallConfig, StepSizes,
+    TraceRetention,
 };
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
@@ -39,6 +40,9 @@ use crate::fit::estimator_config;
 /// tracker_std: the tracker's error per coordinate; above 0 the planner works on its
 ///     shape estimate (a Kalman filter per point, outliers gated, hidden points
 ///     predicted) instead of the raw points (default 0: points used as observed).
+/// trace: what `Planner.trace()` keeps: "full" (default), "off", or
+///     `(samples, events)`, at least that many of the newest records and at most twice
+///     as many, for bounded memory on a long run.
 #[pyclass(name = "PlannerConfig", module = "dlo", frozen)]
 #[derive(Debug, Clone)]
 pub(crate) struct PyPlannerConfig {
@@ -104,6 +108,27 @@ fn infer_dof(dof: Option<usize>, hints: &[Option<usize>]) -> PyResult<usize> {
         })
 }
 
+/// `trace=`: `"full"`, `"off"`, or `(samples, events)` for the most recent records.
+fn read_trace(trace: &Bound<'_, PyAny>) -> PyResult<TraceRetention> {
+    if let Ok(name) = trace.extract::<String>() {
+        return match name.as_str() {
+            "full" => Ok(TraceRetention::Full),
+            "off" => Ok(TraceRetention::Off),
+            other => Err(value_error(format!(
+                "invalid parameter `trace` = {other:?}: must be \"full\", \"off\" or \
+                 (samples, events)"
+            ))),
+        };
+    }
+    let (samples, events) = trace.extract::<(usize, usize)>().map_err(|_| {
+        value_error(
+            "invalid parameter `trace`: must be \"full\", \"off\" or (samples, events), \
+             two counts of records to keep",
+        )
+    })?;
+    Ok(TraceRetention::Recent { samples, events })
+}
+
 #[pymethods]
 impl PyPlannerConfig {
     #[new]
@@ -113,7 +138,7 @@ impl PyPlannerConfig {
         dof_scales=None, min_step=None, limits=None, forbidden=None, goal_forbidden=None,
         max_samples_per_goal=None, max_samples_total=None, stall=true, stall_window=None,
         stall_min_improvement=None, excitation=None, half_cycles=None,
-        refit_on_zero_step=None, tracker_std=None
+        refit_on_zero_step=None, tracker_std=None, trace=None
     ))]
     fn new(
         goals: &Bound<'_, PyAny>,
@@ -140,6 +165,7 @@ impl PyPlannerConfig {
         half_cycles: Option<Vec<u32>>,
         refit_on_zero_step: Option<bool>,
         tracker_std: Option<f64>,
+        trace: Option<&Bound<'_, PyAny>>,
     ) -> PyResult<Self> {
         let (goal_points, n_t) = read_goals(goals)?;
         let eps = arrays::vector(thresholds, Some(goal_points.len()), "thresholds")?;
@@ -231,6 +257,9 @@ impl PyPlannerConfig {
         }
         if let Some(std) = tracker_std {
             config.shape_filter = dlo_planner::ShapeFilterConfig::for_tracker(std);
+        }
+        if let Some(trace) = trace {
+            config.trace = read_trace(trace)?;
         }
 
         let mut estimator = estimator_config(estimator, estimator_options)?;

@@ -7,14 +7,14 @@
 //! `dlo._native`, which `python/dlo/__init__.py` re-exports as `dlo`; the type stubs
 //! are `python/dlo/__init__.pyi`.
 //!
-//! - [`config`]: `dlo.PlannerConfig`, goals and paths from arrays or nested lists;
-//! - [`planner`]: `dlo.Planner` (`step`, `run`, the trace, the phase) and
+//! - `config`: `dlo.PlannerConfig`, goals and paths from arrays or nested lists;
+//! - `planner`: `dlo.Planner` (`step`, `run`, the trace, the phase) and
 //!   `dlo.Command`;
-//! - [`fit`]: `dlo.fit`, one estimator fitted on a batch of samples;
-//! - [`scenario`]: `dlo.run`, `dlo.check`, `dlo.tasks`;
-//! - [`errors`]: the exceptions (`ValueError` for bad input, `dlo.PlannerError`,
+//! - `fit`: `dlo.fit`, one estimator fitted on a batch of samples;
+//! - `scenario`: `dlo.run`, `dlo.check`, `dlo.tasks`;
+//! - `errors`: the exceptions (`ValueError` for bad input, `dlo.PlannerError`,
 //!   `dlo.FitError`) and the mapping of every library error to one of them;
-//! - [`arrays`], [`convert`]: numpy arrays and JSON-like values in and out.
+//! - `arrays`, `convert`: numpy arrays and JSON-like values in and out.
 //!
 //! No Rust panic reaches Python: the libraries return errors for bad input and this
 //! crate turns each into an exception. Long calls (a planner step with its refit, a

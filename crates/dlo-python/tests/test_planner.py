@@ -223,11 +223,34 @@ def test_a_non_finite_observation_fails_the_run():
         (dict(goals=[np.zeros((4, 2))]), r"`goals\[0\]` has shape \(4, 2\)"),
         (dict(limits=[(0.0, 10.0), None, (1.0, -1.0)]), r"`limits\[2\]`"),
         (dict(half_cycles=[3, 5, 7]), "without `excitation`"),
+        (dict(trace="some"), "`trace` = \"some\""),
+        (dict(trace=(0, 5)), "`trace.samples` = 0: must be at least 1"),
+        (dict(trace=(1, 2, 3)), "`trace`: must be"),
     ],
 )
 def test_bad_configuration_raises_value_error_naming_the_field(change, message):
     with pytest.raises(ValueError, match=message):
         config(**change)
+
+
+def run_toy(planner):
+    """Drives the toy cable from r = 0 until the run ends; returns the last r."""
+    r = np.zeros(3)
+    while (command := planner.step(toy_points(r), r)).kind in ("move", "goal_reached"):
+        if command.kind == "move":
+            r = r + command.dr
+    assert command.kind == "done", command
+    return r
+
+
+def test_a_bounded_trace_keeps_the_newest_records_and_changes_no_command():
+    full, recent, off = (dlo.Planner(config(trace=t)) for t in (None, (20, 4), "off"))
+    r = [run_toy(p) for p in (full, recent, off)]
+    assert np.array_equal(r[0], r[1]) and np.array_equal(r[0], r[2])
+    whole, kept, none = full.trace(), recent.trace(), off.trace()
+    assert 20 <= len(kept["samples"]) < 40 and 4 <= len(kept["events"]) < 8
+    assert kept["samples"] == whole["samples"][kept["dropped_samples"]:]
+    assert none["samples"] == [] and none["dropped_samples"] == len(whole["samples"])
 
 
 def test_config_reads_back():

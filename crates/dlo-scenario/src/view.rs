@@ -59,7 +59,7 @@ impl SceneView {
 
 impl ObstacleView {
     /// Points of the shape's surface in its local frame whose convex hull is the
-    /// shape (exactly for cuboids and meshes, to [`CIRCLE_POINTS`] per circle for
+    /// shape (exactly for cuboids and meshes, to `CIRCLE_POINTS` per circle for
     /// round shapes).
     pub fn local_points(&self) -> Vec<[f64; 3]> {
         match &self.shape {

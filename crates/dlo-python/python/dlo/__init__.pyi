@@ -68,6 +68,9 @@ class PlannerConfig:
     tracker_std: the tracker's error per coordinate; above 0 the planner works on its
         shape estimate (outliers gated, hidden points predicted) instead of the raw
         points (default 0).
+    trace: what ``Planner.trace()`` keeps: ``"full"`` (default), ``"off"``, or
+        ``(samples, events)``, at least that many of the newest records and at most
+        twice as many, for bounded memory on a long run.
     """
 
     def __init__(
@@ -97,6 +100,7 @@ class PlannerConfig:
         half_cycles: Sequence[int] | None = None,
         refit_on_zero_step: bool | None = None,
         tracker_std: float | None = None,
+        trace: Literal["full", "off"] | tuple[int, int] | None = None,
     ) -> None: ...
     @property
     def dof(self) -> int:
