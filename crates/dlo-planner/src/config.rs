@@ -454,8 +454,17 @@ impl PlannerConfig {
         }
     }
 
-    /// Checks every rule for an estimator of dimensions `(m, d)`.
+    /// Checks every rule for an estimator of dimensions `(m, d)`, in the order of the
+    /// fields' documentation: the first broken rule is the error.
     pub(crate) fn validate(&self, m: usize, d: usize) -> Result<(), ConfigError> {
+        self.validate_goals(m, d)?;
+        self.validate_sizes()?;
+        self.validate_dofs(m)?;
+        self.validate_rules(m, d)
+    }
+
+    /// The dimensions and the goals.
+    fn validate_goals(&self, m: usize, d: usize) -> Result<(), ConfigError> {
         if m == 0 {
             return Err(invalid("m", m, "the estimator must have at least one DOF"));
         }
@@ -479,6 +488,11 @@ impl PlannerConfig {
                 ));
             }
         }
+        Ok(())
+    }
+
+    /// The sample counts and the step sizes.
+    fn validate_sizes(&self) -> Result<(), ConfigError> {
         for (field, value) in [
             ("n_max", self.n_max),
             ("t_max", self.t_max),
@@ -497,6 +511,11 @@ impl PlannerConfig {
                 return Err(invalid("min_step", min_step, "must not exceed step_bound"));
             }
         }
+        Ok(())
+    }
+
+    /// What has one entry per DOF: the scales, the limits and the initial waypoints.
+    fn validate_dofs(&self, m: usize) -> Result<(), ConfigError> {
         if let Some(scales) = &self.dof_scales
             && scales.len() != m
         {
@@ -548,6 +567,12 @@ impl PlannerConfig {
                 }
             }
         }
+        Ok(())
+    }
+
+    /// The optional parts: excitation, shape filter, decision, window, prior, trace
+    /// and stall test.
+    fn validate_rules(&self, m: usize, d: usize) -> Result<(), ConfigError> {
         if let Some(excitation) = &self.excitation {
             excitation.validate(m)?;
         }

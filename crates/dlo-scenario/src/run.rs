@@ -6,17 +6,21 @@ use std::time::Instant;
 
 use dlo_jacobian::DofScales;
 use dlo_planner::{
-    Command, DofLimit, Excitation, Goal, ObstacleId, Phase, Planner, PlannerConfig, Plant,
-    PlantOperation, ShapeFilterConfig, StallConfig, StepSizes, mse,
+    DofLimit, Excitation, Goal, ObstacleId, Planner, PlannerConfig, ShapeFilterConfig, StallConfig,
+    StepSizes,
 };
 
 use crate::error::ScenarioError;
 use crate::load::LoadedScenario;
 use crate::output::{read_points_csv, write_points_csv};
-use crate::record::{RunRecord, SimSample, SnapshotTaker, Summary};
+use crate::record::{RunRecord, Summary};
 use crate::sim::Simulation;
 use crate::spec::{EndSpec, EstimatorSpec, GoalsSpec, NoiseSpec, PriorSpec, Scenario};
 use crate::view::SceneView;
+
+mod closed_loop;
+
+use closed_loop::ClosedLoop;
 
 /// Overrides of a scenario's settings for one run (the ablation grid uses them).
 #[derive(Debug, Clone, Default, PartialEq)]
@@ -298,39 +302,11 @@ fn planner_for(
         .excitation
         .as_ref()
         .map(|a| Excitation::new(to_internal(a, &rotations)));
-    // Limits, per actuated DOF in r's order.
-    let mut limits = Vec::new();
-    for g in &s.grippers {
-        for d in &g.actuated {
-            let lim = g.limits.iter().find(|l| l.dof == *d).map(|l| {
-                if d.is_rotation() {
-                    DofLimit::new(l.min.to_radians(), l.max.to_radians())
-                } else {
-                    DofLimit::new(l.min, l.max)
-                }
-            });
-            limits.push(lim);
-        }
-    }
+    let limits = dof_limits(s);
     if limits.iter().any(Option::is_some) {
         config.limits = limits;
     }
-    // Obstacle ids are indices in the simulator's contact set: the table first.
-    let mut forbidden = Vec::new();
-    let mut id = 0;
-    if let Some(t) = &s.table {
-        if t.forbidden {
-            forbidden.push(ObstacleId(id));
-        }
-        id += 1;
-    }
-    for o in &s.obstacles {
-        if o.forbidden {
-            forbidden.push(ObstacleId(id));
-        }
-        id += 1;
-    }
-    config.forbidden = forbidden;
+    config.forbidden = forbidden_obstacles(s);
     if let Some(b) = p.max_samples_per_goal {
         config.max_samples_per_goal = b;
     }
@@ -348,24 +324,62 @@ fn planner_for(
         });
     }
     let spec = opts.estimator.as_ref().unwrap_or(&p.estimator);
-    let mut est_config = spec.to_config();
-    // The estimator takes the planner's DOF scales unless it has its own.
-    if let Some(scales) = scales {
-        est_config.scales_mut().get_or_insert(scales);
-    }
-    let estimator =
-        est_config
-            .build(sim.m(), 3 * sim.n_t())
-            .map_err(|e| ScenarioError::Invalid {
-                field: "planner.estimator".into(),
-                value: spec.name().into(),
-                rule: e.to_string(),
-            })?;
+    let estimator = estimator_for(spec, scales, sim)?;
     Planner::new(config, estimator).map_err(|e| ScenarioError::Invalid {
         field: "planner".into(),
         value: s.name.clone(),
         rule: e.to_string(),
     })
+}
+
+/// The limits of every actuated DOF, in `r`'s order (rotations in radians).
+fn dof_limits(s: &Scenario) -> Vec<Option<DofLimit>> {
+    s.grippers
+        .iter()
+        .flat_map(|g| {
+            g.actuated.iter().map(|d| {
+                g.limits.iter().find(|l| l.dof == *d).map(|l| {
+                    if d.is_rotation() {
+                        DofLimit::new(l.min.to_radians(), l.max.to_radians())
+                    } else {
+                        DofLimit::new(l.min, l.max)
+                    }
+                })
+            })
+        })
+        .collect()
+}
+
+/// The obstacles the cable must not touch, by their ids: indices in the simulator's
+/// contact set, the table first.
+fn forbidden_obstacles(s: &Scenario) -> Vec<ObstacleId> {
+    let table = s.table.iter().map(|t| t.forbidden);
+    table
+        .chain(s.obstacles.iter().map(|o| o.forbidden))
+        .enumerate()
+        .filter(|&(_, forbidden)| forbidden)
+        .map(|(id, _)| ObstacleId(id))
+        .collect()
+}
+
+/// The estimator `spec` for the simulation's dimensions; it takes the planner's DOF
+/// `scales` unless it has its own.
+fn estimator_for(
+    spec: &EstimatorSpec,
+    scales: Option<DofScales>,
+    sim: &Simulation,
+) -> Result<Box<dyn dlo_jacobian::Estimator>, ScenarioError> {
+    let mut config = spec.to_config();
+    if let Some(scales) = scales {
+        config.scales_mut().get_or_insert(scales);
+    }
+    config
+        .build(sim.m(), 3 * sim.n_t())
+        .map_err(|e| ScenarioError::Invalid {
+            field: "planner.estimator".into(),
+            value: spec.name().into(),
+            rule: e.to_string(),
+        })
 }
 
 /// The planner's prior for `spec` on the scenario's cable: the tracking points
@@ -428,18 +442,8 @@ pub fn run(
     opts: &RunOptions,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<RunRecord, ScenarioError> {
-    let with_noise;
-    let s = match opts.noise {
-        Some(noise) => {
-            crate::load::validate_noise(&noise)?;
-            with_noise = Scenario {
-                noise: Some(noise),
-                ..loaded.scenario.clone()
-            };
-            &with_noise
-        }
-        None => &loaded.scenario,
-    };
+    let s = with_noise(&loaded.scenario, opts.noise)?;
+    let s = &*s;
     let seed = opts.seed.unwrap_or(s.seed);
     let initial = Simulation::new(s, seed)?;
     let n_goals = goal_count(s);
@@ -457,138 +461,44 @@ pub fn run(
 
     let mut sim = initial.clone();
     let mut planner = planner_for(s, &sim, &goals, opts)?;
-    let budget = planner.config().max_samples_total;
-    let refit_on_zero_step = planner.config().refit_on_zero_step;
-    let decision_name = match planner.config().decision {
-        dlo_planner::DecisionRule::Unconstrained => "unconstrained",
-        dlo_planner::DecisionRule::Constrained(_) => "constrained",
-    };
-    let prior_name = match planner.config().prior.as_ref().map(|p| p.usage) {
-        None => "none",
-        Some(dlo_planner::PriorUse::Start) => "start",
-        Some(dlo_planner::PriorUse::Regularised(_)) => "regularised",
-        Some(dlo_planner::PriorUse::Alone) => "alone",
-    };
-    let window_name = match planner.config().window {
-        dlo_planner::WindowRule::Fixed => "fixed",
-        dlo_planner::WindowRule::Adaptive(_) => "adaptive",
-    };
-    let mut sims: Vec<SimSample> = Vec::new();
-    let mut achieved: Vec<Option<Vec<[f64; 3]>>> = vec![None; goals.len()];
-    let mut achieved_true_mse: Vec<Option<f64>> = vec![None; goals.len()];
-    let flat_goals: Vec<Vec<f64>> = goals
-        .iter()
-        .map(|g| g.iter().flatten().copied().collect())
-        .collect();
-    let true_mse = |sim: &Simulation, goal: usize| {
-        let truth: Vec<f64> = sim.tracking().into_iter().flatten().collect();
-        // The goals were checked to have the scene's tracking points at load; a
-        // shape that cannot be compared is as far from its goal as can be.
-        mse(&truth, &flat_goals[goal]).unwrap_or(f64::INFINITY)
-    };
-    let mut observations = 0usize;
-    let mut hidden_points = 0usize;
-    let mut max_penetration: f64 = 0.0;
-    let mut min_gap = sim.min_gap();
+    let settings = Settings::of(planner.config());
     let start = Instant::now();
-    let mut last_progress = 0;
-    let mut snapshots = SnapshotTaker::start(&sim, |g| true_mse(&sim, g));
-    loop {
-        let obs = sim.observe_with(planner.wants_constraints());
-        observations += 1;
-        hidden_points += obs.hidden();
-        let command = planner.step(&obs);
-        snapshots.after_step(&planner, &sim, |g| true_mse(&sim, g));
-        match command {
-            Command::Move { dr } => {
-                if let Err(e) = sim.apply(dr.as_slice()) {
-                    planner.report_plant_error(PlantOperation::Apply, &e);
-                    break;
-                }
-                let gap = sim.min_gap();
-                min_gap = min_gap.min(gap);
-                max_penetration = max_penetration.max(-gap);
-                // The sample of this move is recorded at the next step, against the
-                // goal tracked now (goal 0 during the initial motions).
-                let goal = planner.current_goal().unwrap_or(0);
-                sims.push(SimSample {
-                    min_gap: gap,
-                    contacts: sim.touching(),
-                    true_mse: true_mse(&sim, goal),
-                });
-            }
-            Command::GoalReached { goal, .. } => {
-                if let Some(slot) = achieved.get_mut(goal) {
-                    *slot = Some(sim.tracking());
-                }
-                if let Some(slot) = achieved_true_mse.get_mut(goal) {
-                    *slot = Some(true_mse(&sim, goal));
-                }
-            }
-            Command::Done | Command::Failed(_) => break,
-        }
-        let n = planner.samples();
-        if n >= last_progress + PROGRESS_EVERY {
-            last_progress = n;
-            progress(Progress {
-                phase: match planner.phase() {
-                    Phase::InitialMotion { .. } => "initial motions",
-                    Phase::Tracking { .. } => "tracking",
-                    Phase::Done => "done",
-                    Phase::Failed(_) => "failed",
-                },
-                goal: planner.current_goal().map_or(0, |g| g + 1),
-                goals: n_goals,
-                mse: planner.current_mse().unwrap_or(f64::NAN),
-                samples: n,
-                budget,
-            });
-        }
-    }
-    // A move the simulator refused failed the run after its step.
-    snapshots.after_step(&planner, &sim, |g| true_mse(&sim, g));
+    let mut seen = ClosedLoop::new(&goals, n_goals).drive(&mut planner, &mut sim, progress);
     let wall_seconds = start.elapsed().as_secs_f64();
     let failure = planner.failure().map(|f| f.to_string());
     let trace = planner.into_trace();
-    // The goal the run stopped on shows where the cable ended up.
-    if let Some(dlo_planner::Stage::Tracking { goal }) = trace.samples.last().map(|x| x.stage)
-        && let Some(slot @ None) = achieved.get_mut(goal)
-    {
-        *slot = Some(sim.tracking());
-    }
-    sims.truncate(trace.samples.len());
-    let initial_samples = trace
-        .samples
-        .iter()
-        .filter(|x| matches!(x.stage, dlo_planner::Stage::InitialMotion { .. }))
-        .count();
-    let goal_summaries = RunRecord::goal_summaries(&trace, &achieved_true_mse);
+    seen.finish(&trace, &sim);
+    let goal_summaries = RunRecord::goal_summaries(&trace, &seen.achieved_true_mse);
     let summary = Summary {
         scenario: s.name.clone(),
         success: failure.is_none() && trace.is_done() && goal_summaries.iter().all(|g| g.reached),
         goals: goal_summaries,
-        observations,
-        hidden_points,
+        observations: seen.observations,
+        hidden_points: seen.hidden_points,
         rejected_points: trace.samples.iter().map(|x| x.rejected).sum(),
         noise: s.noise,
         total_samples: trace.samples.len(),
-        initial_samples,
+        initial_samples: trace
+            .samples
+            .iter()
+            .filter(|x| matches!(x.stage, dlo_planner::Stage::InitialMotion { .. }))
+            .count(),
         mse_after_initial_motions: trace.mse_after_initial_motion(),
         refits: trace.refits().count(),
         failure,
         wall_seconds,
         teach_seconds,
-        max_penetration: max_penetration.max(0.0),
-        min_gap,
+        max_penetration: seen.max_penetration.max(0.0),
+        min_gap: seen.min_gap,
         estimator: trace.estimator.clone(),
         n_max: trace.n_max,
         t_max: trace.t_max,
         seed,
-        refit_on_zero_step,
+        refit_on_zero_step: settings.refit_on_zero_step,
         gripper_corrections: sim.gripper_corrections(),
-        decision: decision_name.into(),
-        window: window_name.into(),
-        prior: prior_name.into(),
+        decision: settings.decision.into(),
+        window: settings.window.into(),
+        prior: settings.prior.into(),
         window_cuts: trace
             .events
             .iter()
@@ -600,10 +510,56 @@ pub fn run(
         dof_names: sim.dof_names(),
         initial: initial.tracking(),
         goals,
-        achieved,
+        achieved: seen.achieved,
         scene: SceneView::of(s),
-        snapshots: snapshots.snapshots,
-        sim: sims,
+        snapshots: seen.snapshots,
+        sim: seen.sims,
         trace,
     })
+}
+
+/// The scenario with the tracker's errors `noise` in place of its own, if given
+/// (checked first).
+fn with_noise(
+    scenario: &Scenario,
+    noise: Option<NoiseSpec>,
+) -> Result<std::borrow::Cow<'_, Scenario>, ScenarioError> {
+    let Some(noise) = noise else {
+        return Ok(std::borrow::Cow::Borrowed(scenario));
+    };
+    crate::load::validate_noise(&noise)?;
+    Ok(std::borrow::Cow::Owned(Scenario {
+        noise: Some(noise),
+        ..scenario.clone()
+    }))
+}
+
+/// The planner settings `summary.json` names.
+struct Settings {
+    decision: &'static str,
+    window: &'static str,
+    prior: &'static str,
+    refit_on_zero_step: bool,
+}
+
+impl Settings {
+    fn of(config: &PlannerConfig) -> Self {
+        Self {
+            decision: match config.decision {
+                dlo_planner::DecisionRule::Unconstrained => "unconstrained",
+                dlo_planner::DecisionRule::Constrained(_) => "constrained",
+            },
+            window: match config.window {
+                dlo_planner::WindowRule::Fixed => "fixed",
+                dlo_planner::WindowRule::Adaptive(_) => "adaptive",
+            },
+            prior: match config.prior.as_ref().map(|p| p.usage) {
+                None => "none",
+                Some(dlo_planner::PriorUse::Start) => "start",
+                Some(dlo_planner::PriorUse::Regularised(_)) => "regularised",
+                Some(dlo_planner::PriorUse::Alone) => "alone",
+            },
+            refit_on_zero_step: config.refit_on_zero_step,
+        }
+    }
 }
