@@ -156,67 +156,89 @@ pub struct DecisionCache {
     qp: QpCache,
 }
 
+/// The programme's inequality rows `a x <= b` in scaled `x`, with what each one is.
+#[derive(Default)]
+struct Rows {
+    a: Vec<f64>,
+    b: Vec<f64>,
+    kinds: Vec<ConstraintKind>,
+}
+
+impl Rows {
+    /// The rows of `p`: the DOF limits, then the plant's rows, then the tracking
+    /// points' clearances through the model (if `settings` says so).
+    fn of(settings: &ConstrainedDecision, p: &DecisionProblem<'_>) -> Self {
+        let mut rows = Self::default();
+        rows.limits(p);
+        if let Some(c) = p.constraints {
+            for row in &c.rows {
+                rows.push(
+                    row.kind,
+                    row.a.iter().zip(p.scales).map(|(a, s)| a * s),
+                    row.b,
+                );
+            }
+            if settings.tracking_points && !c.points.is_empty() {
+                rows.tracking_points(p, c);
+            }
+        }
+        rows
+    }
+
+    fn push(&mut self, kind: ConstraintKind, row: impl Iterator<Item = f64>, bound: f64) {
+        self.a.extend(row);
+        self.b.push(bound);
+        self.kinds.push(kind);
+    }
+
+    /// Two rows per limited DOF: `r + dr` within the limit (a DOF already outside
+    /// may stay where it is).
+    fn limits(&mut self, p: &DecisionProblem<'_>) {
+        let m = p.r.len();
+        for (dof, limit) in p.limits.iter().enumerate() {
+            if let Some(l) = limit {
+                let s = p.scales[dof];
+                let hi = (l.max - p.r[dof]).max(0.0);
+                let lo = (l.min - p.r[dof]).min(0.0);
+                let unit = |sign: f64| (0..m).map(move |j| if j == dof { sign * s } else { 0.0 });
+                self.push(ConstraintKind::DofLimit { dof, upper: true }, unit(1.0), hi);
+                self.push(
+                    ConstraintKind::DofLimit { dof, upper: false },
+                    unit(-1.0),
+                    -lo,
+                );
+            }
+        }
+    }
+
+    /// One row per tracking point's clearance: its predicted motion into the obstacle
+    /// at most its gap.
+    fn tracking_points(&mut self, p: &DecisionProblem<'_>, c: &crate::Constraints) {
+        let Some(model) = PointModel::new(p.estimator) else {
+            return;
+        };
+        for pc in &c.points {
+            let row = model.inward(pc.point, &pc.normal);
+            // A row the model says no DOF moves is kept by any increment.
+            if row.iter().all(|v| *v == 0.0) {
+                continue;
+            }
+            let kind = ConstraintKind::TrackingPoint {
+                point: pc.point,
+                obstacle: pc.obstacle,
+            };
+            let scaled = row.iter().zip(p.scales).map(|(a, s)| a * s);
+            self.push(kind, scaled, pc.gap.max(0.0));
+        }
+    }
+}
+
 fn constrained(
     settings: &ConstrainedDecision,
     p: &DecisionProblem<'_>,
     cache: &mut DecisionCache,
 ) -> Result<BoundedDecision, DecisionError> {
-    let m = p.r.len();
-    let mut a: Vec<f64> = Vec::new();
-    let mut b: Vec<f64> = Vec::new();
-    let mut kinds: Vec<ConstraintKind> = Vec::new();
-    let mut push = |kind: ConstraintKind, row: &mut dyn Iterator<Item = f64>, bound: f64| {
-        a.extend(row);
-        b.push(bound);
-        kinds.push(kind);
-    };
-    for (dof, limit) in p.limits.iter().enumerate() {
-        if let Some(l) = limit {
-            let s = p.scales[dof];
-            let hi = (l.max - p.r[dof]).max(0.0);
-            let lo = (l.min - p.r[dof]).min(0.0);
-            let unit = |sign: f64| (0..m).map(move |j| if j == dof { sign * s } else { 0.0 });
-            push(
-                ConstraintKind::DofLimit { dof, upper: true },
-                &mut unit(1.0),
-                hi,
-            );
-            push(
-                ConstraintKind::DofLimit { dof, upper: false },
-                &mut unit(-1.0),
-                -lo,
-            );
-        }
-    }
-    if let Some(c) = p.constraints {
-        for row in &c.rows {
-            push(
-                row.kind,
-                &mut row.a.iter().zip(p.scales).map(|(a, s)| a * s),
-                row.b,
-            );
-        }
-        if settings.tracking_points && !c.points.is_empty() {
-            let model = PointModel::new(p.estimator);
-            for pc in &c.points {
-                let Some(row) = model.as_ref().map(|m| m.inward(pc.point, &pc.normal)) else {
-                    break;
-                };
-                // A row the model says no DOF moves is kept by any increment.
-                if row.iter().all(|v| *v == 0.0) {
-                    continue;
-                }
-                push(
-                    ConstraintKind::TrackingPoint {
-                        point: pc.point,
-                        obstacle: pc.obstacle,
-                    },
-                    &mut row.iter().zip(p.scales).map(|(a, s)| a * s),
-                    pc.gap.max(0.0),
-                );
-            }
-        }
-    }
+    let rows = Rows::of(settings, p);
     let target: Vec<f64> = p
         .proposal
         .iter()
@@ -226,8 +248,8 @@ fn constrained(
     let qp = Qp {
         target: &target,
         quadratic: None,
-        a: &a,
-        b: &b,
+        a: &rows.a,
+        b: &rows.b,
         radius: p.step_bound,
         max_iterations: settings.max_iterations,
     };
@@ -246,6 +268,17 @@ fn constrained(
         }
         .solve(&mut cache.qp);
     }
+    decision_of(outcome, &rows, p, shape_objective)
+}
+
+/// The decision (unscaled) or the error of the programme's `outcome`.
+fn decision_of(
+    outcome: QpOutcome,
+    rows: &Rows,
+    p: &DecisionProblem<'_>,
+    shape_objective: bool,
+) -> Result<BoundedDecision, DecisionError> {
+    let kinds = &rows.kinds;
     match outcome {
         QpOutcome::Solved {
             x,
@@ -253,11 +286,12 @@ fn constrained(
             ball_active,
             iterations,
         } => {
-            let x = lengthen(x, p.min_step, &a, &b);
+            let x = lengthen(x, p.min_step, &rows.a, &rows.b);
             let mut active: Vec<ConstraintKind> = active.into_iter().map(|i| kinds[i]).collect();
             if ball_active {
                 active.push(ConstraintKind::StepBound);
             }
+            let m = p.r.len();
             Ok(BoundedDecision {
                 dr: DVector::from_iterator(m, x.iter().zip(p.scales).map(|(x, s)| x * s)),
                 active,
