@@ -181,37 +181,7 @@ fn finite(field: &str, v: f64) -> Result<(), ScenarioError> {
 /// # Errors
 /// The first value out of range, naming its field path (e.g. `cable.radius`).
 pub fn validate(s: &Scenario) -> Result<(), ScenarioError> {
-    if s.name.trim().is_empty() {
-        return Err(invalid("name", "\"\"", "must not be empty"));
-    }
-    if !s
-        .name
-        .chars()
-        .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
-    {
-        return Err(invalid(
-            "name",
-            &s.name,
-            "may hold only ASCII letters, digits, '-', '_' and '.' (it names a folder)",
-        ));
-    }
-    if s.name == "." || s.name == ".." {
-        return Err(invalid(
-            "name",
-            &s.name,
-            "must not be `.` or `..` (it names the folder results/<name>/)",
-        ));
-    }
-    if s.name.len() > limits::MAX_NAME_LEN {
-        return Err(invalid(
-            "name",
-            format!("{} characters", s.name.len()),
-            format!(
-                "must be at most {} characters (it names a folder)",
-                limits::MAX_NAME_LEN
-            ),
-        ));
-    }
+    validate_name(&s.name)?;
     validate_cable(&s.cable)?;
     for (i, g) in s.gravity.iter().enumerate() {
         finite(&format!("gravity[{i}]"), *g)?;
@@ -230,6 +200,68 @@ pub fn validate(s: &Scenario) -> Result<(), ScenarioError> {
         "each sample keeps 3 values per point",
     )?;
     let m = validate_grippers(&s.grippers)?;
+    validate_reach(s)?;
+    if let Some(t) = &s.table {
+        finite("table.height", t.height)?;
+    }
+    at_most(
+        "obstacles",
+        s.obstacles.len(),
+        limits::MAX_OBSTACLES,
+        "obstacles",
+    )?;
+    for (i, o) in s.obstacles.iter().enumerate() {
+        validate_obstacle(i, o)?;
+    }
+    validate_motions(s, m)?;
+    validate_goals(&s.goals, m)?;
+    validate_teaching(s)?;
+    validate_planner(&s.planner, m)?;
+    validate_sizes(s, m)?;
+    if let Some(n) = &s.noise {
+        validate_noise(n)?;
+    }
+    validate_simulator(s)?;
+    Ok(())
+}
+
+/// The scenario's name: it names a folder.
+fn validate_name(name: &str) -> Result<(), ScenarioError> {
+    if name.trim().is_empty() {
+        return Err(invalid("name", "\"\"", "must not be empty"));
+    }
+    if !name
+        .chars()
+        .all(|c| c.is_ascii_alphanumeric() || matches!(c, '-' | '_' | '.'))
+    {
+        return Err(invalid(
+            "name",
+            name,
+            "may hold only ASCII letters, digits, '-', '_' and '.' (it names a folder)",
+        ));
+    }
+    if name == "." || name == ".." {
+        return Err(invalid(
+            "name",
+            name,
+            "must not be `.` or `..` (it names the folder results/<name>/)",
+        ));
+    }
+    if name.len() > limits::MAX_NAME_LEN {
+        return Err(invalid(
+            "name",
+            format!("{} characters", name.len()),
+            format!(
+                "must be at most {} characters (it names a folder)",
+                limits::MAX_NAME_LEN
+            ),
+        ));
+    }
+    Ok(())
+}
+
+/// Two grippers the cable can reach between.
+fn validate_reach(s: &Scenario) -> Result<(), ScenarioError> {
     if let [a, b] = &s.grippers[..] {
         let (a, b) = (a.pose.as_array(), b.pose.as_array());
         let dist = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
@@ -245,18 +277,12 @@ pub fn validate(s: &Scenario) -> Result<(), ScenarioError> {
             ));
         }
     }
-    if let Some(t) = &s.table {
-        finite("table.height", t.height)?;
-    }
-    at_most(
-        "obstacles",
-        s.obstacles.len(),
-        limits::MAX_OBSTACLES,
-        "obstacles",
-    )?;
-    for (i, o) in s.obstacles.iter().enumerate() {
-        validate_obstacle(i, o)?;
-    }
+    Ok(())
+}
+
+/// The initial motions: within their size, present unless a prior replaces them,
+/// and each waypoint of `m` DOF.
+fn validate_motions(s: &Scenario, m: usize) -> Result<(), ScenarioError> {
     let waypoints: usize = s.initial_motions.iter().map(|p| p.waypoints.len()).sum();
     at_most(
         "initial_motions",
@@ -284,13 +310,11 @@ pub fn validate(s: &Scenario) -> Result<(), ScenarioError> {
             validate_waypoint(&format!("initial_motions[{p}].waypoints[{w}]"), wp, m)?;
         }
     }
-    validate_goals(&s.goals, m)?;
-    validate_teaching(s)?;
-    validate_planner(&s.planner, m)?;
-    validate_sizes(s, m)?;
-    if let Some(n) = &s.noise {
-        validate_noise(n)?;
-    }
+    Ok(())
+}
+
+/// The simulator's distances.
+fn validate_simulator(s: &Scenario) -> Result<(), ScenarioError> {
     for (field, value) in [
         ("simulator.gripper_clearance", s.simulator.gripper_clearance),
         (
