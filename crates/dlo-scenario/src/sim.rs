@@ -166,6 +166,47 @@ pub fn rod_params(s: &Scenario) -> RodParams {
         MassSpec::LinearDensity(rho) => p.with_linear_density(rho),
     }
 }
+/// The contact set of the scene's table and obstacles, `None` without any; its barrier
+/// sized by the cable's weight per length.
+fn contact_set(s: &Scenario) -> Result<Option<Arc<ContactSet>>, ScenarioError> {
+    let scene = |e: &dyn std::fmt::Display| ScenarioError::Scene(e.to_string());
+    let mut obstacles = Vec::new();
+    if let Some(t) = &s.table {
+        let table = Obstacle::table("table", t.height).map_err(|e| scene(&e))?;
+        obstacles.push(if t.forbidden {
+            Obstacle::from_spec(dlo_rod::contact::ObstacleSpec {
+                forbidden: true,
+                ..table.spec()
+            })
+            .map_err(|e| scene(&e))?
+        } else {
+            table
+        });
+    }
+    for o in &s.obstacles {
+        obstacles.push(obstacle_from_spec(&o.name, &o.shape, &o.pose, o.forbidden)?);
+    }
+    if obstacles.is_empty() {
+        return Ok(None);
+    }
+    let weight = rod_params(s).linear_density() * Vector3::from(s.gravity).norm();
+    let edge = s.cable.length / (s.cable.nodes - 1) as f64;
+    // Name the fields the user wrote, not the barrier's parameters.
+    let barrier =
+        BarrierParams::for_cable(s.cable.radius, weight.max(1e-12), edge).map_err(|e| {
+            ScenarioError::Invalid {
+                field: "cable.mass".into(),
+                value: format!("{:?}", s.cable.mass),
+                rule: format!(
+                    "with gravity {:?} and cable.radius {} the contact barrier, sized to \
+                 carry the cable's weight, has no finite stiffness ({e})",
+                    s.gravity, s.cable.radius
+                ),
+            }
+        })?;
+    let set = ContactSet::new(s.cable.radius, barrier, obstacles).map_err(|e| scene(&e))?;
+    Ok(Some(Arc::new(set)))
+}
 
 impl Simulation {
     /// Builds the scene and solves the initial equilibrium: the cable is laid straight
@@ -210,46 +251,10 @@ impl Simulation {
         };
         let mut rod = Rod::straight(params, start, tangent).map_err(|e| scene(&e))?;
 
-        // Contacts: the table and the obstacles.
-        let mut obstacles = Vec::new();
-        if let Some(t) = &s.table {
-            let table = Obstacle::table("table", t.height).map_err(|e| scene(&e))?;
-            obstacles.push(if t.forbidden {
-                Obstacle::from_spec(dlo_rod::contact::ObstacleSpec {
-                    forbidden: true,
-                    ..table.spec()
-                })
-                .map_err(|e| scene(&e))?
-            } else {
-                table
-            });
-        }
-        for o in &s.obstacles {
-            obstacles.push(obstacle_from_spec(&o.name, &o.shape, &o.pose, o.forbidden)?);
-        }
-        let contacts = if obstacles.is_empty() {
-            None
-        } else {
-            let weight = rod_params(s).linear_density() * Vector3::from(s.gravity).norm();
-            let edge = s.cable.length / (s.cable.nodes - 1) as f64;
-            // The barrier is sized by the cable's weight per length: name the fields
-            // the user wrote, not the barrier's parameters.
-            let barrier = BarrierParams::for_cable(s.cable.radius, weight.max(1e-12), edge)
-                .map_err(|e| ScenarioError::Invalid {
-                    field: "cable.mass".into(),
-                    value: format!("{:?}", s.cable.mass),
-                    rule: format!(
-                        "with gravity {:?} and cable.radius {} the contact barrier, sized to \
-                         carry the cable's weight, has no finite stiffness ({e})",
-                        s.gravity, s.cable.radius
-                    ),
-                })?;
-            let set = Arc::new(
-                ContactSet::new(s.cable.radius, barrier, obstacles).map_err(|e| scene(&e))?,
-            );
+        let contacts = contact_set(s)?;
+        if let Some(set) = &contacts {
             rod.add_shared_term(set.clone());
-            Some(set)
-        };
+        }
         let clearance = s
             .simulator
             .gripper_clearance
@@ -284,15 +289,27 @@ impl Simulation {
             sim.check_gripper(g).map_err(|e| scene(&e))?;
         }
         sim.check_separation(&sim.grippers).map_err(|e| scene(&e))?;
-        // Clamp the first gripper where the cable is; clamp the other where the straight
-        // cable ends, then move it to its pose (the solver splits the move).
+        sim.initial_equilibrium(s, first_end, iso)?;
+        Ok(sim)
+    }
+
+    /// Clamps the first gripper where the cable is and the others where the straight
+    /// cable ends, then moves them to their poses (the solver splits the move), with a
+    /// bounded amount of work so that `dlo check` answers on any scene.
+    fn initial_equilibrium(
+        &mut self,
+        s: &Scenario,
+        first_end: End,
+        iso: Isometry3<f64>,
+    ) -> Result<(), ScenarioError> {
+        let scene = |e: &dyn std::fmt::Display| ScenarioError::Scene(e.to_string());
+        let sim = self;
         sim.rod.clamp(first_end, iso).map_err(|e| scene(&e))?;
         let mut targets = Vec::new();
         for g in &sim.grippers[1..] {
             sim.rod.clamp_here(g.end).map_err(|e| scene(&e))?;
             targets.push((g.end, isometry(&g.pose)));
         }
-        // A bounded amount of work, so `dlo check` answers on any scene.
         let settings = *sim.rod.settings();
         let budget = crate::limits::initial_iterations(s.cable.nodes);
         sim.rod.set_settings(dlo_rod::SolverSettings {
@@ -314,7 +331,7 @@ impl Simulation {
         })?;
         sim.last_iterations = report.iterations;
         sim.refresh_report();
-        Ok(sim)
+        Ok(())
     }
 
     fn refresh_report(&mut self) {
