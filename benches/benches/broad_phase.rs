@@ -17,7 +17,7 @@ use std::sync::Arc;
 use criterion::{Criterion, criterion_group, criterion_main};
 use dlo_benches::{TASK_C_PEGS, WORK, contact_scene, pose};
 use dlo_rod::contact::ContactSet;
-use dlo_rod::{End, PositionTerm};
+use dlo_rod::{End, Term};
 
 /// Task C's pegs, then 1 000 far ones.
 fn far_pegs() -> Vec<(f64, f64)> {
@@ -35,7 +35,7 @@ fn bench(c: &mut Criterion) {
     let far = far_pegs();
     for (name, pegs) in [("task_c_pegs", TASK_C_PEGS.to_vec()), ("far_1000", far)] {
         let set: RefCell<Option<Arc<ContactSet>>> = RefCell::new(None);
-        let keep = |s: ContactSet| -> Arc<dyn PositionTerm> {
+        let keep = |s: ContactSet| -> Arc<dyn Term> {
             let s = Arc::new(s);
             *set.borrow_mut() = Some(s.clone());
             s

@@ -17,7 +17,7 @@ use std::time::Instant;
 use criterion::{Criterion, criterion_group, criterion_main};
 use dlo_benches::{TASK_C_PEGS, WORK, contact_scene, pose};
 use dlo_rod::contact::ContactSet;
-use dlo_rod::{Compliance, End, HessianSink, PositionTerm, Rod, Stiffening};
+use dlo_rod::{Compliance, End, HessianSink, PositionTerm, Rod, SolverHooks, Stiffening, Term};
 use nalgebra::{Point3, Vector3};
 
 /// Wraps the contact set and counts calls and time per method (the breakdown printed before
@@ -56,6 +56,11 @@ impl PositionTerm for Timed {
     ) -> f64 {
         self.time(1, || self.inner.accumulate(x, grad, hess))
     }
+}
+
+/// Every hook forwarded to the set, and timed but the clamp check (a wrapper that left one to
+/// its default would change the solver's steps, see [`SolverHooks::stiffen_step`]).
+impl SolverHooks for Timed {
     fn max_step(&self, x: &[Point3<f64>], dx: &[Vector3<f64>]) -> f64 {
         let a = self.time(2, || self.inner.max_step(x, dx));
         if a < 1.0 {
@@ -93,17 +98,17 @@ impl PositionTerm for Timed {
 }
 
 fn scene(pegs: &[(f64, f64)], contact: bool) -> Rod {
-    let bare = |set: ContactSet| -> Arc<dyn PositionTerm> { Arc::new(set) };
+    let bare = |set: ContactSet| -> Arc<dyn Term> { Arc::new(set) };
     contact_scene(
         pegs,
-        contact.then_some(&bare as &dyn Fn(ContactSet) -> Arc<dyn PositionTerm>),
+        contact.then_some(&bare as &dyn Fn(ContactSet) -> Arc<dyn Term>),
     )
 }
 
 /// The contact scene with the set wrapped in a [`Timed`].
 fn timed_scene(pegs: &[(f64, f64)]) -> (Rod, Arc<Timed>) {
     let timer: std::cell::RefCell<Option<Arc<Timed>>> = std::cell::RefCell::new(None);
-    let wrap = |set: ContactSet| -> Arc<dyn PositionTerm> {
+    let wrap = |set: ContactSet| -> Arc<dyn Term> {
         let t = Arc::new(Timed {
             inner: set,
             stats: Default::default(),

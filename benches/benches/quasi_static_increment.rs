@@ -16,7 +16,7 @@ use std::sync::Arc;
 use criterion::{Criterion, criterion_group, criterion_main};
 use dlo_benches::{TASK_C_PEGS, WORK, contact_scene};
 use dlo_rod::contact::ContactSet;
-use dlo_rod::{End, PositionTerm, Rod, RodParams};
+use dlo_rod::{End, Rod, RodParams, Term};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 fn task_c_rod(n: usize) -> Rod {
@@ -56,7 +56,7 @@ fn bench(c: &mut Criterion) {
             })
         });
     }
-    let bare = |set: ContactSet| -> Arc<dyn PositionTerm> { Arc::new(set) };
+    let bare = |set: ContactSet| -> Arc<dyn Term> { Arc::new(set) };
     let mut rod = contact_scene(&TASK_C_PEGS, Some(&bare));
     let (mut x, mut sign) = (WORK[0], 1.0);
     group.bench_function("N=85 board+2 pegs", |b| {

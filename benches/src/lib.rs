@@ -3,7 +3,7 @@
 use std::sync::Arc;
 
 use dlo_rod::contact::{BarrierParams, ContactSet, Obstacle};
-use dlo_rod::{End, PositionTerm, Rod, RodParams, SolverSettings};
+use dlo_rod::{End, Rod, RodParams, SolverSettings, Term};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 /// The left gripper's working pose of the contact scenes (x, y, z; yaw 0).
@@ -26,7 +26,7 @@ pub fn pose(x: f64, y: f64, z: f64) -> Isometry3<f64> {
 /// any contact term. The rod keeps the default solver settings.
 pub fn contact_scene(
     pegs: &[(f64, f64)],
-    term: Option<&dyn Fn(ContactSet) -> Arc<dyn PositionTerm>>,
+    term: Option<&dyn Fn(ContactSet) -> Arc<dyn Term>>,
 ) -> Rod {
     let params = RodParams::new(180.0, 85, 2.5, 1.5e4)
         .with_poisson_ratio(0.5)

@@ -20,7 +20,10 @@
 //!   ([`RodParams::natural_curvature`]);
 //! - twisting `GJ / (2 l̄_i) (θ_i - θ_{i-1} + μ_i)²` per interior node;
 //! - gravity `-Σ m_i g·x_i` with lumped node masses;
-//! - any number of extra [`PositionTerm`]s (contacts, loads: [`Rod::add_term`]).
+//! - any number of extra [`Term`]s (contacts, loads: [`Rod::add_term`]): an energy of the node
+//!   positions ([`PositionTerm`]) with the hooks by which it steers the solver
+//!   ([`SolverHooks`]: step bounds, admissibility, the predictor correction, the secant
+//!   stiffness, the clamp check), see [`term`].
 //!
 //! `l̄` are rest lengths (edges) and Voronoi rest lengths (nodes). Units are the scene's
 //! (shipped scenes: mm, kg, s, gravity `(0, 0, -981)`).
@@ -61,8 +64,8 @@
 //! the length) and [`SolverSettings::max_increment_rotation`] (default 0.25 rad), rotation along
 //! the shortest arc. Each increment starts from a prediction: the tangent predictor
 //! `δq_f = -H_ff⁻¹ H_fc δq_c` from the last converged Hessian. With extra terms it is taken
-//! if it is admissible and within every term's [`PositionTerm::max_jump`]; otherwise each
-//! term corrects it for what is not linear in it ([`PositionTerm::correct_prediction`]: a
+//! if it is admissible and within every term's [`SolverHooks::max_jump`]; otherwise each
+//! term corrects it for what is not linear in it ([`SolverHooks::correct_prediction`]: a
 //! contact sliding around a peg keeps its gap) and it is scaled back to the terms'
 //! `max_jump`, and only if that is not admissible either, the better of a blend of the
 //! grippers' rigid motions and the unchanged free DOFs is taken. Without extra terms, chord
@@ -75,13 +78,13 @@
 //! no edge vector has changed by more than [`SolverSettings::hessian_reuse_drift`] of its
 //! length (0.3 %) and no material director by more than that angle since it was assembled:
 //! near a contact it is the barrier, not the rod, whose Hessian changes from step to step. Before its line search, every Newton step is offered to the terms
-//! ([`PositionTerm::stiffen_step`]), which may change the Newton matrix by rank-one terms
+//! ([`SolverHooks::stiffen_step`]), which may change the Newton matrix by rank-one terms
 //! (the solver takes the new step by Woodbury, without a new factorisation): a contact whose
 //! gap the step would change by more than a fifth gets the secant stiffness at which the
 //! barrier balances the linear structure, so a contact that takes up load is not pushed
 //! through the obstacle by the barrier's too soft tangent. Newton's method
 //! uses a backtracking (Armijo) line search on the total energy
-//! that never exceeds any term's [`PositionTerm::max_jump`] (nor
+//! that never exceeds any term's [`SolverHooks::max_jump`] (nor
 //! [`SolverSettings::max_step_rotation`]) and rejects inadmissible points; when the predicted
 //! decrease is below the rounding noise of the energy, steps are judged by the residual instead.
 //! An indefinite Hessian is first corrected by dropping the compressive transverse stretching
@@ -157,5 +160,6 @@ pub use error::{FailureReason, ParamError, RodError, SolveError};
 pub use params::{CrossSection, Mass, RodParams, Shear, SolverSettings, Stiffness};
 pub use rod::{End, EnergyBreakdown, Rod, SolveReport, Wrench};
 pub use term::{
-    Compliance, HessianSink, NodeVector, NullSink, PointLoad, PositionTerm, Stiffening,
+    Compliance, HessianSink, NodeVector, NullSink, PointLoad, PositionTerm, SolverHooks,
+    Stiffening, Term,
 };

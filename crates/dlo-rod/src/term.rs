@@ -1,10 +1,59 @@
 //! Extra energy terms that depend only on node positions (contacts, external loads).
 //!
 //! The rod's total energy is the sum of its built-in terms (stretching, bending, twisting,
-//! gravity) and every [`PositionTerm`] added with [`Rod::add_term`](crate::Rod::add_term).
-//! The Newton solver treats all of them alike: it adds their gradients and Hessians to the
-//! system and respects [`PositionTerm::max_step`] and [`PositionTerm::admissible`] in its line
-//! search.
+//! gravity) and every [`Term`] added with [`Rod::add_term`](crate::Rod::add_term). A term is
+//! two traits:
+//! - [`PositionTerm`]: the energy, its gradient and its Hessian. The Newton solver adds them
+//!   to the system like the built-in terms.
+//! - [`SolverHooks`]: how the term steers the solver: the step bounds of the line search
+//!   ([`SolverHooks::max_jump`], [`SolverHooks::max_step`]), admissibility
+//!   ([`SolverHooks::admissible`]), the predictor correction, the secant stiffness of the
+//!   Newton step and the check of a gripper target. Every hook has a default that does
+//!   nothing, so a term without constraints (a load, [`PointLoad`]) writes
+//!   `impl SolverHooks for MyLoad {}`; the contact set ([`ContactSet`](crate::contact::ContactSet))
+//!   answers them all.
+//!
+//! [`Term`] is implemented for every type that implements both; the rod keeps its terms as
+//! `dyn Term`.
+//!
+//! ```
+//! use dlo_rod::{HessianSink, PositionTerm, SolverHooks};
+//! use nalgebra::{Point3, Vector3};
+//!
+//! /// A uniform wind: the force `f` on every node, energy `-Σ f · x_i`.
+//! #[derive(Debug)]
+//! struct Wind {
+//!     f: Vector3<f64>,
+//! }
+//!
+//! impl PositionTerm for Wind {
+//!     fn energy(&self, x: &[Point3<f64>]) -> f64 {
+//!         -x.iter().map(|p| self.f.dot(&p.coords)).sum::<f64>()
+//!     }
+//!     fn accumulate(
+//!         &self,
+//!         x: &[Point3<f64>],
+//!         grad: &mut [Vector3<f64>],
+//!         _hess: &mut dyn HessianSink,
+//!     ) -> f64 {
+//!         grad.iter_mut().for_each(|g| *g -= self.f);
+//!         self.energy(x)
+//!     }
+//! }
+//!
+//! // No step bounds, no admissibility: the defaults.
+//! impl SolverHooks for Wind {}
+//!
+//! # fn main() -> Result<(), Box<dyn std::error::Error>> {
+//! let params = dlo_rod::RodParams::new(100.0, 21, 1.0, 1e4);
+//! let mut rod = dlo_rod::Rod::straight(params, Point3::origin(), Vector3::x())?;
+//! rod.clamp_here(dlo_rod::End::Start)?;
+//! rod.add_term(Box::new(Wind { f: Vector3::new(0.0, 1e-3, 0.0) }));
+//! rod.equilibrate()?;
+//! assert!(rod.nodes()[20].y > 0.0);
+//! # Ok(())
+//! # }
+//! ```
 
 use nalgebra::{Matrix3, Point3, Vector3};
 
@@ -16,7 +65,7 @@ pub trait HessianSink {
 }
 
 /// What the Newton matrix `M` of the current step answers to a force, for
-/// [`PositionTerm::stiffen_step`].
+/// [`SolverHooks::stiffen_step`].
 pub trait Compliance {
     /// The node displacements `M⁻¹ a` for the node forces `a`, given as `(node, force)`
     /// entries (entries for one node add), into `out` (one vector per node; clamped nodes
@@ -29,7 +78,7 @@ pub trait Compliance {
 pub type NodeVector = Vec<(usize, Vector3<f64>)>;
 
 /// A rank-one stiffening `stiffness · a aᵀ` of the Newton matrix
-/// ([`PositionTerm::stiffen_step`]).
+/// ([`SolverHooks::stiffen_step`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct Stiffening {
     /// The node-force vector `a`.
@@ -41,7 +90,9 @@ pub struct Stiffening {
     pub stiffness: f64,
 }
 
-/// An extra energy that depends only on node positions (contacts, external fields).
+/// An extra energy that depends only on node positions (contacts, external fields): its value,
+/// gradient and Hessian. How the term steers the solver is [`SolverHooks`]; the rod takes a
+/// type that implements both, a [`Term`].
 pub trait PositionTerm: Send + Sync + std::fmt::Debug {
     /// Energy at node positions `x`.
     fn energy(&self, x: &[nalgebra::Point3<f64>]) -> f64;
@@ -52,6 +103,15 @@ pub trait PositionTerm: Send + Sync + std::fmt::Debug {
         grad: &mut [nalgebra::Vector3<f64>],
         hess: &mut dyn HessianSink,
     ) -> f64;
+}
+
+/// How a [`PositionTerm`] steers the Newton solver: step bounds, admissibility, the predictor
+/// correction, the secant stiffness of the Newton step and the check of a gripper target.
+///
+/// Every method has a default that leaves the solver as it would be without the hook, so a
+/// term that constrains nothing implements it with an empty block:
+/// `impl SolverHooks for MyLoad {}`.
+pub trait SolverHooks: PositionTerm {
     /// Largest fraction alpha in (0, 1] of the step `dx` such that `x + alpha * dx` is guaranteed admissible
     /// (e.g. does not cross an obstacle). The line search never tries a step beyond it.
     fn max_step(&self, x: &[nalgebra::Point3<f64>], dx: &[nalgebra::Vector3<f64>]) -> f64 {
@@ -139,9 +199,17 @@ pub trait PositionTerm: Send + Sync + std::fmt::Debug {
     }
 }
 
+/// A term of the rod's energy with its solver hooks: what [`Rod::add_term`](crate::Rod::add_term)
+/// takes. Implemented for every type that implements [`PositionTerm`] and [`SolverHooks`];
+/// implement those two.
+pub trait Term: PositionTerm + SolverHooks {}
+
+impl<T: PositionTerm + SolverHooks + ?Sized> Term for T {}
+
 /// A constant (dead) force applied to one node: energy `-f · x_node`.
 ///
-/// Useful for tip loads and as the simplest example of a [`PositionTerm`].
+/// Useful for tip loads and as the simplest example of a [`Term`]: an energy and the default
+/// [`SolverHooks`].
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct PointLoad {
     /// Index of the loaded node.
@@ -167,6 +235,8 @@ impl PositionTerm for PointLoad {
         self.energy(x)
     }
 }
+
+impl SolverHooks for PointLoad {}
 
 /// A Hessian sink that discards everything (for callers that only need gradients).
 #[derive(Debug, Default, Clone, Copy)]

@@ -9,7 +9,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use dlo_rod::contact::{ContactSet, Obstacle, ObstacleShape};
-use dlo_rod::{End, FailureReason, PositionTerm, Rod, SolveError, SolverSettings};
+use dlo_rod::{End, FailureReason, Rod, SolveError, SolverHooks, SolverSettings};
 use nalgebra::{Isometry3, Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -479,7 +479,7 @@ fn random_walk_of_the_gripper_among_the_task_c_pegs_never_penetrates_or_crosses_
         "{failed} solves did not converge"
     );
     // Contacts that take up load get the secant stiffness in the Newton step
-    // (`PositionTerm::stiffen_step`): 14 618 iterations for this walk (14 166 without the
+    // (`SolverHooks::stiffen_step`): 14 618 iterations for this walk (14 166 without the
     // reuse of the elastic Hessian, `SolverSettings::hessian_reuse_drift`), 24 971 without it.
     const MAX_ITERATIONS: usize = 17_000;
     assert!(

@@ -1,7 +1,7 @@
 //! A gripper pose inside an obstacle is refused with an error, and the rod is unchanged.
 //!
 //! The rod asks every term to check the clamped edge at the target
-//! (`PositionTerm::check_clamp`); the contact set refuses an edge inside an obstacle, so
+//! (`SolverHooks::check_clamp`); the contact set refuses an edge inside an obstacle, so
 //! `solve_to` returns `RodError::ClampRefused` naming the obstacle before anything moves. These
 //! tests assert that contract: the error and its reason, the state and the clamps bit for bit
 //! unchanged, and the next good move works.

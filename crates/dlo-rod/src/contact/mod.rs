@@ -50,7 +50,7 @@
 //! for exact second derivatives). Tests cross-check the distances against parry's queries.
 //!
 //! # Non-penetration
-//! [`PositionTerm::max_step`] bounds the line search so that every gap keeps at least
+//! [`SolverHooks::max_step`] bounds the line search so that every gap keeps at least
 //! `1 - STEP_FRACTION` (10 %) of its current value over the whole step:
 //! - half-space nodes: exactly (the gap is linear in the step);
 //! - segments: conservative advancement with a rigorous rate bound. Split the step of a
@@ -64,18 +64,18 @@
 //!
 //! With the barrier infinite at `g = 0`, a solver that starts admissible stays admissible.
 //!
-//! The rod's solver steps within [`PositionTerm::max_jump`] instead, which is the weaker
+//! The rod's solver steps within [`SolverHooks::max_jump`] instead, which is the weaker
 //! guarantee that matters (no crossing) at a fraction of the cost: no node moves by more
 //! than [`JUMP_FRACTION`] of the narrowest obstacle's width plus the cable diameter, and the
 //! end point of every step must be admissible. A cable cannot get to the other side of a
 //! convex obstacle that way; what it may do is cut the thin sliver along the surface that
-//! the chord of a contact sliding around a peg cuts, which [`PositionTerm::max_step`]
+//! the chord of a contact sliding around a peg cuts, which [`SolverHooks::max_step`]
 //! forbids and which made the conservative advancement crawl (steps of 1-3 % for a cable
 //! pulled taut around a peg). The random-walk test checks that no move crosses a peg.
 //!
 //! A linear prediction of a cable wrapped on a peg moves it along the tangent and opens its
 //! gaps by `δ² / 2R`, which the stiff barrier answers with a large residual;
-//! [`PositionTerm::correct_prediction`] keeps every gap in contact within a factor
+//! [`SolverHooks::correct_prediction`] keeps every gap in contact within a factor
 //! [`PREDICTION_GAP_FACTOR`] of its last value.
 //!
 //! # Parameters and failure modes
@@ -89,7 +89,7 @@
 //!   `ĝ`) and the barrier forces; [`ContactSet::check_point`] refuses gripper positions.
 //!
 //! # Extending
-//! - Friction: add another [`PositionTerm`] (lagged IPC friction: the normal forces of the
+//! - Friction: add another [`Term`] (lagged IPC friction: the normal forces of the
 //!   last [`ContactReport`] and the contact bases `normal` fixed over a Newton solve, and a
 //!   smoothed tangential dissipation potential of the tangential displacement of the
 //!   contact point `(1 - s) x_k + s x_{k+1}`), built from this module's pair query.
@@ -100,8 +100,9 @@
 //! # Files
 //! This module has the [`ContactSet`] (construction, element gaps, gripper checks) and the
 //! broad phase's [`bounding_box`]; `pairs.rs` finds the pairs in the activation band (and
-//! caches them) and evaluates the barrier over them; `term.rs` makes the set a
-//! [`PositionTerm`] (step bounds, the predictor correction, the secant stiffness);
+//! caches them) and evaluates the barrier over them; `term.rs` makes the set a [`Term`]:
+//! its energy ([`PositionTerm`]) and its [`SolverHooks`] (step bounds, the predictor
+//! correction, the secant stiffness, the clamp check);
 //! `report.rs` is the contact report. Below them: `obstacle.rs` the obstacles,
 //! `feature.rs` and `segment.rs` the closest features and segment distances, `barrier.rs`
 //! the barrier, `convert.rs` the one place parry's types meet nalgebra's, `error.rs`.
@@ -126,7 +127,7 @@ pub use report::{Contact, ContactElement, ContactReport, ObstacleReport};
 use nalgebra::{Point3, Vector3};
 
 #[cfg(doc)]
-use crate::term::{HessianSink, PositionTerm};
+use crate::term::{HessianSink, PositionTerm, SolverHooks, Term};
 use pairs::PairCache;
 
 /// The axis-aligned box `(mins, maxs)` of points (`None` for none): with
@@ -149,18 +150,18 @@ pub fn bounding_box<'a>(
 use error::positive;
 use segment::segment_distance;
 
-/// Fraction of the current gap a line-search step may consume ([`PositionTerm::max_step`]).
+/// Fraction of the current gap a line-search step may consume ([`SolverHooks::max_step`]).
 pub const STEP_FRACTION: f64 = 0.9;
 
 /// A predicted gap of an element in contact is kept within this factor of its last one
-/// ([`PositionTerm::correct_prediction`]).
+/// ([`SolverHooks::correct_prediction`]).
 pub const PREDICTION_GAP_FACTOR: f64 = 2.0;
 
-/// Passes of [`PositionTerm::correct_prediction`] over the elements in contact.
+/// Passes of [`SolverHooks::correct_prediction`] over the elements in contact.
 const PREDICTION_PASSES: usize = 4;
 
 /// A Newton step that would change a contact's gap by more than this fraction of it gets
-/// the secant stiffness of [`PositionTerm::stiffen_step`] for that contact.
+/// the secant stiffness of [`SolverHooks::stiffen_step`] for that contact.
 pub const SECANT_TRIGGER: f64 = 0.2;
 
 /// Most pairs [`ContactSet`]'s `stiffen_step` treats together: their compliances form a
@@ -170,10 +171,10 @@ pub const SECANT_TRIGGER: f64 = 0.2;
 pub const MAX_SECANT_PAIRS: usize = 128;
 
 /// Largest node move of a predictor jump, as a fraction of the narrowest obstacle's width
-/// plus the cable diameter ([`PositionTerm::max_jump`]).
+/// plus the cable diameter ([`SolverHooks::max_jump`]).
 pub const JUMP_FRACTION: f64 = 0.25;
 
-/// Maximum conservative-advancement iterations per segment in [`PositionTerm::max_step`].
+/// Maximum conservative-advancement iterations per segment in [`SolverHooks::max_step`].
 const MAX_ADVANCE_ITER: usize = 64;
 
 /// A cable of radius `radius` among rigid obstacles: the contact energy term.
@@ -183,7 +184,7 @@ pub struct ContactSet {
     radius: f64,
     params: BarrierParams,
     touch_tolerance: f64,
-    /// Largest node move of one step ([`PositionTerm::max_jump`]); infinite with
+    /// Largest node move of one step ([`SolverHooks::max_jump`]); infinite with
     /// half-spaces only. Fixed at construction (the obstacles never change).
     jump_limit: f64,
     /// The pairs of the last evaluation over all obstacles.

@@ -1,6 +1,7 @@
-//! The contact set as a [`PositionTerm`] of the rod: energy and derivatives, admissibility,
-//! the step bounds (`max_step` by conservative advancement, `max_jump`), the predictor
-//! correction and the secant stiffness of the Newton step.
+//! The contact set as a term of the rod: its energy and derivatives ([`PositionTerm`]), and
+//! its [`SolverHooks`]: admissibility, the step bounds (`max_step` by conservative
+//! advancement, `max_jump`), the predictor correction, the secant stiffness of the Newton
+//! step and the check of a gripper target.
 
 use nalgebra::{Point3, Vector3};
 
@@ -12,7 +13,7 @@ use super::{
     ContactSet, MAX_ADVANCE_ITER, MAX_SECANT_PAIRS, PREDICTION_GAP_FACTOR, PREDICTION_PASSES,
     SECANT_TRIGGER, STEP_FRACTION, bounding_box, check_finite,
 };
-use crate::term::{Compliance, HessianSink, NodeVector, PositionTerm, Stiffening};
+use crate::term::{Compliance, HessianSink, NodeVector, PositionTerm, SolverHooks, Stiffening};
 
 /// Conservative advancement of one pair along `x + t dx`: the largest `t <= cap` found such
 /// that the gap provably stays above `(1 - STEP_FRACTION) g0` on `[0, t]`.
@@ -53,6 +54,21 @@ fn advance(
 }
 
 impl PositionTerm for ContactSet {
+    fn energy(&self, x: &[Point3<f64>]) -> f64 {
+        self.evaluate(x, None, None)
+    }
+
+    fn accumulate(
+        &self,
+        x: &[Point3<f64>],
+        grad: &mut [Vector3<f64>],
+        hess: &mut dyn HessianSink,
+    ) -> f64 {
+        self.evaluate(x, Some((grad, hess)), None)
+    }
+}
+
+impl SolverHooks for ContactSet {
     /// Refuses a clamped edge (the capsule between the two held nodes) that touches or
     /// enters an obstacle: its gap must be > 0 for every obstacle.
     fn check_clamp(&self, end: crate::End, nodes: [Point3<f64>; 2]) -> Result<(), String> {
@@ -82,10 +98,6 @@ impl PositionTerm for ContactSet {
             }
         }
         Ok(())
-    }
-
-    fn energy(&self, x: &[Point3<f64>]) -> f64 {
-        self.evaluate(x, None, None)
     }
 
     /// One evaluation: the barrier energy is finite exactly where every gap is positive and
@@ -188,15 +200,6 @@ impl PositionTerm for ContactSet {
         if changed && !self.admissible(x_new) {
             x_new.copy_from_slice(&raw);
         }
-    }
-
-    fn accumulate(
-        &self,
-        x: &[Point3<f64>],
-        grad: &mut [Vector3<f64>],
-        hess: &mut dyn HessianSink,
-    ) -> f64 {
-        self.evaluate(x, Some((grad, hess)), None)
     }
 
     /// The pairs in the activation band at `x` whose gap the linear step `dx` would change

@@ -11,7 +11,7 @@ use crate::energy::{Frame, Parts, V3, assemble, base_frames_hinted, energy_trial
 use crate::params::SolverSettings;
 use crate::term::HessianSink;
 #[cfg(doc)]
-use crate::term::PositionTerm;
+use crate::term::{PositionTerm, SolverHooks};
 
 /// Writes node-position Hessian blocks of a [`PositionTerm`] into the interleaved band matrix.
 struct BandSink<'a> {

@@ -6,7 +6,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use super::{End, Rod};
 use crate::error::RodError;
 #[cfg(doc)]
-use crate::term::PositionTerm;
+use crate::term::SolverHooks;
 
 pub(super) fn pose_is_finite(p: &Isometry3<f64>) -> bool {
     p.translation.vector.iter().all(|v| v.is_finite())
@@ -26,7 +26,7 @@ impl Rod {
     /// # Errors
     /// [`RodError::NonFinitePose`], [`RodError::TooFewNodesForTwoClamps`],
     /// [`RodError::Unreachable`] or [`RodError::ClampRefused`] (a term such as an obstacle
-    /// refuses the clamped edge, see [`PositionTerm::check_clamp`]); the rod is unchanged on
+    /// refuses the clamped edge, see [`SolverHooks::check_clamp`]); the rod is unchanged on
     /// error.
     pub fn clamp(&mut self, end: End, pose: Isometry3<f64>) -> Result<(), RodError> {
         let mut clamps = self.clamps;

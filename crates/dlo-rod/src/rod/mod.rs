@@ -17,7 +17,7 @@ use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vecto
 use crate::energy::{Frame, Model, Parts, State, assemble, base_frames, gravity_energy_abs};
 use crate::error::RodError;
 use crate::params::{RodParams, SolverSettings};
-use crate::term::PositionTerm;
+use crate::term::Term;
 use workspace::Workspace;
 
 mod assembly;
@@ -76,7 +76,7 @@ pub struct EnergyBreakdown {
     pub twist: f64,
     /// Gravitational energy `-Σ m g · x`.
     pub gravity: f64,
-    /// Sum of the extra [`PositionTerm`]s.
+    /// Sum of the extra [`Term`]s.
     pub terms: f64,
 }
 
@@ -124,7 +124,7 @@ pub struct Rod {
     settings: SolverSettings,
     state: State,
     clamps: [Option<Isometry3<f64>>; 2],
-    terms: Vec<Arc<dyn PositionTerm>>,
+    terms: Vec<Arc<dyn Term>>,
     ws: Workspace,
 }
 
@@ -191,21 +191,21 @@ impl Rod {
     }
 
     /// Adds an extra energy term (contact, load); it takes part in every later solve.
-    pub fn add_term(&mut self, term: Box<dyn PositionTerm>) {
+    pub fn add_term(&mut self, term: Box<dyn Term>) {
         self.ws.tangent_valid = false;
         self.ws.factor_ok = false;
         self.terms.push(Arc::from(term));
     }
 
     /// Adds a shared extra energy term.
-    pub fn add_shared_term(&mut self, term: Arc<dyn PositionTerm>) {
+    pub fn add_shared_term(&mut self, term: Arc<dyn Term>) {
         self.ws.tangent_valid = false;
         self.ws.factor_ok = false;
         self.terms.push(term);
     }
 
     /// The extra energy terms (shared between clones of the rod).
-    pub fn terms(&self) -> &[Arc<dyn PositionTerm>] {
+    pub fn terms(&self) -> &[Arc<dyn Term>] {
         &self.terms
     }
 
@@ -217,7 +217,7 @@ impl Rod {
     }
 
     /// Removes and returns the extra term at `index`, if any.
-    pub fn remove_term(&mut self, index: usize) -> Option<Arc<dyn PositionTerm>> {
+    pub fn remove_term(&mut self, index: usize) -> Option<Arc<dyn Term>> {
         self.ws.tangent_valid = false;
         (index < self.terms.len()).then(|| self.terms.remove(index))
     }

@@ -11,7 +11,7 @@ use super::Rod;
 use crate::energy::gravity_energy_abs;
 use crate::error::{FailureReason, SolveError};
 #[cfg(doc)]
-use crate::term::PositionTerm;
+use crate::term::SolverHooks;
 
 /// Slowly contracting shifted steps in a row after which Newton switches to the modified
 /// Cholesky factorisation.
@@ -403,7 +403,7 @@ impl Rod {
 
     /// Largest step fraction (at most 1) along `ws.dx` / `ws.dir` that keeps the rotation of
     /// every edge, its stretch and the change of every twist angle within the settings, and
-    /// every term within its [`PositionTerm::max_jump`] (0 if a term refuses the step).
+    /// every term within its [`SolverHooks::max_jump`] (0 if a term refuses the step).
     pub(super) fn step_cap(&self) -> f64 {
         let n = self.state.x.len();
         let mut alpha: f64 = 1.0;

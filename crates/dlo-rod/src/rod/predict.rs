@@ -10,7 +10,7 @@ use super::{End, HALF_BANDWIDTH, Rod};
 use crate::energy::{Frame, V3, base_frames_hinted, transport, wrap_pi};
 use crate::error::FailureReason;
 #[cfg(doc)]
-use crate::term::PositionTerm;
+use crate::term::SolverHooks;
 
 impl Rod {
     /// Moves the clamped DOFs to the poses `next`, predicts the free DOFs and re-bases the frames.
@@ -18,8 +18,8 @@ impl Rod {
     /// Prediction of the free DOFs: the tangent (first-order sensitivity) predictor
     /// `δq_f = -H_ff⁻¹ H_fc δq_c` from the Hessian of the last converged state when available.
     /// Without extra terms it is used as is; with terms it is corrected by them
-    /// ([`PositionTerm::correct_prediction`]),
-    /// scaled back to their [`PositionTerm::max_jump`], and
+    /// ([`SolverHooks::correct_prediction`]),
+    /// scaled back to their [`SolverHooks::max_jump`], and
     /// the admissible one with the lowest energy of it, a blend of the grippers' rigid motions
     /// along the rod and the free DOFs left where they are is taken. Returns the energy of the
     /// new state on the trials' scale when it is exactly that of the chosen prediction (the
@@ -58,11 +58,11 @@ impl Rod {
     ///
     /// With extra terms (contacts) the uncorrected tangent prediction comes first: it is
     /// taken if it is admissible and within every term's `max_jump`. Otherwise every term
-    /// corrects it for what is not linear in it (`PositionTerm::correct_prediction`: a
+    /// corrects it for what is not linear in it (`SolverHooks::correct_prediction`: a
     /// contact sliding around a curved obstacle keeps its gap, a node on the board stays on
     /// it) and it is scaled back to the `max_jump`s; only if that is not admissible either,
     /// the blend and clamp-only candidates compete on energy. (Until the secant stiffness of
-    /// the Newton step (`PositionTerm::stiffen_step`), the corrected, the uncorrected and the
+    /// the Newton step (`SolverHooks::stiffen_step`), the corrected, the uncorrected and the
     /// rigid candidates all competed on energy: around a peg the correction can pull a node
     /// off its neighbours, and the barrier's tangent could not take up the loads of an
     /// uncorrected start. Now Newton does from the uncorrected tangent what it did from the
@@ -309,7 +309,7 @@ impl Rod {
     }
 
     /// Scales the free DOFs of the tangent predictor back until its jump (with the terms'
-    /// [`PositionTerm::correct_prediction`]) is within every term's [`PositionTerm::max_jump`]
+    /// [`SolverHooks::correct_prediction`]) is within every term's [`SolverHooks::max_jump`]
     /// (the clamped DOFs keep their prescribed values), and leaves it in the trial. Returns
     /// `false` if nothing of it is left.
     fn fit_tangent_to_terms(
@@ -337,7 +337,7 @@ impl Rod {
     }
 
     /// The largest fraction (at most 1) of the trial's node moves from the state, left in
-    /// `ws.dx`, that is within every term's [`PositionTerm::max_jump`] (see
+    /// `ws.dx`, that is within every term's [`SolverHooks::max_jump`] (see
     /// [`Self::jump_fraction`]).
     fn trial_jump_fraction(&mut self) -> f64 {
         let ws = &mut self.ws;
@@ -347,7 +347,7 @@ impl Rod {
         self.jump_fraction()
     }
 
-    /// The smallest of 1 and every term's [`PositionTerm::max_jump`] for the node moves in
+    /// The smallest of 1 and every term's [`SolverHooks::max_jump`] for the node moves in
     /// `ws.dx`; 0 if a term refuses them (an answer that is not finite and positive).
     pub(super) fn jump_fraction(&self) -> f64 {
         let mut alpha: f64 = 1.0;

@@ -1,5 +1,5 @@
 //! The secant stiffness of the Newton step: the terms may stiffen the Newton matrix by
-//! rank-one terms for the step ([`PositionTerm::stiffen_step`]), and the stiffened step is
+//! rank-one terms for the step ([`SolverHooks::stiffen_step`]), and the stiffened step is
 //! taken by Woodbury with the factor there is.
 
 use nalgebra::Vector3;
@@ -8,10 +8,10 @@ use tracing::trace;
 use super::Rod;
 use crate::band::BandMatrix;
 #[cfg(doc)]
-use crate::term::PositionTerm;
+use crate::term::SolverHooks;
 use crate::term::{Compliance, NodeVector, Stiffening};
 
-/// `M⁻¹ a` with the factor of the current Newton matrix, for [`PositionTerm::stiffen_step`];
+/// `M⁻¹ a` with the factor of the current Newton matrix, for [`SolverHooks::stiffen_step`];
 /// keeps every answer (`a` and `M⁻¹ a` over all DOFs) for the Woodbury update.
 struct FactorCompliance<'a> {
     factor: &'a BandMatrix,
@@ -77,7 +77,7 @@ impl Compliance for FactorCompliance<'_> {
 
 impl Rod {
     /// Lets the terms stiffen the Newton matrix for the direction in `ws.dir` / `ws.dx`
-    /// ([`PositionTerm::stiffen_step`]) and replaces the direction by that of the stiffened
+    /// ([`SolverHooks::stiffen_step`]) and replaces the direction by that of the stiffened
     /// matrix `M + A K Aᵀ`: `dir - U (K⁻¹ + Aᵀ U)⁻¹ Aᵀ dir` with `U = M⁻¹ A` (Woodbury; the
     /// factor of `M` stays). Returns the new slope `g · dir`, or `None` if nothing changed
     /// (no stiffening, or the stiffened step would not be a descent direction).

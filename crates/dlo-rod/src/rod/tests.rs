@@ -6,7 +6,7 @@ use nalgebra::{Isometry3, Matrix3, Point3, Vector3};
 use super::{End, Rod};
 use crate::energy::base_frames;
 use crate::params::RodParams;
-use crate::term::{HessianSink, PositionTerm};
+use crate::term::{HessianSink, PositionTerm, SolverHooks};
 
 /// A soft spring pulling node `node` to `anchor` plus a spring between `node` and `node + 1`
 /// (to exercise the off-diagonal Hessian blocks).
@@ -49,6 +49,8 @@ impl PositionTerm for Springs {
         self.energy(x)
     }
 }
+
+impl SolverHooks for Springs {}
 
 #[test]
 fn position_term_enters_gradient_and_hessian_exactly() {
@@ -161,6 +163,7 @@ fn position_term_spring_on_a_cantilever_tip_matches_beam_theory() {
             self.energy(x)
         }
     }
+    impl SolverHooks for Anchor {}
     rod.add_term(Box::new(Anchor(n - 1, Point3::new(1.0, 0.0, d), ks)));
     let rep = rod.equilibrate().unwrap();
     assert!(rep.force_residual <= rep.force_tolerance);

@@ -11,7 +11,7 @@ use super::convert::{point_to_parry, pose_from_parry};
 use super::feature::Feature;
 use super::segment::segment_distance;
 use super::*;
-use crate::term::{HessianSink, PositionTerm};
+use crate::term::{HessianSink, PositionTerm, SolverHooks};
 
 mod bitwise;
 mod derivatives;
