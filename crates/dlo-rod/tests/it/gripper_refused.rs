@@ -6,11 +6,11 @@
 //! tests assert that contract: the error and its reason, the state and the clamps bit for bit
 //! unchanged, and the next good move works.
 
-mod scene;
-
 use dlo_rod::{End, Rod, RodError, SolveError};
 use nalgebra::Point3;
-use scene::*;
+
+use crate::common::pose;
+use crate::scene::*;
 
 /// Asserts that `target` for the start gripper is refused and changes nothing.
 fn assert_refused(rod: &mut Rod, x: f64, y: f64, z: f64, yaw: f64) -> SolveError {

@@ -1,10 +1,9 @@
 //! Mechanics of the rod against closed-form beam and cable solutions.
 
-mod common;
-
-use common::{pose, unit_rod};
 use dlo_rod::{End, PointLoad, Rod};
 use nalgebra::{Point3, Vector3};
+
+use crate::common::{pose, unit_rod};
 
 /// Tip deflection of a cantilever clamped at the start, loaded at the tip by `p` (downwards).
 fn cantilever_tip_load(n: usize, p: f64) -> (f64, f64) {
@@ -24,11 +23,12 @@ fn cantilever_tip_load(n: usize, p: f64) -> (f64, f64) {
     (-tip.z, exact)
 }
 
-#[test]
-fn cantilever_tip_load_matches_beam_theory_and_converges() {
+/// Asserts that `deflection(n)`, a `(computed, exact)` pair, is within 1 % of beam theory for
+/// N = 50 and 100 and that its error falls from N = 20 to 50 to 100.
+fn assert_converges_to_beam_theory(name: &str, deflection: impl Fn(usize) -> (f64, f64)) {
     let mut errs = Vec::new();
     for n in [20, 50, 100] {
-        let (d, exact) = cantilever_tip_load(n, 1e-3);
+        let (d, exact) = deflection(n);
         let err = (d - exact).abs() / exact;
         errs.push(err);
         if n >= 50 {
@@ -38,11 +38,16 @@ fn cantilever_tip_load_matches_beam_theory_and_converges() {
             );
         }
     }
-    eprintln!("cantilever tip-load relative errors (N = 20, 50, 100): {errs:?}");
+    eprintln!("cantilever {name} relative errors (N = 20, 50, 100): {errs:?}");
     assert!(
         errs[1] < errs[0] && errs[2] < errs[1],
         "errors do not fall: {errs:?}"
     );
+}
+
+#[test]
+fn cantilever_tip_load_matches_beam_theory_and_converges() {
+    assert_converges_to_beam_theory("tip-load", |n| cantilever_tip_load(n, 1e-3));
 }
 
 fn cantilever_self_weight(n: usize, rho: f64) -> (f64, f64) {
@@ -59,23 +64,7 @@ fn cantilever_self_weight(n: usize, rho: f64) -> (f64, f64) {
 
 #[test]
 fn cantilever_self_weight_matches_beam_theory_and_converges() {
-    let mut errs = Vec::new();
-    for n in [20, 50, 100] {
-        let (d, exact) = cantilever_self_weight(n, 1e-3);
-        let err = (d - exact).abs() / exact;
-        errs.push(err);
-        if n >= 50 {
-            assert!(
-                err < 0.01,
-                "N = {n}: deflection {d} vs {exact} (error {err})"
-            );
-        }
-    }
-    eprintln!("cantilever self-weight relative errors (N = 20, 50, 100): {errs:?}");
-    assert!(
-        errs[1] < errs[0] && errs[2] < errs[1],
-        "errors do not fall: {errs:?}"
-    );
+    assert_converges_to_beam_theory("self-weight", |n| cantilever_self_weight(n, 1e-3));
 }
 
 #[test]

@@ -1,60 +1,60 @@
-//! The Task C scene (cable, board, two pegs) shared by the contact integration tests.
-#![allow(dead_code, unreachable_pub)]
+//! The Task C scene (cable, board, two pegs) shared by the contact integration tests, and the
+//! Task C cable's material for the solver's.
 
 use std::f64::consts::PI;
 use std::sync::Arc;
 
 use dlo_rod::contact::{BarrierParams, ContactSet, Obstacle};
 use dlo_rod::{End, Rod, RodParams};
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use nalgebra::{Point3, Vector3};
+
+use crate::common::pose;
 
 /// Cable radius (mm).
-pub const RADIUS: f64 = 2.5;
+pub(crate) const RADIUS: f64 = 2.5;
 /// Cable length (mm).
-pub const LENGTH: f64 = 180.0;
+pub(crate) const LENGTH: f64 = 180.0;
 /// Linear density (mass per mm): 5 / 210.
-pub const LINEAR_DENSITY: f64 = 0.023_809_523_8;
+pub(crate) const LINEAR_DENSITY: f64 = 0.023_809_523_8;
 /// Gravity (mm / s^2), z up.
-pub const GRAVITY: f64 = 981.0;
+pub(crate) const GRAVITY: f64 = 981.0;
 /// Peg radius and height (mm).
-pub const PEG_RADIUS: f64 = 5.0;
+pub(crate) const PEG_RADIUS: f64 = 5.0;
 /// Peg height (mm).
-pub const PEG_HEIGHT: f64 = 40.0;
+pub(crate) const PEG_HEIGHT: f64 = 40.0;
 /// Peg axes (x, y) of Task C.
-pub const PEGS: [(f64, f64); 2] = [(90.0, 50.0), (80.0, 80.0)];
+pub(crate) const PEGS: [(f64, f64); 2] = [(90.0, 50.0), (80.0, 80.0)];
 /// Left gripper start and right clamp of Task C.
-pub const LEFT_START: [f64; 3] = [4.0, 70.0, 19.0];
+pub(crate) const LEFT_START: [f64; 3] = [4.0, 70.0, 19.0];
 /// Right clamp position (never moves).
-pub const RIGHT_CLAMP: [f64; 3] = [178.5, 70.0, 19.0];
+pub(crate) const RIGHT_CLAMP: [f64; 3] = [178.5, 70.0, 19.0];
 
 /// The Task C cable parameters with `n` nodes.
-pub fn cable(n: usize) -> RodParams {
-    RodParams::new(LENGTH, n, RADIUS, 1.5e4)
+pub(crate) fn cable(n: usize) -> RodParams {
+    cable_of(LENGTH, n, LINEAR_DENSITY)
+}
+
+/// The Task C cable's material (radius, `E = 1.5e4`, Poisson ratio 0.5, gravity) over
+/// `length` with `n` nodes and mass per length `linear_density`.
+pub(crate) fn cable_of(length: f64, n: usize, linear_density: f64) -> RodParams {
+    RodParams::new(length, n, RADIUS, 1.5e4)
         .with_poisson_ratio(0.5)
-        .with_linear_density(LINEAR_DENSITY)
+        .with_linear_density(linear_density)
         .with_gravity(Vector3::new(0.0, 0.0, -GRAVITY))
 }
 
 /// Weight per length `rho g`.
-pub fn weight_per_length() -> f64 {
+pub(crate) fn weight_per_length() -> f64 {
     LINEAR_DENSITY * GRAVITY
 }
 
 /// The default barrier of the cable discretised with `params`.
-pub fn barrier(params: &RodParams) -> BarrierParams {
+pub(crate) fn barrier(params: &RodParams) -> BarrierParams {
     BarrierParams::for_cable(RADIUS, weight_per_length(), params.edge_length()).unwrap()
 }
 
-/// A gripper pose: position and yaw about world z.
-pub fn pose(x: f64, y: f64, z: f64, yaw: f64) -> Isometry3<f64> {
-    Isometry3::from_parts(
-        Translation3::new(x, y, z),
-        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), yaw),
-    )
-}
-
 /// The board (z = 0) and the pegs at `pegs` (radius 5, height 40, standing on the board).
-pub fn contacts(params: &RodParams, pegs: &[(f64, f64)]) -> Arc<ContactSet> {
+pub(crate) fn contacts(params: &RodParams, pegs: &[(f64, f64)]) -> Arc<ContactSet> {
     let mut obstacles = vec![Obstacle::table("board", 0.0).unwrap()];
     for (i, (x, y)) in pegs.iter().enumerate() {
         obstacles.push(
@@ -74,7 +74,7 @@ pub fn contacts(params: &RodParams, pegs: &[(f64, f64)]) -> Arc<ContactSet> {
 /// The Task C cable released straight at z = 19 from the left gripper (4, 70, 19), clamped
 /// there (yaw 0), its other end driven to the right clamp (178.5, 70, 19) and settled under
 /// gravity onto the board, with the contact set as a term. Returns the rod and the set.
-pub fn task_c(n: usize, pegs: &[(f64, f64)]) -> (Rod, Arc<ContactSet>) {
+pub(crate) fn task_c(n: usize, pegs: &[(f64, f64)]) -> (Rod, Arc<ContactSet>) {
     let params = cable(n);
     let set = contacts(&params, pegs);
     let [x, y, z] = LEFT_START;
@@ -87,12 +87,12 @@ pub fn task_c(n: usize, pegs: &[(f64, f64)]) -> (Rod, Arc<ContactSet>) {
 }
 
 /// Angle of `p` about the vertical axis through `c` (xy plane).
-pub fn angle_about(p: &Point3<f64>, c: (f64, f64)) -> f64 {
+pub(crate) fn angle_about(p: &Point3<f64>, c: (f64, f64)) -> f64 {
     (p.y - c.1).atan2(p.x - c.0)
 }
 
 /// Wraps an angle into `(-pi, pi]`.
-pub fn wrap(a: f64) -> f64 {
+pub(crate) fn wrap(a: f64) -> f64 {
     let mut a = a % (2.0 * PI);
     if a > PI {
         a -= 2.0 * PI;
@@ -105,14 +105,14 @@ pub fn wrap(a: f64) -> f64 {
 /// Angle swept by the cable polyline (xy projection) about the vertical axis through `c`,
 /// from node 0 to the last node: the sum of each segment's (wrapped) angular increment.
 /// Continuous in the nodes as long as no segment's projection passes through `c`.
-pub fn swept_angle(x: &[Point3<f64>], c: (f64, f64)) -> f64 {
+pub(crate) fn swept_angle(x: &[Point3<f64>], c: (f64, f64)) -> f64 {
     x.windows(2)
         .map(|w| wrap(angle_about(&w[1], c) - angle_about(&w[0], c)))
         .sum()
 }
 
 /// Smallest xy distance from the vertical axis through `c` to any segment of the polyline.
-pub fn axis_clearance(x: &[Point3<f64>], c: (f64, f64)) -> f64 {
+pub(crate) fn axis_clearance(x: &[Point3<f64>], c: (f64, f64)) -> f64 {
     x.windows(2)
         .map(|w| {
             let (a, b) = (w[0].xy(), w[1].xy());

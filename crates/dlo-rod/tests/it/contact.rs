@@ -2,8 +2,6 @@
 //! draping over a bar, wrapping around a peg and back, a long random walk of the gripper among
 //! the Task C pegs, and solves that start inadmissible.
 
-mod scene;
-
 use std::f64::consts::PI;
 use std::sync::Arc;
 use std::time::Instant;
@@ -13,7 +11,9 @@ use dlo_rod::{End, FailureReason, Rod, SolveError, SolverHooks, SolverSettings};
 use nalgebra::{Isometry3, Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use scene::*;
+
+use crate::common::{max_node_distance, pose};
+use crate::scene::*;
 
 fn total_weight() -> Vector3<f64> {
     Vector3::new(0.0, 0.0, -weight_per_length() * LENGTH)
@@ -313,11 +313,7 @@ fn cable_pulled_around_a_peg_wraps_it_and_unwraps_the_same_way() {
     let mut worst: f64 = 0.0;
     for k in arc_start - 1..m - 1 {
         let back = 2 * (m - 1) - k;
-        let d = shapes[k]
-            .iter()
-            .zip(&shapes[back])
-            .map(|(a, b)| (a - b).norm())
-            .fold(0.0, f64::max);
+        let d = max_node_distance(&shapes[k], &shapes[back]);
         worst = worst.max(d);
         assert_eq!(
             touching_count[k], touching_count[back],
@@ -326,11 +322,7 @@ fn cable_pulled_around_a_peg_wraps_it_and_unwraps_the_same_way() {
     }
     assert!(worst <= 1e-6, "out and back differ by {worst} mm");
     let last = shapes.last().unwrap();
-    let home = initial
-        .iter()
-        .zip(last)
-        .map(|(a, b)| (a - b).norm())
-        .fold(0.0, f64::max);
+    let home = max_node_distance(&initial, last);
     assert!(
         home <= 1e-3,
         "final shape differs from the initial by {home} mm"
@@ -486,14 +478,6 @@ fn random_walk_of_the_gripper_among_the_task_c_pegs_never_penetrates_or_crosses_
         iterations <= MAX_ITERATIONS,
         "{iterations} Newton iterations for {moves} moves"
     );
-}
-
-/// Largest distance between corresponding nodes.
-fn max_node_distance(a: &[Point3<f64>], b: &[Point3<f64>]) -> f64 {
-    a.iter()
-        .zip(b)
-        .map(|(p, q)| (p - q).norm())
-        .fold(0.0, f64::max)
 }
 
 #[test]

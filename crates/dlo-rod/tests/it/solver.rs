@@ -1,39 +1,24 @@
 //! Solver behaviour: path independence, failure semantics, input validation, invariance.
 
-mod common;
-
 use std::f64::consts::PI;
 
-use common::{pose, pose_rpy, unit_rod};
 use dlo_rod::{
     CrossSection, End, FailureReason, ParamError, Rod, RodError, RodParams, SolveError,
     SolverSettings,
 };
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector2, Vector3};
 
-fn task_c_cable(n: usize) -> RodParams {
-    RodParams::new(180.0, n, 2.5, 1.5e4)
-        .with_poisson_ratio(0.5)
-        .with_linear_density(23.36 / 981.0)
-        .with_gravity(Vector3::new(0.0, 0.0, -981.0))
-}
+use crate::common::{max_node_distance, pose, pose_rpy, unit_rod};
+use crate::scene::{GRAVITY, LENGTH, cable_of};
 
-/// The Task C cable hanging between two clamps 150 mm apart.
+/// The Task C cable (weighing 23.36 per mm) hanging between two clamps 150 mm apart.
 fn hanging(n: usize) -> Rod {
-    let mut rod =
-        Rod::straight(task_c_cable(n), Point3::new(0.0, 70.0, 30.0), Vector3::x()).unwrap();
+    let cable = cable_of(LENGTH, n, 23.36 / GRAVITY);
+    let mut rod = Rod::straight(cable, Point3::new(0.0, 70.0, 30.0), Vector3::x()).unwrap();
     rod.clamp(End::Start, pose(0.0, 70.0, 30.0, 0.0)).unwrap();
     rod.solve_to(&[(End::End, pose(150.0, 70.0, 30.0, 0.0))])
         .unwrap();
     rod
-}
-
-fn max_node_distance(a: &Rod, b: &Rod) -> f64 {
-    a.nodes()
-        .iter()
-        .zip(b.nodes())
-        .map(|(p, q)| (p - q).norm())
-        .fold(0.0, f64::max)
 }
 
 #[test]
@@ -52,7 +37,7 @@ fn same_final_pose_in_one_or_one_hundred_steps_gives_the_same_equilibrium() {
         many.solve_to(&[(End::Start, Isometry3::from_parts(Translation3::from(t), r))])
             .unwrap();
     }
-    let d = max_node_distance(&one, &many);
+    let d = max_node_distance(one.nodes(), many.nodes());
     assert!(d < 1e-6, "equilibria differ by {d} mm");
     let tw: f64 = one
         .material_twists()
@@ -196,7 +181,7 @@ fn a_failed_attempt_is_solved_again_with_finer_increments() {
     // The same equilibrium as the default settings reach.
     let mut reference = start.clone();
     reference.solve_to(&[(End::Start, target)]).unwrap();
-    let d = max_node_distance(&refined, &reference);
+    let d = max_node_distance(refined.nodes(), reference.nodes());
     assert!(d < 1e-6, "equilibria differ by {d} mm");
 }
 
@@ -414,7 +399,7 @@ fn rod_is_clone_and_send_and_clones_are_independent() {
     let b = a.clone();
     a.solve_to(&[(End::Start, pose(5.0, 70.0, 30.0, 0.0))])
         .unwrap();
-    assert!(max_node_distance(&a, &b) > 1.0);
+    assert!(max_node_distance(a.nodes(), b.nodes()) > 1.0);
     let handle = std::thread::spawn(move || b.energy());
     assert!(handle.join().unwrap().is_finite());
 }
