@@ -1,5 +1,4 @@
 //! Seeded synthetic data from a known Jacobian, shared by the integration tests.
-#![allow(dead_code, unreachable_pub)]
 
 use dlo_jacobian::{Estimator, SampleWindow, record};
 use nalgebra::{DMatrix, DVector};
@@ -7,21 +6,28 @@ use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use rand_distr::StandardNormal;
 
-pub fn rng(seed: u64) -> ChaCha8Rng {
+/// Gripper DOF of the recovery and robustness tests' data.
+pub(crate) const M: usize = 4;
+/// Tracked coordinates of the recovery and robustness tests' data (10 points).
+pub(crate) const D: usize = 30;
+
+/// The tests' random generator, seeded.
+pub(crate) fn rng(seed: u64) -> ChaCha8Rng {
     ChaCha8Rng::seed_from_u64(seed)
 }
 
-pub fn normal(rng: &mut ChaCha8Rng) -> f64 {
+/// A standard normal draw.
+pub(crate) fn normal(rng: &mut ChaCha8Rng) -> f64 {
     rng.sample(StandardNormal)
 }
 
 /// A random `d x m` Jacobian with entries N(0, 1).
-pub fn jacobian(rng: &mut ChaCha8Rng, d: usize, m: usize) -> DMatrix<f64> {
+pub(crate) fn jacobian(rng: &mut ChaCha8Rng, d: usize, m: usize) -> DMatrix<f64> {
     DMatrix::from_fn(d, m, |_, _| normal(rng))
 }
 
 /// One sample: `dr ~ N(0, step² I)`, `dc = A dr + N(0, noise² I)`.
-pub fn sample(
+pub(crate) fn sample(
     rng: &mut ChaCha8Rng,
     a: &DMatrix<f64>,
     step: f64,
@@ -37,7 +43,7 @@ pub fn sample(
 }
 
 /// Pushes `count` samples to the window and the estimator.
-pub fn feed(
+pub(crate) fn feed(
     rng: &mut ChaCha8Rng,
     window: &mut SampleWindow,
     est: &mut dyn Estimator,
@@ -52,18 +58,18 @@ pub fn feed(
 }
 
 /// Relative Frobenius error.
-pub fn rel_err(got: &DMatrix<f64>, want: &DMatrix<f64>) -> f64 {
+pub(crate) fn rel_err(got: &DMatrix<f64>, want: &DMatrix<f64>) -> f64 {
     (got - want).norm() / want.norm()
 }
 
 /// `||G A - I||_F`: how well an inverse model undoes the true Jacobian.
-pub fn inverse_error(g: &DMatrix<f64>, a: &DMatrix<f64>) -> f64 {
+pub(crate) fn inverse_error(g: &DMatrix<f64>, a: &DMatrix<f64>) -> f64 {
     let m = a.ncols();
     (g * a - DMatrix::identity(m, m)).norm()
 }
 
 /// The window as nalgebra matrices `(X = dC, n x d; Y = dR, n x m)`.
-pub fn window_matrices(w: &SampleWindow) -> (DMatrix<f64>, DMatrix<f64>) {
+pub(crate) fn window_matrices(w: &SampleWindow) -> (DMatrix<f64>, DMatrix<f64>) {
     let n = w.len();
     let mut x = DMatrix::zeros(n, w.d());
     let mut y = DMatrix::zeros(n, w.m());
@@ -81,7 +87,7 @@ pub fn window_matrices(w: &SampleWindow) -> (DMatrix<f64>, DMatrix<f64>) {
 /// The minimum-norm least-squares `G` (`m x d`) by an SVD of the raw `X`
 /// (nalgebra: a different code path from the estimator's faer Gram route),
 /// singular values at or below `rcond σ_max` dropped.
-pub fn min_norm_inverse(x: &DMatrix<f64>, y: &DMatrix<f64>, rcond: f64) -> DMatrix<f64> {
+pub(crate) fn min_norm_inverse(x: &DMatrix<f64>, y: &DMatrix<f64>, rcond: f64) -> DMatrix<f64> {
     let svd = x.clone().svd(true, true);
     let smax = svd.singular_values.max();
     let pinv = svd.pseudo_inverse(rcond * smax).unwrap(); // d x n
@@ -92,7 +98,7 @@ pub fn min_norm_inverse(x: &DMatrix<f64>, y: &DMatrix<f64>, rcond: f64) -> DMatr
 /// of the refit benchmark: point `p` of `N_t = d / 3`, at arc fraction `t`,
 /// follows the gripper's translation with weight `(1 - t)²` and its yaw with a
 /// lever arm growing along the cable, plus a small random part.
-pub fn cable_jacobian(rng: &mut ChaCha8Rng, d: usize) -> DMatrix<f64> {
+pub(crate) fn cable_jacobian(rng: &mut ChaCha8Rng, d: usize) -> DMatrix<f64> {
     let nt = d / 3;
     let mut a = DMatrix::zeros(d, 4);
     for p in 0..nt {
@@ -112,7 +118,11 @@ pub fn cable_jacobian(rng: &mut ChaCha8Rng, d: usize) -> DMatrix<f64> {
 
 /// A cable-like sample: `dr` of ~0.05 mm / 5e-4 rad, `dc = A dr` plus uniform
 /// noise of amplitude `noise`.
-pub fn cable_sample(rng: &mut ChaCha8Rng, a: &DMatrix<f64>, noise: f64) -> (Vec<f64>, Vec<f64>) {
+pub(crate) fn cable_sample(
+    rng: &mut ChaCha8Rng,
+    a: &DMatrix<f64>,
+    noise: f64,
+) -> (Vec<f64>, Vec<f64>) {
     let mut u = || 2.0 * rng.random::<f64>() - 1.0;
     let dr = [0.05 * u(), 0.05 * u(), 0.05 * u(), 5e-4 * u()];
     let mut dc = a * DVector::from_column_slice(&dr);

@@ -1,11 +1,10 @@
 //! The batch estimators against independent routes, window edge cases and the
 //! drift of the incremental statistics.
 
-mod common;
-
-use common::*;
 use dlo_jacobian::*;
 use nalgebra::{DMatrix, DVector};
+
+use crate::common::*;
 
 /// `X` of rank 4 with `d = 30` (n = 200), `Y` not in the span of `X`: the
 /// minimum-norm solution is unique and the rank cut matters.

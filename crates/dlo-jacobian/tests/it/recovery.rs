@@ -1,14 +1,10 @@
 //! Every estimator recovers a known Jacobian from seeded synthetic data, with and
 //! without noise; the recursive ones converge as samples arrive.
 
-mod common;
-
-use common::*;
 use dlo_jacobian::*;
 use nalgebra::DMatrix;
 
-const M: usize = 4;
-const D: usize = 30;
+use crate::common::*;
 
 fn all_estimators() -> Vec<Box<dyn Estimator>> {
     EstimatorKind::ALL

@@ -1,13 +1,26 @@
 //! Outliers, degenerate data, failure policy and configuration handling.
 
-mod common;
-
-use common::*;
 use dlo_jacobian::*;
 use nalgebra::DMatrix;
+use rand_chacha::ChaCha8Rng;
 
-const M: usize = 4;
-const D: usize = 30;
+use crate::common::*;
+
+/// A window of `n` samples of `a` (noise 0.01) from the generator seeded `seed`, an
+/// estimator of `kind` fitted on it, and the generator to go on with.
+fn fitted(
+    kind: EstimatorKind,
+    a: &DMatrix<f64>,
+    seed: u64,
+    n: usize,
+) -> (ChaCha8Rng, SampleWindow, Box<dyn Estimator>) {
+    let mut r = rng(seed);
+    let mut w = SampleWindow::new(M, D, n).unwrap();
+    let mut e = kind.default_config().build(M, D).unwrap();
+    feed(&mut r, &mut w, e.as_mut(), a, n, 0.01);
+    e.refit(&w).unwrap();
+    (r, w, e)
+}
 
 /// A window of 500 samples from `a` with small noise, where 10% of the samples
 /// (every tenth) are gross outliers: tracking glitches whose `dc` follows an
@@ -93,11 +106,7 @@ fn too_few_samples_and_empty_windows_are_typed_errors() {
 fn rank_deficient_data_keep_the_last_good_model() {
     let a = jacobian(&mut rng(35), D, M);
     for kind in EstimatorKind::ALL {
-        let mut r = rng(36);
-        let mut w = SampleWindow::new(M, D, 100).unwrap();
-        let mut e = kind.default_config().build(M, D).unwrap();
-        feed(&mut r, &mut w, e.as_mut(), &a, 100, 0.01);
-        e.refit(&w).unwrap();
+        let (mut r, mut w, mut e) = fitted(kind, &a, 36, 100);
         let good = e.inverse().unwrap().clone();
         // Now the gripper only moves along its first DOF, and the cable not at
         // all for the inverse model: neither model is determined.
@@ -137,11 +146,7 @@ fn rank_deficient_data_keep_the_last_good_model() {
 fn non_finite_and_misshaped_inputs_are_rejected_without_change() {
     let a = jacobian(&mut rng(37), D, M);
     for kind in EstimatorKind::ALL {
-        let mut r = rng(38);
-        let mut w = SampleWindow::new(M, D, 50).unwrap();
-        let mut e = kind.default_config().build(M, D).unwrap();
-        feed(&mut r, &mut w, e.as_mut(), &a, 50, 0.01);
-        e.refit(&w).unwrap();
+        let (mut r, mut w, mut e) = fitted(kind, &a, 38, 50);
         feed(&mut r, &mut w, e.as_mut(), &a, 5, 0.01);
         let before = e.inverse().unwrap().clone();
         let mut dc = vec![0.5; D];
@@ -216,11 +221,7 @@ fn non_finite_and_misshaped_inputs_are_rejected_without_change() {
 fn overflowing_samples_give_errors_not_nan() {
     let a = jacobian(&mut rng(39), D, M);
     for kind in EstimatorKind::ALL {
-        let mut r = rng(40);
-        let mut w = SampleWindow::new(M, D, 20).unwrap();
-        let mut e = kind.default_config().build(M, D).unwrap();
-        feed(&mut r, &mut w, e.as_mut(), &a, 20, 0.01);
-        e.refit(&w).unwrap();
+        let (_, mut w, mut e) = fitted(kind, &a, 40, 20);
         let good = e.inverse().unwrap().clone();
         // Finite but huge: the squares overflow.
         let big = vec![1e300; D];
@@ -241,11 +242,7 @@ fn overflowing_samples_give_errors_not_nan() {
 fn reset_forgets_everything() {
     let a = jacobian(&mut rng(41), D, M);
     for kind in EstimatorKind::ALL {
-        let mut r = rng(42);
-        let mut w = SampleWindow::new(M, D, 50).unwrap();
-        let mut e = kind.default_config().build(M, D).unwrap();
-        feed(&mut r, &mut w, e.as_mut(), &a, 50, 0.01);
-        e.refit(&w).unwrap();
+        let (mut r, mut w, mut e) = fitted(kind, &a, 42, 50);
         e.reset();
         assert!(e.inverse().is_none() && e.forward().is_none(), "{kind}");
         w.clear();
