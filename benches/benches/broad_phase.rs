@@ -15,9 +15,9 @@ use std::hint::black_box;
 use std::sync::Arc;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use dlo_benches::{TASK_C_PEGS, WORK, contact_scene, pose};
+use dlo_benches::{Shuttle, TASK_C_PEGS, WORK, contact_scene};
+use dlo_rod::Term;
 use dlo_rod::contact::ContactSet;
-use dlo_rod::{End, Term};
 
 /// Task C's pegs, then 1 000 far ones.
 fn far_pegs() -> Vec<(f64, f64)> {
@@ -42,16 +42,9 @@ fn bench(c: &mut Criterion) {
         };
         let mut rod = contact_scene(&pegs, Some(&keep));
         let set = set.take().expect("the scene has a contact set");
-        let (mut x, mut sign) = (WORK[0], 1.0);
+        let mut shuttle = Shuttle::new(WORK);
         group.bench_function(format!("{name}/resolve_1mm"), |b| {
-            b.iter(|| {
-                x += sign;
-                sign = -sign;
-                let rep = rod
-                    .solve_to(&[(End::Start, pose(x, WORK[1], WORK[2]))])
-                    .unwrap();
-                black_box(rep)
-            })
+            b.iter(|| black_box(shuttle.step(&mut rod)))
         });
         let nodes = rod.nodes().to_vec();
         group.bench_function(format!("{name}/report"), |b| {

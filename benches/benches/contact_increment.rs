@@ -15,9 +15,9 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use dlo_benches::{TASK_C_PEGS, WORK, contact_scene, pose};
+use dlo_benches::{Shuttle, TASK_C_PEGS, WORK, contact_scene};
 use dlo_rod::contact::ContactSet;
-use dlo_rod::{Compliance, End, HessianSink, PositionTerm, Rod, SolverHooks, Stiffening, Term};
+use dlo_rod::{Compliance, HessianSink, PositionTerm, Rod, SolverHooks, Stiffening, Term};
 use nalgebra::{Point3, Vector3};
 
 /// Wraps the contact set and counts calls and time per method (the breakdown printed before
@@ -127,13 +127,10 @@ fn timed_scene(pegs: &[(f64, f64)]) -> (Rod, Arc<Timed>) {
 fn breakdown(name: &str, pegs: &[(f64, f64)]) {
     let (mut rod, timer) = timed_scene(pegs);
     let solves = 200;
-    let (mut x, mut sign, mut iterations) = (WORK[0], 1.0, 0);
+    let (mut shuttle, mut iterations) = (Shuttle::new(WORK), 0);
     // Warm up (caches, allocations) as criterion does before it measures.
     for _ in 0..solves {
-        x += sign;
-        sign = -sign;
-        rod.solve_to(&[(End::Start, pose(x, WORK[1], WORK[2]))])
-            .unwrap();
+        shuttle.step(&mut rod);
     }
     for s in &timer.stats {
         s.0.store(0, Ordering::Relaxed);
@@ -142,12 +139,7 @@ fn breakdown(name: &str, pegs: &[(f64, f64)]) {
     timer.limited.store(0, Ordering::Relaxed);
     let t = Instant::now();
     for _ in 0..solves {
-        x += sign;
-        sign = -sign;
-        iterations += rod
-            .solve_to(&[(End::Start, pose(x, WORK[1], WORK[2]))])
-            .unwrap()
-            .iterations;
+        iterations += shuttle.step(&mut rod).iterations;
     }
     let total = t.elapsed().as_secs_f64() * 1e6 / solves as f64;
     let names = [
@@ -192,29 +184,10 @@ fn bench(c: &mut Criterion) {
         }
         let mut rod = scene(pegs, contact);
         // Newton iterations per 1 mm re-solve (the counter behind the timing).
-        let mut x = WORK[0];
-        let mut sign = 1.0;
-        let mut its = Vec::new();
-        for _ in 0..4 {
-            x += sign;
-            sign = -sign;
-            its.push(
-                rod.solve_to(&[(End::Start, pose(x, WORK[1], WORK[2]))])
-                    .unwrap()
-                    .iterations,
-            );
-        }
+        let mut shuttle = Shuttle::new(WORK);
+        let its: Vec<usize> = (0..4).map(|_| shuttle.step(&mut rod).iterations).collect();
         eprintln!("contact_increment/{name}: Newton iterations per 1 mm re-solve {its:?}");
-        group.bench_function(name, |b| {
-            b.iter(|| {
-                x += sign;
-                sign = -sign;
-                let rep = rod
-                    .solve_to(&[(End::Start, pose(x, WORK[1], WORK[2]))])
-                    .unwrap();
-                black_box(rep)
-            })
-        });
+        group.bench_function(name, |b| b.iter(|| black_box(shuttle.step(&mut rod))));
     }
     group.finish();
 }

@@ -14,60 +14,36 @@ use std::hint::black_box;
 use std::sync::Arc;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use dlo_benches::{TASK_C_PEGS, WORK, contact_scene};
+use dlo_benches::{Shuttle, TASK_C_PEGS, WORK, contact_scene, pose, task_c_cable};
 use dlo_rod::contact::ContactSet;
-use dlo_rod::{End, Rod, RodParams, Term};
-use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
+use dlo_rod::{End, Rod, Term};
+use nalgebra::{Point3, Vector3};
 
+/// The Task C cable (weighing 23.36 per mm) with `n` nodes, clamped at (0, 70, 30) and
+/// (150, 70, 30).
 fn task_c_rod(n: usize) -> Rod {
-    let params = RodParams::new(180.0, n, 2.5, 1.5e4)
-        .with_poisson_ratio(0.5)
-        .with_linear_density(23.36 / 981.0)
-        .with_gravity(Vector3::new(0.0, 0.0, -981.0));
+    let params = task_c_cable(n, 23.36 / 981.0);
     let mut rod = Rod::straight(params, Point3::new(0.0, 70.0, 30.0), Vector3::x()).unwrap();
-    rod.clamp(End::Start, pose(0.0)).unwrap();
-    rod.solve_to(&[(
-        End::End,
-        Isometry3::from_parts(
-            Translation3::new(150.0, 70.0, 30.0),
-            UnitQuaternion::identity(),
-        ),
-    )])
-    .unwrap();
+    rod.clamp(End::Start, pose(0.0, 70.0, 30.0)).unwrap();
+    rod.solve_to(&[(End::End, pose(150.0, 70.0, 30.0))])
+        .unwrap();
     rod
-}
-
-fn pose(x: f64) -> Isometry3<f64> {
-    Isometry3::from_parts(Translation3::new(x, 70.0, 30.0), UnitQuaternion::identity())
 }
 
 fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("quasi_static_increment");
     for n in [48usize, 85, 200] {
         let mut rod = task_c_rod(n);
-        let mut x = 0.0;
-        let mut sign = 1.0;
+        let mut shuttle = Shuttle::new([0.0, 70.0, 30.0]);
         group.bench_function(format!("N={n}"), |b| {
-            b.iter(|| {
-                x += sign;
-                sign = -sign;
-                let rep = rod.solve_to(&[(End::Start, pose(x))]).unwrap();
-                black_box(rep)
-            })
+            b.iter(|| black_box(shuttle.step(&mut rod)))
         });
     }
     let bare = |set: ContactSet| -> Arc<dyn Term> { Arc::new(set) };
     let mut rod = contact_scene(&TASK_C_PEGS, Some(&bare));
-    let (mut x, mut sign) = (WORK[0], 1.0);
+    let mut shuttle = Shuttle::new(WORK);
     group.bench_function("N=85 board+2 pegs", |b| {
-        b.iter(|| {
-            x += sign;
-            sign = -sign;
-            let rep = rod
-                .solve_to(&[(End::Start, dlo_benches::pose(x, WORK[1], WORK[2]))])
-                .unwrap();
-            black_box(rep)
-        })
+        b.iter(|| black_box(shuttle.step(&mut rod)))
     });
     group.finish();
 }

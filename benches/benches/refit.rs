@@ -1,5 +1,5 @@
 //! Refit cost of every `dlo-jacobian` estimator on a full window of synthetic
-//! cable-like data (rank 4 plus small noise), for the window sizes and cable
+//! cable-like data (rank 4 plus small noise, `dlo_benches::cable_samples`), for the window sizes and cable
 //! resolutions of the thesis's tasks (n_max 1000 to 6000, N_t 48 and 85, m = 4).
 //! Single-threaded (the estimators use faer with `Par::Seq`).
 //!
@@ -16,71 +16,18 @@
 use std::hint::black_box;
 
 use criterion::{BenchmarkId, Criterion, criterion_group, criterion_main};
+use dlo_benches::cable_samples;
 use dlo_jacobian::{
     Estimator, EstimatorKind, InverseLeastSquares, InverseLsConfig, SampleWindow, record,
 };
-use nalgebra::DMatrix;
-use rand::{Rng, SeedableRng};
-use rand_chacha::ChaCha8Rng;
 
 const M: usize = 4;
-
-/// Uniform in [-1, 1) (rand only; no rand_distr in the bench crate).
-fn unit(rng: &mut ChaCha8Rng) -> f64 {
-    rng.random::<f64>() * 2.0 - 1.0
-}
-
-/// A cable-like forward Jacobian (d x 4): point p of N_t, at arc fraction t,
-/// follows the gripper's translation with weight (1 - t) and swings with its
-/// yaw with a lever arm growing along the cable, plus a small random part.
-fn cable_jacobian(rng: &mut ChaCha8Rng, nt: usize) -> DMatrix<f64> {
-    let d = 3 * nt;
-    let mut a = DMatrix::zeros(d, M);
-    for p in 0..nt {
-        let t = p as f64 / (nt - 1) as f64;
-        let w = (1.0 - t).powi(2);
-        for i in 0..3 {
-            a[(3 * p + i, i)] = w;
-            for k in 0..M {
-                a[(3 * p + i, k)] += 0.1 * unit(rng);
-            }
-        }
-        // Yaw (rad) swings the x, y coordinates over a lever of up to 200 mm.
-        a[(3 * p, 3)] += -200.0 * t * w;
-        a[(3 * p + 1, 3)] += 200.0 * t * w * 0.5;
-    }
-    a
-}
-
-/// `n` samples: dr of ~0.05 mm / 0.0005 rad per tick, dc = A dr + 1e-3 mm noise.
-fn samples(seed: u64, nt: usize, n: usize) -> Vec<(Vec<f64>, Vec<f64>)> {
-    samples_with_noise(seed, nt, n, 1e-3)
-}
-
-/// As [`samples`] with uniform noise of amplitude `noise` on dc.
-fn samples_with_noise(seed: u64, nt: usize, n: usize, noise: f64) -> Vec<(Vec<f64>, Vec<f64>)> {
-    let mut rng = ChaCha8Rng::seed_from_u64(seed);
-    let a = cable_jacobian(&mut rng, nt);
-    (0..n)
-        .map(|_| {
-            let dr = [
-                0.05 * unit(&mut rng),
-                0.05 * unit(&mut rng),
-                0.05 * unit(&mut rng),
-                5e-4 * unit(&mut rng),
-            ];
-            let mut dc = &a * nalgebra::DVector::from_column_slice(&dr);
-            dc.iter_mut().for_each(|v| *v += noise * unit(&mut rng));
-            (dr.to_vec(), dc.as_slice().to_vec())
-        })
-        .collect()
-}
 
 fn filled(kind: EstimatorKind, nt: usize, n: usize) -> (SampleWindow, Box<dyn Estimator>) {
     let d = 3 * nt;
     let mut w = SampleWindow::new(M, d, n).unwrap();
     let mut est = kind.default_config().build(M, d).unwrap();
-    for (dr, dc) in samples(7, nt, n) {
+    for (dr, dc) in cable_samples(7, nt, n, 1e-3) {
         record(&mut w, est.as_mut(), &dr, &dc).unwrap();
     }
     // Recursive estimators initialise at their first refit.
@@ -129,7 +76,7 @@ fn bench_refit(c: &mut Criterion) {
                 ..Default::default()
             };
             let mut est = InverseLeastSquares::new(M, d, config).unwrap();
-            for (dr, dc) in samples_with_noise(7, nt, n, noise) {
+            for (dr, dc) in cable_samples(7, nt, n, noise) {
                 record(&mut w, &mut est, &dr, &dc).unwrap();
             }
             let report = est.refit(&w).unwrap();
@@ -153,7 +100,7 @@ fn bench_refit(c: &mut Criterion) {
             let d = 3 * nt;
             let mut w = SampleWindow::new(M, d, n).unwrap();
             let mut est = InverseLeastSquares::new(M, d, InverseLsConfig::default()).unwrap();
-            for (dr, dc) in samples(7, nt, n) {
+            for (dr, dc) in cable_samples(7, nt, n, 1e-3) {
                 record(&mut w, &mut est, &dr, &dc).unwrap();
             }
             group.bench_with_input(
