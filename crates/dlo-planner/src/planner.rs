@@ -1,23 +1,25 @@
 //! The state machine of Algorithm 2.
 
-use dlo_jacobian::{Estimator, JacobianError, SampleWindow, record};
+use dlo_jacobian::{Estimator, JacobianError, SampleWindow};
 use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
-use tracing::{debug, info, trace, warn};
+use tracing::{debug, warn};
 
 use crate::config::{ConfigError, PlannerConfig};
 use crate::decision::{DecisionCache, DecisionRule};
-use crate::excitation::{Dither, project};
+use crate::excitation::Dither;
 use crate::failure::{EstimatorStage, Failure, PlantOperation};
 use crate::model::Model;
 use crate::observation::{Observation, point_mse};
 use crate::plant::{Outcome, Plant};
 use crate::shape::{SampleSource, ShapeEstimate, UpdateStats};
-use crate::trace::{Event, SampleRecord, Stage, Trace};
+use crate::trace::{Event, Stage, Trace};
 use crate::window::{PredictionWatch, WindowRule};
 
 mod decide;
 mod goal;
+mod initial;
+mod learn;
 
 use goal::GoalProgress;
 
@@ -540,169 +542,6 @@ impl Planner {
             })
     }
 
-    fn record_sample(
-        &mut self,
-        obs: &Observation,
-        estimate: &DVector<f64>,
-        issued: Issued,
-        goal: usize,
-        current: f64,
-        stats: UpdateStats,
-    ) -> Result<(), Failure> {
-        // A move is issued only after an observation, so `last` is set; the sample of
-        // a move without one is skipped rather than invented.
-        let Some((last_r, last_c)) = self.last.as_ref() else {
-            return Ok(());
-        };
-        let dr = &obs.gripper - last_r;
-        let dc = match (&self.last_observed, self.config.shape_filter.samples) {
-            (Some((last_z, last_seen)), SampleSource::Observations) => {
-                let mut dc = estimate - last_c;
-                for i in 0..self.d / 3 {
-                    if last_seen[i] && obs.is_visible(i) {
-                        for k in 3 * i..3 * i + 3 {
-                            dc[k] = obs.points[k] - last_z[k];
-                        }
-                    }
-                }
-                dc
-            }
-            _ => estimate - last_c,
-        };
-        let pushed = record(
-            &mut self.window,
-            &mut self.estimator,
-            dr.as_slice(),
-            dc.as_slice(),
-        )
-        .map_err(|e| self.estimator_failure(EstimatorStage::Observe, &e))?;
-        let tracking = matches!(self.phase, Phase::Tracking { .. });
-        let index = self.samples_total;
-        self.samples_total += 1;
-        trace!(
-            sample = index,
-            goal,
-            mse = current,
-            window = pushed.len,
-            evicted = pushed.evicted,
-            "sample"
-        );
-        let (stage, observed_mse) = (self.stage(), self.observed_mse.unwrap_or(current));
-        self.trace.push_sample(|| SampleRecord {
-            index,
-            stage,
-            goal,
-            mse: current,
-            observed_mse,
-            hidden: stats.missing,
-            rejected: stats.rejected,
-            commanded: issued.commanded,
-            dr: dr.as_slice().to_vec(),
-            r: obs.gripper.as_slice().to_vec(),
-            clamped: issued.clamped,
-            window_len: pushed.len,
-            evicted: pushed.evicted,
-        });
-        if tracking {
-            if let Some(watch) = self.watch.as_mut() {
-                watch.add(&dr, &dc);
-            }
-            let rel = self
-                .config
-                .stall
-                .map_or(0.0, |s| s.min_relative_improvement);
-            self.progress.sample(current, rel);
-            self.since_refit += 1;
-            if self.since_refit >= self.config.t_max {
-                self.since_refit = 0;
-                // A failed periodic fit keeps the previous model (recorded in the
-                // trace); with no model at all, the next decision fails.
-                self.refit(Some(goal), current).ok();
-            }
-        }
-        Ok(())
-    }
-
-    /// Fits the model on the window. `Err` only if it failed *and* no earlier model
-    /// is left to use.
-    fn refit(&mut self, goal: Option<usize>, current: f64) -> Result<(), JacobianError> {
-        let fit = self.estimator.refit(&self.window);
-        self.fitted(fit, goal, current)
-    }
-
-    /// Takes a fit's result: the new model in use and recorded, or the failure
-    /// recorded. `Err` only if it failed *and* no earlier model is left to use.
-    fn fitted(
-        &mut self,
-        fit: Result<dlo_jacobian::FitReport, JacobianError>,
-        goal: Option<usize>,
-        current: f64,
-    ) -> Result<(), JacobianError> {
-        match fit {
-            Ok(report) => {
-                self.update_prediction_model();
-                if let Some(watch) = self.watch.as_mut() {
-                    watch.clear();
-                }
-                info!(
-                    sample = self.samples_total,
-                    goal = ?goal,
-                    mse = current,
-                    window = self.window.len(),
-                    rank = report.rank,
-                    condition = report.condition_number,
-                    residual_rms = report.residual_rms,
-                    "model fitted"
-                );
-                self.trace.push_event(Event::Refit {
-                    sample: self.samples_total,
-                    goal,
-                    mse: current,
-                    report,
-                    window_len: self.window.len(),
-                });
-                Ok(())
-            }
-            Err(e) => {
-                let kept_previous = self.estimator.inverse().is_some();
-                warn!(
-                    sample = self.samples_total,
-                    goal = ?goal,
-                    error = %e,
-                    kept_previous,
-                    "model fit failed"
-                );
-                self.trace.push_event(Event::RefitFailed {
-                    sample: self.samples_total,
-                    goal,
-                    error: e.to_string(),
-                    kept_previous,
-                });
-                if kept_previous { Ok(()) } else { Err(e) }
-            }
-        }
-    }
-
-    /// Gives the shape estimate the new model's forward Jacobian to predict with:
-    /// the estimator's own, or the pseudo-inverse of its `G`.
-    fn update_prediction_model(&mut self) {
-        let Some(shape) = self.shape.as_mut() else {
-            return;
-        };
-        if !self.config.shape_filter.is_active() {
-            return;
-        }
-        let forward = match (self.estimator.forward(), self.estimator.inverse()) {
-            (Some(a), _) => Some(a.clone()),
-            (None, Some(g)) => g.clone().pseudo_inverse(1e-12).ok(),
-            (None, None) => None,
-        };
-        if let Some(a) = forward {
-            // A model with a non-finite entry is refused; the last one stays.
-            shape.set_forward(a).ok();
-        }
-    }
-
     fn estimator_failure(&self, stage: EstimatorStage, e: &dyn std::fmt::Display) -> Failure {
         Failure::Estimator {
             estimator: self.estimator.name().to_owned(),
@@ -792,150 +631,63 @@ impl Planner {
     }
 
     fn advance(&mut self, obs: &Observation, estimate: &DVector<f64>, current: f64) -> Command {
-        let r = &obs.gripper;
         loop {
-            match self.phase {
+            let answer = match self.phase {
                 Phase::InitialMotion { path, waypoint } => {
-                    if self.segment.is_none() {
-                        self.segment = Some(self.start_segment(path, waypoint, r));
-                    }
-                    let seg = self.segment.as_mut().expect("set above");
-                    if seg.remaining > 0 {
-                        let (mut inc, projected) = match &seg.dither {
-                            None => ((&seg.target - r) / seg.remaining as f64, Vec::new()),
-                            Some(dither) => {
-                                // Aim at the next reference point from where the
-                                // grippers are (closed loop), inside the limits.
-                                let k = dither.increments - seg.remaining + 1;
-                                let mut p = dither.reference(k);
-                                let projected = project(&mut p, &self.config.limits);
-                                (p - r, projected)
-                            }
-                        };
-                        seg.remaining -= 1;
-                        let norm = self.scaled_norm(&inc);
-                        if norm > self.config.sample_increment {
-                            inc *= self.config.sample_increment / norm;
-                        }
-                        return self.emit(inc, r, current, projected);
-                    }
-                    let seg = self.segment.take().expect("set above");
-                    let error = self.scaled_norm(&(&seg.target - r));
-                    debug!(path, waypoint, error, "initial waypoint reached");
-                    self.trace.push_event(Event::WaypointReached {
-                        sample: self.samples_total,
-                        path,
-                        waypoint,
-                        error,
-                    });
-                    let paths = &self.config.initial_paths;
-                    if waypoint + 1 < paths[path].len() {
-                        self.phase = Phase::InitialMotion {
-                            path,
-                            waypoint: waypoint + 1,
-                        };
-                    } else if path + 1 < paths.len() {
-                        self.phase = Phase::InitialMotion {
-                            path: path + 1,
-                            waypoint: 0,
-                        };
-                    } else {
-                        info!(
-                            samples = self.samples_total,
-                            mse = current,
-                            "initial motions done"
-                        );
-                        self.trace.push_event(Event::InitialMotionDone {
-                            sample: self.samples_total,
-                            mse: current,
-                        });
-                        self.phase = Phase::Tracking { goal: 0 };
-                    }
+                    self.initial_motion(path, waypoint, &obs.gripper, current)
                 }
-                Phase::Tracking { goal } => {
-                    if !self.progress.started {
-                        self.estimator.update_geometry(estimate.as_slice());
-                        if let Some(f) = self.start_goal(goal, current) {
-                            return self.fail(f);
-                        }
-                    }
-                    if let Some(dec) = self.decision.as_mut()
-                        && dec.remaining > 0
-                    {
-                        dec.remaining -= 1;
-                        let inc = dec.increment.clone();
-                        return self.emit(inc, r, current, Vec::new());
-                    }
-                    self.decision = None;
-                    let eps = self.config.goals[goal].eps;
-                    let tested = self
-                        .shape
-                        .as_ref()
-                        .map_or(current, |s| s.goal_test_mse(current));
-                    if tested <= eps {
-                        return self.goal_reached(goal, current);
-                    }
-                    if let Some(f) = self.stall_failure(goal, current) {
-                        return self.fail(f);
-                    }
-                    if let Some(f) = self.budget_failure(current) {
-                        return self.fail(f);
-                    }
-                    self.adapt_window(goal, current);
-                    if let Err(f) = self.decide(goal, obs, estimate, current) {
-                        return self.fail(f);
-                    }
-                }
-                Phase::Done => return Command::Done,
-                Phase::Failed(ref failure) => return Command::Failed(failure.clone()),
+                Phase::Tracking { goal } => self.track(goal, obs, estimate, current),
+                Phase::Done => Some(Command::Done),
+                Phase::Failed(ref failure) => Some(Command::Failed(failure.clone())),
+            };
+            if let Some(command) = answer {
+                return command;
             }
         }
     }
 
-    /// Plans the segment from the observed `r` to initial waypoint `waypoint` of
-    /// path `path`: dithered if an excitation is configured and the segment is long
-    /// enough, else straight.
-    fn start_segment(&mut self, path: usize, waypoint: usize, r: &DVector<f64>) -> Segment {
-        let target = DVector::from_column_slice(&self.config.initial_paths[path][waypoint]);
-        let dither = self.config.excitation.as_ref().and_then(|e| {
-            Dither::plan(
-                r,
-                &target,
-                e,
-                &self.scales,
-                self.config.sample_increment,
-                self.config.max_samples_total.saturating_add(1),
-            )
-        });
-        let remaining = match &dither {
-            Some(d) => {
-                debug!(
-                    path,
-                    waypoint,
-                    increments = d.increments,
-                    half_cycles = ?d.half_cycles,
-                    straight_length = d.straight_length,
-                    "dithered initial segment"
-                );
-                self.trace.push_event(Event::ExcitedSegment {
-                    sample: self.samples_total,
-                    path,
-                    waypoint,
-                    increments: d.increments,
-                    half_cycles: d.half_cycles.clone(),
-                    straight_length: d.straight_length,
-                });
-                d.increments
+    /// One step of tracking `goal`: the next increment of the queued decision, or the
+    /// goal test, the checks and a new decision (`None`: queued, emit it next).
+    fn track(
+        &mut self,
+        goal: usize,
+        obs: &Observation,
+        estimate: &DVector<f64>,
+        current: f64,
+    ) -> Option<Command> {
+        let r = &obs.gripper;
+        if !self.progress.started {
+            self.estimator.update_geometry(estimate.as_slice());
+            if let Some(f) = self.start_goal(goal, current) {
+                return Some(self.fail(f));
             }
-            None => {
-                let length = self.scaled_norm(&(&target - r));
-                (length / self.config.sample_increment).ceil() as usize
-            }
-        };
-        Segment {
-            target,
-            remaining,
-            dither,
         }
+        if let Some(dec) = self.decision.as_mut()
+            && dec.remaining > 0
+        {
+            dec.remaining -= 1;
+            let inc = dec.increment.clone();
+            return Some(self.emit(inc, r, current, Vec::new()));
+        }
+        self.decision = None;
+        let eps = self.config.goals[goal].eps;
+        let tested = self
+            .shape
+            .as_ref()
+            .map_or(current, |s| s.goal_test_mse(current));
+        if tested <= eps {
+            return Some(self.goal_reached(goal, current));
+        }
+        if let Some(f) = self.stall_failure(goal, current) {
+            return Some(self.fail(f));
+        }
+        if let Some(f) = self.budget_failure(current) {
+            return Some(self.fail(f));
+        }
+        self.adapt_window(goal, current);
+        if let Err(f) = self.decide(goal, obs, estimate, current) {
+            return Some(self.fail(f));
+        }
+        None
     }
 }

@@ -1,0 +1,178 @@
+//! The planner's learning: each executed move's sample into the window and the
+//! model, the refit cadence of Algorithm 2, and what a fit changes (the shape
+//! estimate's model, the trace).
+
+use dlo_jacobian::{Estimator, JacobianError, record};
+use nalgebra::DVector;
+use tracing::{info, trace, warn};
+
+use super::{Issued, Phase, Planner};
+use crate::failure::{EstimatorStage, Failure};
+use crate::observation::Observation;
+use crate::shape::{SampleSource, UpdateStats};
+use crate::trace::{Event, SampleRecord};
+
+impl Planner {
+    pub(super) fn record_sample(
+        &mut self,
+        obs: &Observation,
+        estimate: &DVector<f64>,
+        issued: Issued,
+        goal: usize,
+        current: f64,
+        stats: UpdateStats,
+    ) -> Result<(), Failure> {
+        // A move is issued only after an observation, so `last` is set; the sample of
+        // a move without one is skipped rather than invented.
+        let Some((last_r, last_c)) = self.last.as_ref() else {
+            return Ok(());
+        };
+        let dr = &obs.gripper - last_r;
+        let dc = match (&self.last_observed, self.config.shape_filter.samples) {
+            (Some((last_z, last_seen)), SampleSource::Observations) => {
+                let mut dc = estimate - last_c;
+                for i in 0..self.d / 3 {
+                    if last_seen[i] && obs.is_visible(i) {
+                        for k in 3 * i..3 * i + 3 {
+                            dc[k] = obs.points[k] - last_z[k];
+                        }
+                    }
+                }
+                dc
+            }
+            _ => estimate - last_c,
+        };
+        let pushed = record(
+            &mut self.window,
+            &mut self.estimator,
+            dr.as_slice(),
+            dc.as_slice(),
+        )
+        .map_err(|e| self.estimator_failure(EstimatorStage::Observe, &e))?;
+        let tracking = matches!(self.phase, Phase::Tracking { .. });
+        let index = self.samples_total;
+        self.samples_total += 1;
+        trace!(
+            sample = index,
+            goal,
+            mse = current,
+            window = pushed.len,
+            evicted = pushed.evicted,
+            "sample"
+        );
+        let (stage, observed_mse) = (self.stage(), self.observed_mse.unwrap_or(current));
+        self.trace.push_sample(|| SampleRecord {
+            index,
+            stage,
+            goal,
+            mse: current,
+            observed_mse,
+            hidden: stats.missing,
+            rejected: stats.rejected,
+            commanded: issued.commanded,
+            dr: dr.as_slice().to_vec(),
+            r: obs.gripper.as_slice().to_vec(),
+            clamped: issued.clamped,
+            window_len: pushed.len,
+            evicted: pushed.evicted,
+        });
+        if tracking {
+            if let Some(watch) = self.watch.as_mut() {
+                watch.add(&dr, &dc);
+            }
+            let rel = self
+                .config
+                .stall
+                .map_or(0.0, |s| s.min_relative_improvement);
+            self.progress.sample(current, rel);
+            self.since_refit += 1;
+            if self.since_refit >= self.config.t_max {
+                self.since_refit = 0;
+                // A failed periodic fit keeps the previous model (recorded in the
+                // trace); with no model at all, the next decision fails.
+                self.refit(Some(goal), current).ok();
+            }
+        }
+        Ok(())
+    }
+
+    /// Fits the model on the window. `Err` only if it failed *and* no earlier model
+    /// is left to use.
+    pub(super) fn refit(&mut self, goal: Option<usize>, current: f64) -> Result<(), JacobianError> {
+        let fit = self.estimator.refit(&self.window);
+        self.fitted(fit, goal, current)
+    }
+
+    /// Takes a fit's result: the new model in use and recorded, or the failure
+    /// recorded. `Err` only if it failed *and* no earlier model is left to use.
+    pub(super) fn fitted(
+        &mut self,
+        fit: Result<dlo_jacobian::FitReport, JacobianError>,
+        goal: Option<usize>,
+        current: f64,
+    ) -> Result<(), JacobianError> {
+        match fit {
+            Ok(report) => {
+                self.update_prediction_model();
+                if let Some(watch) = self.watch.as_mut() {
+                    watch.clear();
+                }
+                info!(
+                    sample = self.samples_total,
+                    goal = ?goal,
+                    mse = current,
+                    window = self.window.len(),
+                    rank = report.rank,
+                    condition = report.condition_number,
+                    residual_rms = report.residual_rms,
+                    "model fitted"
+                );
+                self.trace.push_event(Event::Refit {
+                    sample: self.samples_total,
+                    goal,
+                    mse: current,
+                    report,
+                    window_len: self.window.len(),
+                });
+                Ok(())
+            }
+            Err(e) => {
+                let kept_previous = self.estimator.inverse().is_some();
+                warn!(
+                    sample = self.samples_total,
+                    goal = ?goal,
+                    error = %e,
+                    kept_previous,
+                    "model fit failed"
+                );
+                self.trace.push_event(Event::RefitFailed {
+                    sample: self.samples_total,
+                    goal,
+                    error: e.to_string(),
+                    kept_previous,
+                });
+                if kept_previous { Ok(()) } else { Err(e) }
+            }
+        }
+    }
+
+    /// Gives the shape estimate the new model's forward Jacobian to predict with:
+    /// the estimator's own, or the pseudo-inverse of its `G`.
+    pub(super) fn update_prediction_model(&mut self) {
+        let Some(shape) = self.shape.as_mut() else {
+            return;
+        };
+        if !self.config.shape_filter.is_active() {
+            return;
+        }
+        let forward = match (self.estimator.forward(), self.estimator.inverse()) {
+            (Some(a), _) => Some(a.clone()),
+            (None, Some(g)) => g.clone().pseudo_inverse(1e-12).ok(),
+            (None, None) => None,
+        };
+        if let Some(a) = forward {
+            // A model with a non-finite entry is refused; the last one stays.
+            shape.set_forward(a).ok();
+        }
+    }
+}
