@@ -37,61 +37,7 @@ struct Cli {
 #[derive(Subcommand)]
 enum Command {
     /// Run a task end to end: teach the goals, run the planner, write results.
-    Run {
-        /// A built-in task (task-a to task-d) or a scenario file.
-        scenario: String,
-        /// Output folder [default: results/NAME/, NAME the scenario's name].
-        #[arg(long)]
-        out: Option<PathBuf>,
-        /// Do not show the progress bar.
-        #[arg(long)]
-        quiet: bool,
-        /// The estimator by name (inverse-ls, forward-ls, rls, broyden, robust-ls), with
-        /// its default settings, in place of the scenario's.
-        #[arg(long, value_name = "NAME")]
-        estimator: Option<String>,
-        /// Seed of the run's random sources, in place of the scenario's.
-        #[arg(long)]
-        seed: Option<u64>,
-        /// Tracker noise: standard deviation per coordinate (scene units), in place
-        /// of the scenario's `noise` (with the flags below).
-        #[arg(long, value_name = "STD")]
-        noise: Option<f64>,
-        /// Outliers: `FRACTION,MAGNITUDE` (e.g. `0.02,10`), with --noise.
-        #[arg(long, value_name = "FRACTION,MAGNITUDE", requires = "noise")]
-        outliers: Option<String>,
-        /// Hidden points: the fraction of the cable occluded in each observation, with
-        /// --noise.
-        #[arg(long, value_name = "FRACTION", requires = "noise")]
-        missing: Option<f64>,
-        /// Override the scenario's decision rule: `constrained` (obstacle-aware) or
-        /// `unconstrained` (the thesis's law).
-        #[arg(long)]
-        decision: Option<DecisionArg>,
-        /// Override the scenario's window rule: `fixed` (the newest n_max samples) or
-        /// `adaptive` (cut when the model stops predicting, at most n_max samples).
-        #[arg(long)]
-        window: Option<WindowArg>,
-        /// Give the planner the diminishing-rigidity prior, with its default constants:
-        /// `start` (the model until the first fit), `regularised` (every fit pulled
-        /// towards it) or `alone` (never fitted), in place of the scenario's.
-        #[arg(long)]
-        prior: Option<PriorArg>,
-        /// Skip the scenario's initial motions (needs a prior: the scenario's or --prior).
-        #[arg(long)]
-        no_initial_motions: bool,
-        /// Let the simulated gripper slide along an obstacle it is driven into,
-        /// instead of refusing the move (`simulator.slide_along_obstacles`).
-        #[arg(long)]
-        slide: bool,
-        /// Do not write `animation.gif`.
-        #[arg(long)]
-        no_animation: bool,
-        /// Also write the run as a recording for the rerun viewer (`rerun FILE`).
-        #[cfg(feature = "rerun")]
-        #[arg(long, value_name = "FILE")]
-        rerun: Option<PathBuf>,
-    },
+    Run(Box<RunArgs>),
     /// Validate a scenario without running it.
     Check {
         /// A built-in task or a scenario file.
@@ -108,6 +54,64 @@ enum Command {
     },
     /// List the built-in tasks.
     List,
+}
+
+/// `dlo run`'s arguments.
+#[derive(clap::Args)]
+struct RunArgs {
+    /// A built-in task (task-a to task-d) or a scenario file.
+    scenario: String,
+    /// Output folder [default: results/NAME/, NAME the scenario's name].
+    #[arg(long)]
+    out: Option<PathBuf>,
+    /// Do not show the progress bar.
+    #[arg(long)]
+    quiet: bool,
+    /// The estimator by name (inverse-ls, forward-ls, rls, broyden, robust-ls), with
+    /// its default settings, in place of the scenario's.
+    #[arg(long, value_name = "NAME")]
+    estimator: Option<String>,
+    /// Seed of the run's random sources, in place of the scenario's.
+    #[arg(long)]
+    seed: Option<u64>,
+    /// Tracker noise: standard deviation per coordinate (scene units), in place
+    /// of the scenario's `noise` (with the flags below).
+    #[arg(long, value_name = "STD")]
+    noise: Option<f64>,
+    /// Outliers: `FRACTION,MAGNITUDE` (e.g. `0.02,10`), with --noise.
+    #[arg(long, value_name = "FRACTION,MAGNITUDE", requires = "noise")]
+    outliers: Option<String>,
+    /// Hidden points: the fraction of the cable occluded in each observation, with
+    /// --noise.
+    #[arg(long, value_name = "FRACTION", requires = "noise")]
+    missing: Option<f64>,
+    /// Override the scenario's decision rule: `constrained` (obstacle-aware) or
+    /// `unconstrained` (the thesis's law).
+    #[arg(long)]
+    decision: Option<DecisionArg>,
+    /// Override the scenario's window rule: `fixed` (the newest n_max samples) or
+    /// `adaptive` (cut when the model stops predicting, at most n_max samples).
+    #[arg(long)]
+    window: Option<WindowArg>,
+    /// Give the planner the diminishing-rigidity prior, with its default constants:
+    /// `start` (the model until the first fit), `regularised` (every fit pulled
+    /// towards it) or `alone` (never fitted), in place of the scenario's.
+    #[arg(long)]
+    prior: Option<PriorArg>,
+    /// Skip the scenario's initial motions (needs a prior: the scenario's or --prior).
+    #[arg(long)]
+    no_initial_motions: bool,
+    /// Let the simulated gripper slide along an obstacle it is driven into,
+    /// instead of refusing the move (`simulator.slide_along_obstacles`).
+    #[arg(long)]
+    slide: bool,
+    /// Do not write `animation.gif`.
+    #[arg(long)]
+    no_animation: bool,
+    /// Also write the run as a recording for the rerun viewer (`rerun FILE`).
+    #[cfg(feature = "rerun")]
+    #[arg(long, value_name = "FILE")]
+    rerun: Option<PathBuf>,
 }
 
 fn main() -> ExitCode {
@@ -167,85 +171,90 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
             );
             Ok(ExitCode::SUCCESS)
         }
-        Command::Run {
-            scenario,
-            out,
-            quiet,
-            estimator,
-            seed,
-            noise,
-            outliers,
-            missing,
-            decision,
-            window,
-            prior,
-            no_initial_motions,
-            slide,
-            no_animation,
-            #[cfg(feature = "rerun")]
-            rerun,
-        } => {
-            let estimator = estimator
-                .map(|name| {
-                    EstimatorSpec::from_name(&name).ok_or_else(|| ScenarioError::Invalid {
-                        field: "--estimator".into(),
-                        value: name,
-                        rule: "must be inverse-ls, forward-ls, rls, broyden or robust-ls".into(),
-                    })
-                })
-                .transpose()?;
-            let opts = RunOptions {
-                estimator,
-                seed,
-                noise: noise
-                    .map(|std_dev| noise_spec(std_dev, outliers.as_deref(), missing))
-                    .transpose()?,
-                decision: decision.map(DecisionArg::rule),
-                window: window.map(WindowArg::rule),
-                prior: prior.map(PriorArg::spec),
-                skip_initial_motions: no_initial_motions,
-                ..RunOptions::default()
-            };
-            let mut loaded = dlo_scenario::load(&scenario)?;
-            loaded.scenario.simulator.slide_along_obstacles |= slide;
-            let dir = out_dir(&loaded, out);
-            // Before the run, not after it: the folder must be writable.
-            dlo_scenario::output::prepare_dir(&dir)?;
-            let show = !quiet && std::io::stderr().is_terminal();
-            let bar = progress_bar(show);
-            let mut on_progress = |p: Progress| {
-                bar.set_length(p.budget as u64);
-                bar.set_position(p.samples as u64);
-                bar.set_message(format!(
-                    "{} | goal {}/{} | mse {:.3}",
-                    p.phase, p.goal, p.goals, p.mse
-                ));
-            };
-            let record = dlo_scenario::run(&loaded, &opts, &mut on_progress)?;
-            bar.finish_and_clear();
-            record.write_with(
-                &dir,
-                &WriteOptions {
-                    animation: !no_animation,
-                },
-            )?;
-            #[cfg(feature = "rerun")]
-            if let Some(file) = &rerun {
-                record.write_rerun(file)?;
-                println!(
-                    "recording written to {0} (open it with `rerun {0}`)",
-                    file.display()
-                );
-            }
-            println!("{}", record.report());
-            println!("results of {} written to {}", loaded.origin, dir.display());
-            Ok(if record.summary.success {
-                ExitCode::SUCCESS
-            } else {
-                ExitCode::from(1)
-            })
-        }
+        Command::Run(args) => run(*args),
     }
+}
+
+/// `dlo run`: the scenario run end to end, its outputs written; exit code 1 if a
+/// goal was not reached.
+fn run(args: RunArgs) -> Result<ExitCode, ScenarioError> {
+    let RunArgs {
+        scenario,
+        out,
+        quiet,
+        estimator,
+        seed,
+        noise,
+        outliers,
+        missing,
+        decision,
+        window,
+        prior,
+        no_initial_motions,
+        slide,
+        no_animation,
+        #[cfg(feature = "rerun")]
+        rerun,
+    } = args;
+    let estimator = estimator
+        .map(|name| {
+            EstimatorSpec::from_name(&name).ok_or_else(|| ScenarioError::Invalid {
+                field: "--estimator".into(),
+                value: name,
+                rule: "must be inverse-ls, forward-ls, rls, broyden or robust-ls".into(),
+            })
+        })
+        .transpose()?;
+    let opts = RunOptions {
+        estimator,
+        seed,
+        noise: noise
+            .map(|std_dev| noise_spec(std_dev, outliers.as_deref(), missing))
+            .transpose()?,
+        decision: decision.map(DecisionArg::rule),
+        window: window.map(WindowArg::rule),
+        prior: prior.map(PriorArg::spec),
+        skip_initial_motions: no_initial_motions,
+        ..RunOptions::default()
+    };
+    let mut loaded = dlo_scenario::load(&scenario)?;
+    loaded.scenario.simulator.slide_along_obstacles |= slide;
+    let dir = out_dir(&loaded, out);
+    // Before the run, not after it: the folder must be writable.
+    dlo_scenario::output::prepare_dir(&dir)?;
+    let show = !quiet && std::io::stderr().is_terminal();
+    let bar = progress_bar(show);
+    let mut on_progress = |p: Progress| {
+        bar.set_length(p.budget as u64);
+        bar.set_position(p.samples as u64);
+        bar.set_message(format!(
+            "{} | goal {}/{} | mse {:.3}",
+            p.phase, p.goal, p.goals, p.mse
+        ));
+    };
+    let record = dlo_scenario::run(&loaded, &opts, &mut on_progress)?;
+    bar.finish_and_clear();
+    record.write_with(
+        &dir,
+        &WriteOptions {
+            animation: !no_animation,
+        },
+    )?;
+    #[cfg(feature = "rerun")]
+    if let Some(file) = &rerun {
+        record.write_rerun(file)?;
+        println!(
+            "recording written to {0} (open it with `rerun {0}`)",
+            file.display()
+        );
+    }
+    println!("{}", record.report());
+    println!("results of {} written to {}", loaded.origin, dir.display());
+    Ok(if record.summary.success {
+        ExitCode::SUCCESS
+    } else {
+        ExitCode::from(1)
+    })
 }
 
 /// The tracker noise of `dlo run --noise STD [--outliers F,A] [--missing Q]`.
