@@ -108,6 +108,34 @@ fn infer_dof(dof: Option<usize>, hints: &[Option<usize>]) -> PyResult<usize> {
         })
 }
 
+/// The goals: points, thresholds and the obstacles each forbids (one list per goal,
+/// if given).
+fn make_goals(
+    points: Vec<Vec<f64>>,
+    eps: Vec<f64>,
+    forbidden: Option<Vec<Vec<usize>>>,
+) -> PyResult<Vec<Goal>> {
+    if let Some(per_goal) = &forbidden
+        && per_goal.len() != points.len()
+    {
+        return Err(value_error(format!(
+            "dimension mismatch for `goal_forbidden`: expected {}, got {}",
+            points.len(),
+            per_goal.len()
+        )));
+    }
+    let mut per_goal = forbidden.unwrap_or_default().into_iter();
+    Ok(points
+        .into_iter()
+        .zip(eps)
+        .map(|(points, eps)| {
+            let forbidden = per_goal.next().unwrap_or_default();
+            Goal::new(points, eps)
+                .with_forbidden(forbidden.into_iter().map(ObstacleId).collect::<Vec<_>>())
+        })
+        .collect())
+}
+
 /// `trace=`: `"full"`, `"off"`, or `(samples, events)` for the most recent records.
 fn read_trace(trace: &Bound<'_, PyAny>) -> PyResult<TraceRetention> {
     if let Ok(name) = trace.extract::<String>() {
@@ -186,25 +214,7 @@ impl PyPlannerConfig {
                 excitation.as_ref().map(Vec::len),
             ],
         )?;
-        if let Some(per_goal) = &goal_forbidden
-            && per_goal.len() != goal_points.len()
-        {
-            return Err(value_error(format!(
-                "dimension mismatch for `goal_forbidden`: expected {}, got {}",
-                goal_points.len(),
-                per_goal.len()
-            )));
-        }
-        let mut per_goal = goal_forbidden.unwrap_or_default().into_iter();
-        let goals: Vec<Goal> = goal_points
-            .into_iter()
-            .zip(eps)
-            .map(|(points, eps)| {
-                let forbidden = per_goal.next().unwrap_or_default();
-                Goal::new(points, eps)
-                    .with_forbidden(forbidden.into_iter().map(ObstacleId).collect::<Vec<_>>())
-            })
-            .collect();
+        let goals = make_goals(goal_points, eps, goal_forbidden)?;
 
         let steps = StepSizes {
             step_bound,
