@@ -11,20 +11,7 @@ use dlo_planner::{
 };
 
 fn config(t_max: usize, refit_on_zero_step: bool) -> PlannerConfig {
-    let start = polar(10.0, 0.0);
-    let goal = Goal::new(cable(&polar(10.0, 150.0)), 1e-4);
-    let initial = vec![vec![
-        vec![start[0] + 1.0, start[1]],
-        vec![start[0] + 1.0, start[1] + 1.0],
-        vec![start[0], start[1] + 1.0],
-    ]];
-    let mut c = PlannerConfig::new(vec![goal], initial, common::THESIS_STEPS);
-    c.sample_increment = 0.25;
-    c.step_bound = 2.0;
-    c.t_max = t_max;
-    c.refit_on_zero_step = refit_on_zero_step;
-    c.n_max = 60;
-    c.max_samples_per_goal = 20_000;
+    let mut c = common::complex_square_config(t_max, refit_on_zero_step);
     c.stall = Some(StallConfig {
         window: 1000,
         min_relative_improvement: 0.01,

@@ -43,21 +43,7 @@ fn nonlinear_run(
 ) -> (Result<(), Failure>, f64, usize) {
     let target = cable(&polar(10.0, 150.0));
     let start = polar(10.0, 0.0);
-    let mut config = PlannerConfig::new(
-        vec![Goal::new(target.clone(), 1e-4)],
-        vec![vec![
-            vec![start[0] + 1.0, start[1]],
-            vec![start[0] + 1.0, start[1] + 1.0],
-            vec![start[0], start[1] + 1.0],
-        ]],
-        common::THESIS_STEPS,
-    );
-    config.sample_increment = 0.25;
-    config.step_bound = 2.0;
-    config.t_max = t_max;
-    config.refit_on_zero_step = refit_on_zero_step;
-    config.n_max = 60;
-    config.max_samples_per_goal = 20_000;
+    let config = common::complex_square_config(t_max, refit_on_zero_step);
     let estimator = kind.default_config().build(2, 6).unwrap();
     let planner = Planner::new(config, estimator).unwrap();
     let mut plant = MapPlant::new(start, cable);
