@@ -51,12 +51,21 @@
 //! # Grippers (conventions)
 //! Either end can be clamped by a gripper with a full 6-DOF pose ([`Rod::clamp`],
 //! [`Rod::solve_to`]) or left free ([`Rod::release`]). The gripper pose's **position is the
-//! clamped end node**; its local **+x axis is the cable tangent in the direction of increasing
-//! arc length** (for both ends); its local **+y axis is the material director `m1`** of the end
-//! edge. A clamp fixes the end node, the next node (at the rest edge length along +x, inwards)
-//! and the end edge's twist. Mechanically the rod then behaves as built in at the *middle* of
-//! the clamped edge (the free span of a rod clamped at both ends is `L - l̄`).
+//! clamp point, the middle of the end edge**; its local **+x axis is the cable tangent in the
+//! direction of increasing arc length** (for both ends); its local **+y axis is the material
+//! director `m1`** of the end edge. A clamp fixes the end edge (its two nodes, half its rest
+//! length either side of the clamp point along +x) and its twist, so the rod is built in at
+//! the clamp point: the staggered discretisation (directions and twists on edges, curvatures
+//! on nodes) then has its boundary value exactly where the continuum has it.
 //!
+//! [`RodParams::length`] is the **free length**: between the clamp points, or from a clamp
+//! point to a free end node. Each end declared held ([`RodParams::held_ends`]) has half an
+//! edge of cable inside the gripper, beyond its clamp point, and the edges are
+//! `length / (N - 1 - held / 2)` long. Clamped at its held ends, every equilibrium
+//! converges to the continuum of length `length` at second order in the edge length (tip
+//! drop of a heavy cantilever at `w L³ / EI` from 0.1 to 10: within 0.1 % at N = 51; the
+//! mechanics tests measure the order). [`Rod::tracking_points`] span the free length.
+
 //! # Quasi-static solve
 //! [`Rod::solve_to`] / [`Rod::equilibrate`] find the equilibrium reached from the current state
 //! (warm start: the result depends on the path, e.g. around a peg). A gripper move is split into
@@ -122,11 +131,13 @@
 //!
 //! # Example
 //! ```
-//! use dlo_rod::{End, Rod, RodParams};
+//! use dlo_rod::{End, HeldEnds, Rod, RodParams};
 //! use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 //!
-//! // The Task C cable: 180 mm, r = 2.5 mm, E = 1.5e4, Poisson 0.5, w = 23.36 per mm.
+//! // The Task C cable: 180 mm between the grippers, r = 2.5 mm, E = 1.5e4, Poisson 0.5,
+//! // w = 23.36 per mm.
 //! let params = RodParams::new(180.0, 61, 2.5, 1.5e4)
+//!     .with_held_ends(HeldEnds::BOTH)
 //!     .with_poisson_ratio(0.5)
 //!     .with_linear_density(23.36 / 981.0)
 //!     .with_gravity(Vector3::new(0.0, 0.0, -981.0));
@@ -139,10 +150,11 @@
 //! );
 //! let report = rod.solve_to(&[(End::End, end)])?;
 //! assert!(report.force_residual <= report.force_tolerance);
-//! // The cable sags under its weight; the clamped end sits at the gripper.
+//! // The cable sags under its weight; the clamped end is held at the gripper.
 //! let lowest = rod.nodes().iter().map(|p| p.z).fold(f64::INFINITY, f64::min);
 //! assert!(lowest < 10.0);
-//! assert!((rod.nodes()[60] - Point3::new(150.0, 70.0, 30.0)).norm() < 1e-9);
+//! let held = rod.end_pose(End::End).translation.vector;
+//! assert!((held - Vector3::new(150.0, 70.0, 30.0)).norm() < 1e-9);
 //! // 85 tracking points uniformly spaced by arc length (the thesis's c(t)).
 //! assert_eq!(rod.tracking_points(85)?.len(), 85);
 //! # Ok::<(), Box<dyn std::error::Error>>(())
@@ -157,7 +169,7 @@ mod rod;
 pub mod term;
 
 pub use error::{FailureReason, ParamError, RodError, SolveError};
-pub use params::{CrossSection, Mass, RodParams, Shear, SolverSettings, Stiffness};
+pub use params::{CrossSection, HeldEnds, Mass, RodParams, Shear, SolverSettings, Stiffness};
 pub use rod::{End, EnergyBreakdown, Rod, SolveReport, Wrench};
 pub use term::{
     Compliance, HessianSink, NodeVector, NullSink, PointLoad, PositionTerm, SolverHooks,

@@ -17,7 +17,7 @@ pub enum Shear {
 /// How the mass is given.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub enum Mass {
-    /// Total mass of the rod (>= 0).
+    /// Mass of the free length [`RodParams::length`] (>= 0).
     Total(f64),
     /// Mass per unit length (>= 0).
     LinearDensity(f64),
@@ -42,15 +42,59 @@ pub enum CrossSection {
     },
 }
 
+/// The ends of the cable a gripper holds, which the discretisation makes room for: a held
+/// end's edge straddles the clamp point, half of it inside the gripper's jaws (see
+/// [`RodParams::length`] and [`Rod::clamp`](crate::Rod::clamp)).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct HeldEnds {
+    /// A gripper holds the start (node 0's edge).
+    pub start: bool,
+    /// A gripper holds the end (node `N - 1`'s edge).
+    pub end: bool,
+}
+
+impl HeldEnds {
+    /// Neither end.
+    pub const NONE: Self = Self {
+        start: false,
+        end: false,
+    };
+    /// The start only (a cantilever).
+    pub const START: Self = Self {
+        start: true,
+        end: false,
+    };
+    /// Both ends.
+    pub const BOTH: Self = Self {
+        start: true,
+        end: true,
+    };
+
+    /// How many ends are held (0, 1 or 2).
+    pub fn count(self) -> usize {
+        usize::from(self.start) + usize::from(self.end)
+    }
+}
+
 /// Physical parameters of a discrete elastic rod. Units are the scene's (shipped scenes: mm, kg, s).
 ///
 /// Build with [`RodParams::new`] and the `with_*` methods; [`RodParams::validate`] checks every rule.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct RodParams {
-    /// Rest length of the whole rod (> 0).
+    /// The cable's free length (> 0): from the clamp point of a held start (or from node 0)
+    /// to the clamp point of a held end (or to node `N - 1`). Each held end
+    /// ([`held_ends`](Self::held_ends)) adds half an edge inside its gripper, so the rod's
+    /// material length is `length + held_ends.count() * edge_length / 2`; clamped at its
+    /// held ends, the rod converges to the continuum of length `length` at second order in
+    /// the edge length.
     pub length: f64,
-    /// Number of nodes (>= 3); the rod has `num_nodes - 1` edges of equal rest length.
+    /// Number of nodes (>= 3); the rod has `num_nodes - 1` edges of equal rest length
+    /// [`edge_length`](Self::edge_length).
     pub num_nodes: usize,
+    /// The ends a gripper holds (default: neither). An end clamped without being declared
+    /// held still works, with half an edge less of free cable on that side.
+    #[serde(default)]
+    pub held_ends: HeldEnds,
     /// Cross-section.
     pub section: CrossSection,
     /// Young's modulus `E` (> 0).
@@ -83,7 +127,14 @@ impl RodParams {
             mass: Mass::LinearDensity(0.0),
             gravity: Vector3::zeros(),
             natural_curvature: Vector2::zeros(),
+            held_ends: HeldEnds::NONE,
         }
+    }
+
+    /// Sets the ends a gripper holds.
+    pub fn with_held_ends(mut self, held: HeldEnds) -> Self {
+        self.held_ends = held;
+        self
     }
 
     /// Sets the Poisson ratio.
@@ -206,9 +257,17 @@ impl RodParams {
         Ok(())
     }
 
-    /// Rest length of one edge, `length / (num_nodes - 1)`.
+    /// Rest length of one edge: `length / (num_nodes - 1 - held / 2)` for `held` held ends,
+    /// so that the free length between the clamp points is `length`.
     pub fn edge_length(&self) -> f64 {
-        self.length / (self.num_nodes.max(2) - 1) as f64
+        let edges = (self.num_nodes.max(2) - 1) as f64;
+        self.length / (edges - 0.5 * self.held_ends.count() as f64).max(0.5)
+    }
+
+    /// Rest length of the rod's material: [`length`](Self::length) and the half edge
+    /// inside each held end's gripper.
+    pub fn material_length(&self) -> f64 {
+        self.edge_length() * (self.num_nodes.max(2) - 1) as f64
     }
 
     /// Shear modulus `G`.

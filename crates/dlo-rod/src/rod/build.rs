@@ -19,7 +19,9 @@ fn geometry_error(field: &'static str, rule: impl Into<String>) -> RodError {
 }
 
 impl Rod {
-    /// A straight rod at rest from `start` along `direction` (normalised), without grippers.
+    /// A straight rod at rest whose free length starts at `start` and runs along `direction`
+    /// (normalised), without grippers. `start` is node 0, or with a held start
+    /// ([`RodParams::held_ends`]) the start's clamp point, half an edge beyond node 0.
     ///
     /// The reference and material director `m1` of the first edge is `ẑ × t` normalised (for a
     /// rod along +x, `m1 = +y`, matching a gripper pose with identity rotation); the other edges'
@@ -44,11 +46,7 @@ impl Rod {
                 format!("must be finite and non-zero, got {direction:?}"),
             ));
         }
-        let t = direction / n;
-        let l = params.edge_length();
-        let nodes: Vec<Point3<f64>> = (0..params.num_nodes)
-            .map(|i| start + t * (l * i as f64))
-            .collect();
+        let nodes = straight_nodes(&params, start, direction / n);
         Rod::from_nodes(params, &nodes)
     }
 
@@ -64,7 +62,8 @@ impl Rod {
         Rod::from_nodes_with_director(params, nodes, None)
     }
 
-    /// A straight rod at rest starting at `pose`'s position along its +x axis, with the first
+    /// A straight rod at rest whose free length starts at `pose`'s position (as in
+    /// [`Rod::straight`]) along its +x axis, with the first
     /// edge's material director `m1` along its +y axis: a rod already matching a gripper at
     /// `pose` on its start (see [`Rod::clamp`] for the convention).
     ///
@@ -81,12 +80,8 @@ impl Rod {
                 quaternion: [q.x, q.y, q.z, q.w],
             });
         }
-        let t = pose.rotation * Vector3::x();
-        let l = params.edge_length();
         let start = Point3::from(pose.translation.vector);
-        let nodes: Vec<Point3<f64>> = (0..params.num_nodes)
-            .map(|i| start + t * (l * i as f64))
-            .collect();
+        let nodes = straight_nodes(&params, start, pose.rotation * Vector3::x());
         Rod::from_nodes_with_director(params, &nodes, Some(pose.rotation * Vector3::y()))
     }
 
@@ -173,6 +168,16 @@ impl Rod {
             ws,
         })
     }
+}
+
+/// The nodes of a straight rod whose free length starts at `start` (a held start's clamp
+/// point: node 0 lies half an edge behind it) along the unit vector `t`.
+fn straight_nodes(params: &RodParams, start: Point3<f64>, t: Vector3<f64>) -> Vec<Point3<f64>> {
+    let l = params.edge_length();
+    let behind = if params.held_ends.start { 0.5 } else { 0.0 };
+    (0..params.num_nodes)
+        .map(|i| start + t * (l * (i as f64 - behind)))
+        .collect()
 }
 
 /// Discretises the parameters.

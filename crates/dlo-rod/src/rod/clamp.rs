@@ -18,10 +18,13 @@ impl Rod {
     /// moved until the next [`Rod::equilibrate`] (or use [`Rod::solve_to`]), which drives the end
     /// from where it is to `pose` in increments.
     ///
-    /// Convention: `pose`'s position is the end node; its local +x axis is the cable tangent in
-    /// the direction of increasing arc length (for both ends); its local +y axis is the material
-    /// director `m1` of the end edge. The clamp fixes the end node, the next node (at the rest edge
-    /// length along +x, inwards) and the end edge's twist.
+    /// Convention: `pose`'s position is the clamp point, the middle of the end edge; its
+    /// local +x axis is the cable tangent in the direction of increasing arc length (for both
+    /// ends); its local +y axis is the material director `m1` of the end edge. The clamp fixes
+    /// the end edge: its two nodes half its rest length either side of the clamp point along
+    /// +x, and its twist. The cable is built in at the clamp point; declare the end held
+    /// ([`RodParams::held_ends`](crate::RodParams::held_ends)) to make the free length
+    /// [`RodParams::length`](crate::RodParams::length).
     ///
     /// # Errors
     /// [`RodError::NonFinitePose`], [`RodError::TooFewNodesForTwoClamps`],
@@ -51,14 +54,21 @@ impl Rod {
         self.clamps[end.index()] = None;
     }
 
-    pub(super) fn clamped_inner_point(&self, end: End, pose: &Isometry3<f64>) -> Point3<f64> {
+    /// The end edge's nodes `(end node, inner node)` a clamp at `pose` holds: half the edge's
+    /// rest length either side of the clamp point along the pose's +x axis.
+    pub(super) fn clamped_nodes(
+        &self,
+        end: End,
+        pose: &Isometry3<f64>,
+    ) -> (Point3<f64>, Point3<f64>) {
         let ex = pose.rotation * Vector3::x();
         let p = Point3::from(pose.translation.vector);
         let n = self.state.x.len();
-        match end {
-            End::Start => p + ex * self.model.rest_len[0],
-            End::End => p - ex * self.model.rest_len[n - 2],
-        }
+        let half = match end {
+            End::Start => 0.5 * self.model.rest_len[0] * ex,
+            End::End => -0.5 * self.model.rest_len[n - 2] * ex,
+        };
+        (p - half, p + half)
     }
 
     pub(super) fn check_clamps(
@@ -83,8 +93,8 @@ impl Rod {
             if n < 4 {
                 return Err(RodError::TooFewNodesForTwoClamps { num_nodes: n });
             }
-            let pa = self.clamped_inner_point(End::Start, a);
-            let pb = self.clamped_inner_point(End::End, b);
+            let (_, pa) = self.clamped_nodes(End::Start, a);
+            let (_, pb) = self.clamped_nodes(End::End, b);
             let distance = (pb - pa).norm();
             let max: f64 = self.model.rest_len[1..n - 2].iter().sum();
             if distance > max * (1.0 + 1e-12) {
@@ -94,10 +104,8 @@ impl Rod {
         // Every term (obstacles) must accept the clamped edge at its target.
         for (k, end) in [End::Start, End::End].into_iter().enumerate() {
             if let Some(pose) = &clamps[k] {
-                let nodes = [
-                    Point3::from(pose.translation.vector),
-                    self.clamped_inner_point(end, pose),
-                ];
+                let (outer, inner) = self.clamped_nodes(end, pose);
+                let nodes = [outer, inner];
                 for term in &self.terms {
                     term.check_clamp(end, nodes)
                         .map_err(|reason| RodError::ClampRefused { end, reason })?;

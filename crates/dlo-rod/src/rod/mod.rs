@@ -61,7 +61,7 @@ impl End {
 pub struct Wrench {
     /// Force (scene units).
     pub force: Vector3<f64>,
-    /// Torque about the clamped end node.
+    /// Torque about the clamp point (the middle of the clamped edge).
     pub torque: Vector3<f64>,
 }
 
@@ -227,15 +227,17 @@ impl Rod {
         self.clamps[end.index()]
     }
 
-    /// The current pose of the rod's end frame: position = end node, +x = tangent of the end
-    /// edge (direction of increasing arc length), +y = material director `m1` of the end edge.
-    /// After a successful solve this equals the clamp pose of a clamped end (to rounding).
+    /// The current pose of the rod's end frame: position = the middle of the end edge (where
+    /// a clamp holds it, see [`Rod::clamp`]), +x = tangent of the end edge (direction of
+    /// increasing arc length), +y = material director `m1` of the end edge. After a successful
+    /// solve this equals the clamp pose of a clamped end (to rounding).
     pub fn end_pose(&self, end: End) -> Isometry3<f64> {
         let n = self.state.x.len();
-        let (j, p) = match end {
-            End::Start => (0, self.state.x[0]),
-            End::End => (n - 2, self.state.x[n - 1]),
+        let j = match end {
+            End::Start => 0,
+            End::End => n - 2,
         };
+        let p = nalgebra::center(&self.state.x[j], &self.state.x[j + 1]);
         let e = self.state.x[j + 1] - self.state.x[j];
         let f = Frame::new(&e, &self.state.d1[j], self.state.theta[j]);
         let rot = Rotation3::from_basis_unchecked(&[f.t, f.m1, f.t.cross(&f.m1)]);
@@ -294,7 +296,8 @@ impl Rod {
     }
 
     /// The wrench the gripper at `end` applies to the cable in the current state (torque about the
-    /// end node), or `None` if the end is free. In equilibrium it balances all other loads.
+    /// clamp point, the middle of the end edge), or `None` if the end is free. In equilibrium it
+    /// balances all other loads.
     pub fn reaction(&self, end: End) -> Option<Wrench> {
         self.clamps[end.index()]?;
         let mut r = self.clone();
@@ -307,17 +310,20 @@ impl Rod {
             End::Start => (0, 1, 0),
             End::End => (n - 1, n - 2, n - 2),
         };
-        let xp = self.state.x[p];
-        let xq = self.state.x[q];
+        let (xp, xq) = (self.state.x[p], self.state.x[q]);
+        let centre = nalgebra::center(&xp, &xq);
         let t = (self.state.x[j + 1] - self.state.x[j]).normalize();
         let force = node(p) + node(q);
-        let torque = (xq - xp).cross(&node(q)) + t * g[4 * j + 3];
+        let torque =
+            (xp - centre).cross(&node(p)) + (xq - centre).cross(&node(q)) + t * g[4 * j + 3];
         Some(Wrench { force, torque })
     }
 
     /// `n_t` points uniformly spaced by arc length along the current centreline (the polyline of
-    /// the nodes), from node 0 to node `N - 1` inclusive: the thesis's `c(t) ∈ R^{N_t x 3}`.
-    /// `n_t = 1` gives node 0; `n_t = 0` gives no points.
+    /// the nodes) over the free length, ends included: from node 0, or from the middle of the
+    /// first edge (the clamp point) if the start is held ([`RodParams::held_ends`]), to node
+    /// `N - 1`, or to the middle of the last edge if the end is held. The thesis's
+    /// `c(t) ∈ R^{N_t x 3}`. `n_t = 1` gives the first; `n_t = 0` gives no points.
     ///
     /// # Errors
     /// [`RodError::TooManyTrackingPoints`] if `n_t` exceeds
@@ -350,27 +356,50 @@ impl Rod {
         out.clear();
         out.reserve(n_t);
         let x = &self.state.x;
-        if n_t == 0 {
-            return Ok(());
-        }
-        if n_t == 1 {
-            out.push(x[0]);
-            return Ok(());
+        let n = x.len();
+        let held = self.params.held_ends;
+        let first = if held.start {
+            nalgebra::center(&x[0], &x[1])
+        } else {
+            x[0]
+        };
+        let last = if held.end {
+            nalgebra::center(&x[n - 2], &x[n - 1])
+        } else {
+            x[n - 1]
+        };
+        match n_t {
+            0 => return Ok(()),
+            1 => {
+                out.push(first);
+                return Ok(());
+            }
+            _ => {}
         }
         let total: f64 = x.windows(2).map(|w| (w[1] - w[0]).norm()).sum();
+        let from = if held.start {
+            0.5 * (x[1] - x[0]).norm()
+        } else {
+            0.0
+        };
+        let to = if held.end {
+            total - 0.5 * (x[n - 1] - x[n - 2]).norm()
+        } else {
+            total
+        };
         let mut seg = 0;
         let mut seg_start = 0.0;
         let mut seg_len = (x[1] - x[0]).norm();
         for k in 0..n_t {
-            let s = total * k as f64 / (n_t - 1) as f64;
-            while seg + 2 < x.len() && s > seg_start + seg_len {
+            if k == 0 || k == n_t - 1 {
+                out.push(if k == 0 { first } else { last });
+                continue;
+            }
+            let s = from + (to - from) * k as f64 / (n_t - 1) as f64;
+            while seg + 2 < n && s > seg_start + seg_len {
                 seg_start += seg_len;
                 seg += 1;
                 seg_len = (x[seg + 1] - x[seg]).norm();
-            }
-            if k == n_t - 1 {
-                out.push(x[x.len() - 1]);
-                continue;
             }
             let u = if seg_len > 0.0 {
                 ((s - seg_start) / seg_len).clamp(0.0, 1.0)

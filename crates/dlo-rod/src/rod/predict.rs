@@ -33,15 +33,8 @@ impl Rod {
             (Some(a), Some(b)) => Some(b * a.inverse()),
             _ => None,
         });
-        let clamp_pts: [Option<(Point3<f64>, Point3<f64>)>; 2] =
-            [End::Start, End::End].map(|end| {
-                next[end.index()].map(|pose| {
-                    (
-                        Point3::from(pose.translation.vector),
-                        self.clamped_inner_point(end, &pose),
-                    )
-                })
-            });
+        let clamp_pts: [Option<(Point3<f64>, Point3<f64>)>; 2] = [End::Start, End::End]
+            .map(|end| next[end.index()].map(|pose| self.clamped_nodes(end, &pose)));
         base_frames_hinted(&self.state, &mut self.ws.frames, &self.ws.trial_frames);
         let (kind, e_kind) = self.best_prediction(&motion, &clamp_pts, next)?;
         let e_kind = e_kind + self.gravity_rebase();

@@ -141,11 +141,10 @@ fn position_term_spring_on_a_cantilever_tip_matches_beam_theory() {
     let n = 60;
     let r: f64 = 0.01;
     let e = 4.0 / (std::f64::consts::PI * r.powi(4)); // EI = 1
-    let params = RodParams::new(1.0, n, r, e);
+    let params = RodParams::new(1.0, n, r, e).with_held_ends(crate::HeldEnds::START);
     let mut rod = Rod::straight(params, Point3::origin(), Vector3::x()).unwrap();
     rod.clamp(End::Start, Isometry3::identity()).unwrap();
     let (ks, d) = (5.0, 1e-3);
-    let l_eff = 1.0 - params.edge_length() / 2.0;
     #[derive(Debug)]
     struct Anchor(usize, Point3<f64>, f64);
     impl PositionTerm for Anchor {
@@ -167,7 +166,7 @@ fn position_term_spring_on_a_cantilever_tip_matches_beam_theory() {
     rod.add_term(Box::new(Anchor(n - 1, Point3::new(1.0, 0.0, d), ks)));
     let rep = rod.equilibrate().unwrap();
     assert!(rep.force_residual <= rep.force_tolerance);
-    let k_beam = 3.0 / l_eff.powi(3);
+    let k_beam = 3.0; // 3 EI / L³
     let exact = ks * d / (ks + k_beam);
     let tip = rod.nodes()[n - 1].z;
     assert!((tip - exact).abs() < 1e-3 * exact, "tip {tip} vs {exact}");

@@ -1,14 +1,17 @@
 //! Fixtures shared by the integration tests: a unit rod, gripper poses and the distance
 //! between two shapes of the cable.
 
-use dlo_rod::RodParams;
+use dlo_rod::{HeldEnds, RodParams};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
-/// A slender rod with `EI = 1`, `EA = 4 / r² = 4e4` (nearly inextensible), `GJ = 2 / (2(1+nu))`...
+/// A slender rod with `EI = 1`, `EA = 4 / r² = 4e4` (nearly inextensible), `GJ = 2 / (2(1+nu))`...,
+/// held at both ends: `length` is the free length between its clamp points.
 pub(crate) fn unit_rod(length: f64, n: usize) -> RodParams {
     let r: f64 = 0.01;
     let e = 4.0 / (std::f64::consts::PI * r.powi(4));
-    RodParams::new(length, n, r, e).with_shear_modulus(e / 3.0)
+    RodParams::new(length, n, r, e)
+        .with_shear_modulus(e / 3.0)
+        .with_held_ends(HeldEnds::BOTH)
 }
 
 /// A gripper pose: position and yaw about world z.

@@ -7,7 +7,9 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use dlo_rod::contact::{ContactSet, Obstacle, ObstacleShape};
-use dlo_rod::{End, FailureReason, Rod, SolveError, SolverHooks, SolverSettings};
+use dlo_rod::{
+    End, FailureReason, HeldEnds, Rod, RodParams, SolveError, SolverHooks, SolverSettings,
+};
 use nalgebra::{Isometry3, Point3, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -15,8 +17,9 @@ use rand_chacha::ChaCha8Rng;
 use crate::common::{max_node_distance, pose};
 use crate::scene::*;
 
-fn total_weight() -> Vector3<f64> {
-    Vector3::new(0.0, 0.0, -weight_per_length() * LENGTH)
+/// The weight of the rod's material: its free length and the half edges inside its grippers.
+fn total_weight(params: &RodParams) -> Vector3<f64> {
+    Vector3::new(0.0, 0.0, -weight_per_length() * params.material_length())
 }
 
 #[test]
@@ -42,7 +45,7 @@ fn free_cable_rests_on_the_board_at_its_radius_and_the_board_carries_its_weight(
     assert!(report.obstacles[0].touching);
     assert_eq!(report.contacts.iter().filter(|c| c.touching).count(), 85);
     let f = report.force_per_obstacle[0];
-    let w = total_weight();
+    let w = total_weight(rod.params());
     assert!(
         (f + w).norm() <= 1e-8 * w.norm(),
         "board force {f:?} vs weight {w:?}"
@@ -86,7 +89,7 @@ fn task_c_cable_on_the_board_balances_its_weight_with_board_and_grippers() {
     let fa = rod.reaction(End::Start).unwrap().force;
     let fb = rod.reaction(End::End).unwrap().force;
     let board = report.force_per_obstacle[0];
-    let w = total_weight();
+    let w = total_weight(rod.params());
     let imbalance = board + fa + fb + w;
     assert!(
         imbalance.norm() <= 1e-8 * w.norm(),
@@ -171,7 +174,7 @@ fn cable_draped_over_a_horizontal_bar_is_symmetric_and_touches_it_on_top() {
     assert!(f.z > 0.0 && f.x.abs() <= 1e-6 * f.z, "bar force {f:?}");
     let fa = rod.reaction(End::Start).unwrap().force;
     let fb = rod.reaction(End::End).unwrap().force;
-    let w = total_weight();
+    let w = total_weight(rod.params());
     assert!((f + fa + fb + w).norm() <= 1e-8 * w.norm());
     assert!((fa.z - fb.z).abs() <= 1e-6 * w.norm() && (fa.x + fb.x).abs() <= 1e-6 * w.norm());
     eprintln!(
@@ -486,7 +489,13 @@ fn reusing_the_elastic_hessian_keeps_every_solution_within_the_tolerances() {
     // unbounded one (every Newton step reuses the last elastic Hessian, however far the rod
     // moved: the fallbacks to the whole Hessian must then carry the solve). The path presses the cable onto the peg at (80, 80) as the
     // contact bench does, then sweeps it across the board.
-    let (start, _) = task_c(85, &PEGS);
+    // The shipped Task C's tiny natural curvature picks the side the compressed cable buckles
+    // to on the frictionless board; without it the straight start is a saddle, and the three
+    // rods' Newton paths may leave it to different sides.
+    let params = cable(85)
+        .with_held_ends(HeldEnds::BOTH)
+        .with_natural_curvature(nalgebra::Vector2::new(1e-4, 0.0));
+    let (start, _) = task_c_of(params, &PEGS);
     let with = |drift: f64| {
         let mut rod = start.clone();
         rod.set_settings(SolverSettings {
@@ -500,7 +509,15 @@ fn reusing_the_elastic_hessian_keeps_every_solution_within_the_tolerances() {
         rods[0].settings().hessian_reuse_drift,
         SolverSettings::default().hessian_reuse_drift
     );
-    let mut path = vec![[60.0, 65.0, 30.0]];
+    // Up and aside from the left gripper's start first (the straight cable compressed on
+    // the frictionless board is a saddle sideways: a first move along it leaves each rod's
+    // solution free to buckle either way), then to (60, 65, 30) in steps of about 6 mm.
+    let [x0, y0, _] = LEFT_START;
+    let mut path = vec![[x0, y0 - 2.0, 25.0]];
+    path.extend((0..=10).map(|k| {
+        let t = k as f64 / 10.0;
+        [x0 + (60.0 - x0) * t, y0 + (65.0 - y0) * t, 30.0]
+    }));
     for k in 0..20 {
         path.push([60.0 + (k % 2) as f64, 65.0, 30.0]);
     }

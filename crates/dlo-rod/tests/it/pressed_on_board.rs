@@ -7,7 +7,7 @@
 //! convergence with a rate near 1, 200 iterations at 2e-4 > 4e-6); the modified Cholesky
 //! factorisation now keeps the exact step in the in-plane modes.
 
-use dlo_rod::{End, Rod};
+use dlo_rod::{End, HeldEnds, Rod};
 use nalgebra::{Point3, Vector3};
 
 use crate::common::pose;
@@ -15,9 +15,10 @@ use crate::scene::{LINEAR_DENSITY, PEGS, cable_of, contacts, weight_per_length};
 
 #[test]
 fn horizontally_clamped_end_pressing_the_cable_onto_the_board_solves_every_step() {
-    // The Task C cable, 4 mm shorter, on the Task C board and pegs.
+    // The Task C cable, 4 mm shorter (176.1 mm between the clamp points), on the Task C
+    // board and pegs.
     let length = 176.1;
-    let params = cable_of(length, 85, LINEAR_DENSITY);
+    let params = cable_of(length, 85, LINEAR_DENSITY).with_held_ends(HeldEnds::BOTH);
     let mut rod = Rod::straight(params, Point3::new(4.0, 70.0, 19.0), Vector3::x()).unwrap();
     let set = contacts(&params, &PEGS);
     rod.add_shared_term(set.clone());

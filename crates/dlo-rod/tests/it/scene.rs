@@ -5,7 +5,7 @@ use std::f64::consts::PI;
 use std::sync::Arc;
 
 use dlo_rod::contact::{BarrierParams, ContactSet, Obstacle};
-use dlo_rod::{End, Rod, RodParams};
+use dlo_rod::{End, HeldEnds, Rod, RodParams};
 use nalgebra::{Point3, Vector3};
 
 use crate::common::pose;
@@ -71,11 +71,15 @@ pub(crate) fn contacts(params: &RodParams, pegs: &[(f64, f64)]) -> Arc<ContactSe
     Arc::new(ContactSet::new(RADIUS, barrier(params), obstacles).unwrap())
 }
 
-/// The Task C cable released straight at z = 19 from the left gripper (4, 70, 19), clamped
+/// The Task C cable (held at both ends, 180 mm between the clamp points) released straight at z = 19 from the left gripper (4, 70, 19), clamped
 /// there (yaw 0), its other end driven to the right clamp (178.5, 70, 19) and settled under
 /// gravity onto the board, with the contact set as a term. Returns the rod and the set.
 pub(crate) fn task_c(n: usize, pegs: &[(f64, f64)]) -> (Rod, Arc<ContactSet>) {
-    let params = cable(n);
+    task_c_of(cable(n).with_held_ends(HeldEnds::BOTH), pegs)
+}
+
+/// As [`task_c`], with the cable `params`.
+pub(crate) fn task_c_of(params: RodParams, pegs: &[(f64, f64)]) -> (Rod, Arc<ContactSet>) {
     let set = contacts(&params, pegs);
     let [x, y, z] = LEFT_START;
     let mut rod = Rod::straight(params, Point3::new(x, y, z), Vector3::x()).unwrap();

@@ -306,8 +306,10 @@ fn bad_gripper_poses_are_rejected_and_change_nothing() {
         .unwrap_err();
     match err {
         SolveError::Pose(RodError::Unreachable { distance, max }) => {
+            // Between the clamped edges' inner nodes: the free length less an edge.
+            let expected = 1.0 - rod.params().edge_length();
             assert!(
-                distance > max && (max - 0.8).abs() < 1e-12,
+                distance > max && (max - expected).abs() < 1e-12,
                 "{distance} {max}"
             );
         }
@@ -462,4 +464,42 @@ fn the_total_iteration_budget_bounds_a_solve() {
         start.nodes(),
         "state changed by a failed solve"
     );
+}
+
+#[test]
+fn held_ends_put_the_clamp_points_and_the_tracking_points_on_the_free_length() {
+    use dlo_rod::HeldEnds;
+    let straight = |held: HeldEnds| {
+        let params = unit_rod(1.0, 11).with_held_ends(held);
+        Rod::straight(params, Point3::origin(), Vector3::x()).unwrap()
+    };
+    // Held at both ends: 10 edges of 1 / 9, node 0 half an edge behind the start clamp point.
+    let both = straight(HeldEnds::BOTH);
+    let h = both.params().edge_length();
+    assert!(
+        (h - 1.0 / 9.0).abs() < 1e-15
+            && (both.params().material_length() - 10.0 / 9.0).abs() < 1e-14
+    );
+    assert!((both.nodes()[0].x + h / 2.0).abs() < 1e-15);
+    assert!(both.end_pose(End::Start).translation.vector.norm() < 1e-15);
+    assert!((both.end_pose(End::End).translation.vector - Vector3::x()).norm() < 1e-14);
+    let points = both.tracking_points(5).unwrap();
+    for (k, p) in points.iter().enumerate() {
+        assert!(
+            (p - Point3::new(k as f64 / 4.0, 0.0, 0.0)).norm() < 1e-14,
+            "{k}: {p}"
+        );
+    }
+    // Held at neither: the free length is the whole rod, from node 0 to node N - 1.
+    let none = straight(HeldEnds::NONE);
+    assert!((none.params().edge_length() - 0.1).abs() < 1e-15);
+    let points = none.tracking_points(3).unwrap();
+    assert_eq!(points[0], none.nodes()[0]);
+    assert_eq!(points[2], none.nodes()[10]);
+    // Clamping a held end where it is moves nothing.
+    let mut rod = both.clone();
+    rod.clamp(End::Start, pose(0.0, 0.0, 0.0, 0.0)).unwrap();
+    rod.clamp(End::End, pose(1.0, 0.0, 0.0, 0.0)).unwrap();
+    rod.equilibrate().unwrap();
+    assert!(max_node_distance(rod.nodes(), both.nodes()) < 1e-12);
 }
