@@ -21,7 +21,7 @@
 use std::sync::Arc;
 
 use dlo_rod::contact::{BarrierParams, ContactSet, Obstacle};
-use dlo_rod::{End, Rod, RodParams};
+use dlo_rod::{End, HeldEnds, Rod, RodParams};
 use nalgebra::{Isometry3, Point3, Vector3};
 
 /// Cable length (mm).
@@ -41,6 +41,7 @@ const PEG: (f64, f64, f64) = (45.0, 15.0, 4.0);
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let params = RodParams::new(LENGTH, 41, RADIUS, 1.5e4)
+        .with_held_ends(HeldEnds::BOTH)
         .with_poisson_ratio(0.5)
         .with_linear_density(LINEAR_DENSITY)
         .with_gravity(Vector3::new(0.0, 0.0, -GRAVITY));

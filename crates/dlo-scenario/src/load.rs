@@ -6,8 +6,8 @@ use std::path::{Path, PathBuf};
 use crate::error::ScenarioError;
 use crate::limits::{self, at_most};
 use crate::spec::{
-    CableSpec, Dof, EstimatorSpec, GoalsSpec, GripperSpec, MassSpec, NoiseSpec, ObstacleSpec,
-    PlannerSpec, PoseSpec, PriorSpec, RigiditySpec, Scenario, ShapeSpec, ShearSpec,
+    Dof, EstimatorSpec, GoalsSpec, GripperSpec, MassSpec, NoiseSpec, ObstacleSpec, PlannerSpec,
+    PoseSpec, PriorSpec, RigiditySpec, Scenario, ShapeSpec, ShearSpec,
 };
 
 /// The scenarios shipped with dlo, embedded in the binary: `(name, file name, text)`:
@@ -182,7 +182,7 @@ fn finite(field: &str, v: f64) -> Result<(), ScenarioError> {
 /// The first value out of range, naming its field path (e.g. `cable.radius`).
 pub fn validate(s: &Scenario) -> Result<(), ScenarioError> {
     validate_name(&s.name)?;
-    validate_cable(&s.cable)?;
+    validate_cable(s)?;
     for (i, g) in s.gravity.iter().enumerate() {
         finite(&format!("gravity[{i}]"), *g)?;
     }
@@ -365,7 +365,8 @@ pub(crate) fn validate_noise(n: &NoiseSpec) -> Result<(), ScenarioError> {
     Ok(())
 }
 
-fn validate_cable(c: &CableSpec) -> Result<(), ScenarioError> {
+fn validate_cable(s: &Scenario) -> Result<(), ScenarioError> {
+    let c = &s.cable;
     positive("cable.length", c.length)?;
     if c.nodes < 3 {
         return Err(invalid("cable.nodes", c.nodes, "must be at least 3"));
@@ -394,7 +395,7 @@ fn validate_cable(c: &CableSpec) -> Result<(), ScenarioError> {
         limits::MAX_NODES,
         "each solve of the simulator costs time in proportion",
     )?;
-    let edge = c.length / (c.nodes - 1) as f64;
+    let edge = crate::sim::rod_params(s).edge_length();
     let k = c.natural_curvature;
     for (i, v) in k.iter().enumerate() {
         finite(&format!("cable.natural_curvature[{i}]"), *v)?;

@@ -9,7 +9,7 @@ use crate::noise::Tracker;
 use crate::spec::{Dof, EndSpec, MassSpec, PoseSpec, Scenario, ShapeSpec, ShearSpec};
 use dlo_planner::{Observation, ObstacleId, Plant};
 use dlo_rod::contact::{BarrierParams, ContactReport, ContactSet, Obstacle, ObstacleShape};
-use dlo_rod::{End, Rod, RodParams};
+use dlo_rod::{End, HeldEnds, Rod, RodParams};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
 mod constraints;
@@ -151,10 +151,16 @@ fn obstacle_from_spec(
         .map_err(|e| ScenarioError::Scene(format!("obstacle `{name}`: {e}")))
 }
 
-/// The rod parameters of a scenario.
+/// The rod parameters of a scenario: `cable.length` is the free length, the ends the
+/// grippers hold each with half an edge inside their jaws.
 pub fn rod_params(s: &Scenario) -> RodParams {
     let c = &s.cable;
+    let held = HeldEnds {
+        start: s.grippers.iter().any(|g| g.end == EndSpec::Start),
+        end: s.grippers.iter().any(|g| g.end == EndSpec::End),
+    };
     let mut p = RodParams::new(c.length, c.nodes, c.radius, c.youngs_modulus)
+        .with_held_ends(held)
         .with_gravity(Vector3::from(s.gravity))
         .with_natural_curvature(nalgebra::Vector2::from(c.natural_curvature));
     p = match c.shear {
@@ -189,8 +195,9 @@ fn contact_set(s: &Scenario) -> Result<Option<Arc<ContactSet>>, ScenarioError> {
     if obstacles.is_empty() {
         return Ok(None);
     }
-    let weight = rod_params(s).linear_density() * Vector3::from(s.gravity).norm();
-    let edge = s.cable.length / (s.cable.nodes - 1) as f64;
+    let params = rod_params(s);
+    let weight = params.linear_density() * Vector3::from(s.gravity).norm();
+    let edge = params.edge_length();
     // Name the fields the user wrote, not the barrier's parameters.
     let barrier =
         BarrierParams::for_cable(s.cable.radius, weight.max(1e-12), edge).map_err(|e| {
@@ -346,12 +353,11 @@ impl Simulation {
             return Ok(());
         };
         let iso = isometry(&g.pose);
-        // The clamp holds the end node and the next one: check both.
-        let edge = self.rod.params().edge_length();
-        let sign = if g.end == End::Start { 1.0 } else { -1.0 };
+        // The clamp holds the end edge, its nodes half an edge either side of the clamp
+        // point: check both.
+        let half = iso.rotation * Vector3::x() * (0.5 * self.rod.params().edge_length());
         let p0 = Point3::from(iso.translation.vector);
-        let p1 = p0 + iso.rotation * Vector3::x() * (sign * edge);
-        for p in [p0, p1] {
+        for p in [p0 - half, p0 + half] {
             contacts
                 .check_point(&p, self.clearance + self.radius)
                 .map_err(|e| SimError::GripperRefused {
