@@ -5,7 +5,7 @@
 use std::sync::Arc;
 
 use dlo_rod::contact::{BarrierParams, ContactSet, Obstacle};
-use dlo_rod::{End, Rod, RodParams, SolveReport, SolverSettings, Term};
+use dlo_rod::{End, HeldEnds, Rod, RodParams, SolveReport, SolverSettings, Term};
 use nalgebra::{DMatrix, DVector, Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -20,10 +20,12 @@ pub const TASK_C_PEGS: [(f64, f64); 2] = [(90.0, 50.0), (80.0, 80.0)];
 /// scenes' gravity of 981).
 pub const TASK_C_LINEAR_DENSITY: f64 = 0.023_809_523_8;
 
-/// The Task C cable (180 mm, E = 1.5e4, r = 2.5, Poisson 0.5, gravity (0, 0, -981)) with `n`
-/// nodes and mass per length `linear_density`.
+/// The Task C cable (180 mm between the clamp points of its two held ends, E = 1.5e4,
+/// r = 2.5, Poisson 0.5, gravity (0, 0, -981)) with `n` nodes and mass per length
+/// `linear_density`.
 pub fn task_c_cable(n: usize, linear_density: f64) -> RodParams {
     RodParams::new(180.0, n, 2.5, 1.5e4)
+        .with_held_ends(HeldEnds::BOTH)
         .with_poisson_ratio(0.5)
         .with_linear_density(linear_density)
         .with_gravity(Vector3::new(0.0, 0.0, -981.0))

@@ -77,8 +77,8 @@ impl Simulation {
     /// Mutual clearance and cable length of every pair of grippers that moves.
     fn pair_rows(&self, offsets: &[usize], rows: &mut Vec<LinearConstraint>) {
         let m = self.m();
-        // Slack for the linearisation of a distance that must stay *below* a bound
-        // (concave side) and for the clamps' own length.
+        // The clamp points can be `length` apart; two edges of slack for the
+        // linearisation of a distance that must stay *below* a bound (concave side).
         let longest = self.rod.params().length - 2.0 * self.rod.params().edge_length();
         for a in 0..self.grippers.len() {
             for b in a + 1..self.grippers.len() {
