@@ -1,9 +1,15 @@
-//! numpy arrays in and out: any array-like of numbers in (read as float64, copied
-//! into the library's flat layout), C-ordered float64 arrays out.
+//! numpy arrays in and out: any array-like of numbers in (read as float64 into the
+//! library's flat row-major layout, borrowed without a copy where the array already
+//! has it), C-ordered float64 arrays out.
+
+use std::borrow::Cow;
 
 use nalgebra::DMatrix;
 use numpy::ndarray::Array2;
-use numpy::{IntoPyArray, PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyUntypedArrayMethods};
+use numpy::{
+    IntoPyArray, PyArray1, PyArray2, PyArrayDyn, PyArrayMethods, PyReadonlyArrayDyn,
+    PyUntypedArrayMethods,
+};
 use pyo3::prelude::*;
 
 use crate::errors::value_error;
@@ -34,20 +40,38 @@ fn as_f64_array<'py>(
         .map_err(|e| value_error(format!("`{field}` is not an array of numbers: {e}")))
 }
 
+/// `obj` (any array-like of numbers) as a float64 array borrowed read-only: while
+/// the borrow lives, no other safe Rust code can write to the array (rust-numpy's
+/// borrow tracking), and the borrow outlives a release of the GIL. Python code that
+/// writes to the array meanwhile is, as for any extension that releases the GIL,
+/// the caller's race.
+pub(crate) fn readonly<'py>(
+    obj: &Bound<'py, PyAny>,
+    field: &str,
+) -> PyResult<PyReadonlyArrayDyn<'py, f64>> {
+    as_f64_array(obj, field)?
+        .try_readonly()
+        .map_err(|e| value_error(format!("`{field}` cannot be read: {e}")))
+}
+
+/// The entries of `view` in row-major (C) order: the array's own memory when it is
+/// C-contiguous and aligned, else a copy in ndarray's logical order.
+pub(crate) fn row_major<'a>(view: &'a PyReadonlyArrayDyn<'_, f64>) -> Cow<'a, [f64]> {
+    // `as_slice` also accepts Fortran order, whose memory order is not row-major:
+    // anything but C order (a transpose, a slice) goes through the logical order.
+    match view.as_slice() {
+        Ok(s) if view.is_c_contiguous() => Cow::Borrowed(s),
+        _ => Cow::Owned(view.as_array().iter().copied().collect()),
+    }
+}
+
 /// Reads `obj` (any array-like of numbers) into its shape and row-major entries.
 pub(crate) fn read(obj: &Bound<'_, PyAny>, field: &str) -> PyResult<Flat> {
-    let array = as_f64_array(obj, field)?;
-    let view = array
-        .try_readonly()
-        .map_err(|e| value_error(format!("`{field}` cannot be read: {e}")))?;
-    let shape = view.shape().to_vec();
-    // `as_slice` also accepts Fortran order, whose memory order is not row-major:
-    // anything but C order (a transpose, a slice) goes through ndarray's logical order.
-    let data = match view.as_slice() {
-        Ok(s) if view.is_c_contiguous() => s.to_vec(),
-        _ => view.as_array().iter().copied().collect(),
-    };
-    Ok(Flat { shape, data })
+    let view = readonly(obj, field)?;
+    Ok(Flat {
+        shape: view.shape().to_vec(),
+        data: row_major(&view).into_owned(),
+    })
 }
 
 /// A shape as Python writes it, e.g. `(4, 3)` or `(6,)`.
@@ -113,11 +137,14 @@ pub(crate) fn vector(
     }
 }
 
-/// A matrix: a 2-D array, as `(rows, cols, row-major entries)`.
-pub(crate) fn matrix(obj: &Bound<'_, PyAny>, field: &str) -> PyResult<(usize, usize, Vec<f64>)> {
-    let flat = read(obj, field)?;
-    match flat.shape.as_slice() {
-        [rows, cols] => Ok((*rows, *cols, flat.data)),
+/// A matrix: a 2-D array (borrowed with [`readonly`]), as `(rows, cols, row-major
+/// entries)`; the entries are the array's own memory where [`row_major`] can give it.
+pub(crate) fn matrix<'a>(
+    view: &'a PyReadonlyArrayDyn<'_, f64>,
+    field: &str,
+) -> PyResult<(usize, usize, Cow<'a, [f64]>)> {
+    match view.shape() {
+        &[rows, cols] => Ok((rows, cols, row_major(view))),
         shape => Err(value_error(format!(
             "`{field}` has shape {}: expected a 2-D array (one row per sample)",
             shape_str(shape)

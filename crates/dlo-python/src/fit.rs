@@ -117,10 +117,11 @@ fn fit_rows(
 /// for the inverse least squares) and `report`.
 ///
 /// `options` are the estimator configuration's fields (e.g. `rcond=1e-6`; unknown
-/// ones raise ValueError). The inverse least squares ("inverse-ls", the thesis's
-/// eq. 2.10) is the minimum-norm solution of `dC G^T = dR`, as numpy.linalg.lstsq.
-/// Raises ValueError for bad input and FitError when the samples do not determine a
-/// model.
+/// ones raise ValueError). C-ordered float64 arrays are read in place while the GIL
+/// is released: another thread must not write to them during the call. The inverse
+/// least squares ("inverse-ls", the thesis's eq. 2.10) is the minimum-norm solution
+/// of `dC G^T = dR`, as numpy.linalg.lstsq. Raises ValueError for bad input and
+/// FitError when the samples do not determine a model.
 #[pyfunction]
 #[pyo3(signature = (dR, dC, estimator="inverse-ls", **options))]
 #[allow(non_snake_case)]
@@ -132,8 +133,13 @@ pub(crate) fn fit(
     options: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<PyFit> {
     let config = estimator_config(estimator, options)?;
-    let (n, m, dr) = arrays::matrix(dR, "dR")?;
-    let (n_c, d, dc) = arrays::matrix(dC, "dC")?;
+    // Borrowed, not copied, when C-ordered float64: a copy of `dC` (10 MB at n = 5000,
+    // N_t = 85) cost more in page faults than in copying, as glibc handed the heap
+    // grown for it and the window back to the system after every call.
+    let dr_view = arrays::readonly(dR, "dR")?;
+    let (n, m, dr) = arrays::matrix(&dr_view, "dR")?;
+    let dc_view = arrays::readonly(dC, "dC")?;
+    let (n_c, d, dc) = arrays::matrix(&dc_view, "dC")?;
     if n != n_c {
         return Err(value_error(format!(
             "`dR` has {n} rows and `dC` {n_c}: one row per sample in both"

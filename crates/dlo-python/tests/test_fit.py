@@ -1,5 +1,7 @@
 """dlo.fit against numpy.linalg.lstsq, a known Jacobian, and bad input."""
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 import pytest
 
@@ -66,6 +68,43 @@ def test_fit_takes_lists_and_non_contiguous_arrays():
     c = dlo.fit(np.ascontiguousarray(dR.T).T, np.hstack([dC, dC])[:, :6]).G
     assert np.array_equal(a, b)
     assert np.array_equal(a, c)
+
+
+def test_fit_reads_c_ordered_arrays_in_place_and_any_other_layout_alike():
+    # C-ordered float64 arrays are read in place; read-only, unaligned, byte-swapped
+    # and integer arrays, and two views of one buffer, give the same model.
+    dR, dC = samples(50, 2, 6, seed=5)
+    expected = dlo.fit(dR, dC).G
+    frozen = dC.copy()
+    frozen.flags.writeable = False
+    buffer = bytearray(dC.nbytes + 1)
+    unaligned = np.frombuffer(buffer, dtype=np.float64, offset=1, count=dC.size)
+    unaligned = unaligned.reshape(dC.shape)
+    unaligned[...] = dC
+    assert not unaligned.flags.aligned
+    both = np.hstack([dR, dC])  # dR and dC as views of one array
+    for r, c in [
+        (dR, frozen),
+        (dR, unaligned),
+        (dR.astype(">f8"), dC.astype(">f8")),
+        (both[:, :2], both[:, 2:]),
+    ]:
+        assert np.array_equal(dlo.fit(r, c).G, expected)
+    ints = np.arange(100).reshape(50, 2) % 7
+    assert np.array_equal(dlo.fit(ints, dC).G, dlo.fit(ints.astype(float), dC).G)
+
+
+def test_fit_leaves_its_arrays_unchanged_and_shares_them_between_threads():
+    # The arrays stay borrowed while the GIL is released; concurrent fits of the same
+    # arrays borrow them together and agree.
+    dR, dC = samples(2000, 4, 60, seed=8)
+    before = (dR.copy(), dC.copy())
+    expected = dlo.fit(dR, dC).G
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        models = list(pool.map(lambda _: dlo.fit(dR, dC).G, range(8)))
+    assert all(np.array_equal(g, expected) for g in models)
+    assert np.array_equal(dR, before[0]) and np.array_equal(dC, before[1])
+    assert dR.flags.writeable and dC.flags.writeable
 
 
 def test_bad_input_raises_value_error_naming_the_field():

@@ -238,8 +238,9 @@ def fit(
     """Fits an estimator on samples: ``dR`` ``(n, m)`` gripper and ``dC`` ``(n, d)`` cable increments.
 
     ``options`` are the estimator configuration's fields (e.g. ``rcond=1e-6``).
-    Raises ``ValueError`` for bad input and ``FitError`` when the samples do not
-    determine a model.
+    C-ordered float64 arrays are read in place while the GIL is released: another
+    thread must not write to them during the call. Raises ``ValueError`` for bad
+    input and ``FitError`` when the samples do not determine a model.
     """
 
 def mse(current: ArrayLike, desired: ArrayLike) -> float:
