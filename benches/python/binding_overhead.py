@@ -7,7 +7,11 @@ benches/benches/python_binding.rs on the same closed-form data (N_t = 85, m = 4)
   * a whole planner run on the linear plant c = A r: the time spent in
     `Planner.step` calls only (the numpy plant is not timed), per step;
   * `dlo.fit(dR, dC)` at n = 5000: reading the arrays, recording every sample,
-    one refit, and the model back as an array.
+    one refit, and the model back as an array. As criterion warms up before it
+    measures, so does the script: one second of untimed calls first, which takes
+    the first call's page faults (the window's memory touched for the first time)
+    and outlasts the spin of numpy's BLAS threads after building `dC` (about
+    0.2 s, on the core the fit would otherwise have to itself).
 
 and, when the bench's criterion estimates exist
 ($CARGO_TARGET_DIR/criterion/python_binding/..., target/ by default; run
@@ -92,12 +96,13 @@ def samples(a, n):
     return dr, dc
 
 
-def criterion(case):
+def criterion(case, estimate="mean"):
+    """The bench's criterion estimate (`mean` or `median`) of `case` in seconds."""
     root = pathlib.Path(os.environ.get("CARGO_TARGET_DIR", "target"))
     path = root / "criterion" / "python_binding" / case / "new" / "estimates.json"
     if not path.exists():
         return None
-    return json.loads(path.read_text())["mean"]["point_estimate"] * 1e-9
+    return json.loads(path.read_text())[estimate]["point_estimate"] * 1e-9
 
 
 def main():
@@ -118,6 +123,9 @@ def main():
 
     n = 5000
     dr, dc = samples(a, n)
+    warm_up = time.perf_counter() + 1.0
+    while time.perf_counter() < warm_up:
+        dlo.fit(dr, dc)
     times = []
     for _ in range(max(3, args.runs // 2)):
         start = time.perf_counter()
@@ -127,7 +135,10 @@ def main():
     print(f"fit n = {n}, N_t = {NT}: Python {fit_s * 1e3:.2f} ms (median of {len(times)})")
     rust_fit = criterion("fit_n5000_nt85")
     if rust_fit is not None:
-        print(f"  Rust record + refit {rust_fit * 1e3:.2f} ms; Python / Rust = {fit_s / rust_fit:.3f}")
+        rust_median = criterion("fit_n5000_nt85", "median")
+        print(f"  Rust record + refit {rust_fit * 1e3:.2f} ms (criterion mean; median"
+              f" {rust_median * 1e3:.2f}); Python / Rust = {fit_s / rust_fit:.3f}"
+              f" (against the median {fit_s / rust_median:.3f})")
 
 
 if __name__ == "__main__":
