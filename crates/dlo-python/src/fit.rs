@@ -153,10 +153,16 @@ pub(crate) fn fit(
         }
     }
     arrays::check_finite(&dr, m, "dR")?;
-    arrays::check_finite(&dc, d, "dC")?;
+    // `dC` is not scanned ahead (a pass over 10 MB at n = 5000, N_t = 85, some 5 % of
+    // the fit): `record` checks every sample before it uses it, so a non-finite
+    // entry fails the fit, and only then is it looked for, so that the error names
+    // its row and column and comes ahead of any other, as from a scan first.
     let fitted = py
         .detach(|| fit_rows(&config, (n, m, d), &dr, &dc))
-        .map_err(|e| errors::jacobian(&e))?;
+        .map_err(|e| match arrays::check_finite(&dc, d, "dC") {
+            Err(non_finite) => non_finite,
+            Ok(()) => errors::jacobian(&e),
+        })?;
     let report = convert::to_py(py, &fitted.report)?.cast_into::<PyDict>()?;
     Ok(PyFit {
         g: arrays::matrix_out(py, &fitted.g).unbind(),

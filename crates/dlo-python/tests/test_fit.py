@@ -127,6 +127,26 @@ def test_bad_input_raises_value_error_naming_the_field():
         dlo.fit(dR, dC, rcond=5.0)
 
 
+def test_a_non_finite_entry_is_named_ahead_of_every_other_error():
+    # dR is checked first, then dC's first non-finite entry in row-major order, then
+    # the estimator's options, whichever estimator reads them.
+    dR, dC = samples(50, 2, 6, seed=9)
+    dC[30, 1] = np.nan
+    dC[31, 0] = -np.inf
+    with pytest.raises(ValueError, match=r"`dC`\[30, 1\] = NaN: must be finite"):
+        dlo.fit(dR, dC, rcond=5.0)
+    for estimator in dlo.ESTIMATORS:
+        with pytest.raises(ValueError, match=r"`dC`\[30, 1\] = NaN"):
+            dlo.fit(dR, dC, estimator=estimator)
+    last = samples(50, 2, 6, seed=9)[1]
+    last[49, 5] = np.inf  # the last entry
+    with pytest.raises(ValueError, match=r"`dC`\[49, 5\] = inf"):
+        dlo.fit(dR, last)
+    dR[40, 1] = np.inf
+    with pytest.raises(ValueError, match=r"`dR`\[40, 1\] = inf"):
+        dlo.fit(dR, dC)
+
+
 def test_data_that_do_not_determine_a_model_raise_fit_error():
     dR = np.ones((40, 2))  # every increment parallel: rank 1 < 2
     dC = np.random.default_rng(7).standard_normal((40, 6))
