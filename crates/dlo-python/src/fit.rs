@@ -117,10 +117,11 @@ fn fit_rows(
 /// for the inverse least squares) and `report`.
 ///
 /// `options` are the estimator configuration's fields (e.g. `rcond=1e-6`; unknown
-/// ones raise ValueError). The inverse least squares ("inverse-ls", the thesis's
-/// eq. 2.10) is the minimum-norm solution of `dC G^T = dR`, as numpy.linalg.lstsq.
-/// Raises ValueError for bad input and FitError when the samples do not determine a
-/// model.
+/// ones raise ValueError). C-ordered float64 arrays are read in place while the GIL
+/// is released: another thread must not write to them during the call. The inverse
+/// least squares ("inverse-ls", the thesis's eq. 2.10) is the minimum-norm solution
+/// of `dC G^T = dR`, as numpy.linalg.lstsq. Raises ValueError for bad input and
+/// FitError when the samples do not determine a model.
 #[pyfunction]
 #[pyo3(signature = (dR, dC, estimator="inverse-ls", **options))]
 #[allow(non_snake_case)]
@@ -132,8 +133,13 @@ pub(crate) fn fit(
     options: Option<&Bound<'_, PyDict>>,
 ) -> PyResult<PyFit> {
     let config = estimator_config(estimator, options)?;
-    let (n, m, dr) = arrays::matrix(dR, "dR")?;
-    let (n_c, d, dc) = arrays::matrix(dC, "dC")?;
+    // Borrowed, not copied, when C-ordered float64: a copy of `dC` (10 MB at n = 5000,
+    // N_t = 85) cost more in page faults than in copying, as glibc handed the heap
+    // grown for it and the window back to the system after every call.
+    let dr_view = arrays::readonly(dR, "dR")?;
+    let (n, m, dr) = arrays::matrix(&dr_view, "dR")?;
+    let dc_view = arrays::readonly(dC, "dC")?;
+    let (n_c, d, dc) = arrays::matrix(&dc_view, "dC")?;
     if n != n_c {
         return Err(value_error(format!(
             "`dR` has {n} rows and `dC` {n_c}: one row per sample in both"
@@ -147,10 +153,16 @@ pub(crate) fn fit(
         }
     }
     arrays::check_finite(&dr, m, "dR")?;
-    arrays::check_finite(&dc, d, "dC")?;
+    // `dC` is not scanned ahead (a pass over 10 MB at n = 5000, N_t = 85, some 5 % of
+    // the fit): `record` checks every sample before it uses it, so a non-finite
+    // entry fails the fit, and only then is it looked for, so that the error names
+    // its row and column and comes ahead of any other, as from a scan first.
     let fitted = py
         .detach(|| fit_rows(&config, (n, m, d), &dr, &dc))
-        .map_err(|e| errors::jacobian(&e))?;
+        .map_err(|e| match arrays::check_finite(&dc, d, "dC") {
+            Err(non_finite) => non_finite,
+            Ok(()) => errors::jacobian(&e),
+        })?;
     let report = convert::to_py(py, &fitted.report)?.cast_into::<PyDict>()?;
     Ok(PyFit {
         g: arrays::matrix_out(py, &fitted.g).unbind(),
