@@ -51,8 +51,8 @@ impl Rod {
     }
 
     /// A rod whose nodes are at `nodes` (rest shape still given by `params`: equal edges of
-    /// length `L / (N - 1)`, natural curvature as set). Frames as in [`Rod::straight`], with
-    /// zero twist angles.
+    /// length [`RodParams::edge_length`], natural curvature as set). Frames as in
+    /// [`Rod::straight`], with zero twist angles.
     ///
     /// # Errors
     /// [`RodError::Param`] for bad parameters; [`RodError::InvalidGeometry`] if the number of
