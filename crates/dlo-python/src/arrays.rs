@@ -22,18 +22,23 @@ pub(crate) struct Flat {
     pub(crate) data: Vec<f64>,
 }
 
-/// `obj` as a float64 array: itself if it is one, else `numpy.asarray(obj, float64)`.
+/// `obj` as an aligned float64 array: itself if it is one, else
+/// `numpy.require(obj, float64, "A")` (numpy copies only what it must). An unaligned
+/// float64 array, e.g. one viewing a byte buffer at an odd offset, is copied too: Rust
+/// may not read its memory as `f64`s.
 fn as_f64_array<'py>(
     obj: &Bound<'py, PyAny>,
     field: &str,
 ) -> PyResult<Bound<'py, PyArrayDyn<f64>>> {
-    if let Ok(a) = obj.cast::<PyArrayDyn<f64>>() {
+    if let Ok(a) = obj.cast::<PyArrayDyn<f64>>()
+        && a.getattr("flags")?.getattr("aligned")?.extract::<bool>()?
+    {
         return Ok(a.clone());
     }
     let py = obj.py();
     let np = py.import("numpy")?;
     let converted = np
-        .call_method1("asarray", (obj, np.getattr("float64")?))
+        .call_method1("require", (obj, np.getattr("float64")?, "A"))
         .map_err(|e| value_error(format!("`{field}` is not an array of numbers: {e}")))?;
     converted
         .cast_into::<PyArrayDyn<f64>>()
