@@ -52,6 +52,15 @@ enum Command {
         #[arg(long)]
         out: Option<PathBuf>,
     },
+    /// Teach the scenario's goals in the simulator and write each as `goal_K.csv` (K
+    /// from 1), the files a scenario's `goals: Csv(...)` reads; prints that entry.
+    Teach {
+        /// A built-in task or a scenario file.
+        scenario: String,
+        /// Output folder [default: results/NAME/goals/, NAME the scenario's name].
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
     /// List the built-in tasks.
     List,
 }
@@ -168,6 +177,22 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
                 eq.iterations,
                 eq.min_gap,
                 dir.display()
+            );
+            Ok(ExitCode::SUCCESS)
+        }
+        Command::Teach { scenario, out } => {
+            let loaded = dlo_scenario::load(&scenario)?;
+            let dir = out.unwrap_or_else(|| out_dir(&loaded, None).join("goals"));
+            dlo_scenario::output::prepare_dir(&dir)?;
+            let taught = dlo_scenario::teach_goals(&loaded)?;
+            let files = taught.write(&dir)?;
+            println!(
+                "taught the {} goals of {}: wrote {} in {}; a scenario reads them with\n{}",
+                files.len(),
+                loaded.origin,
+                files.join(", "),
+                dir.display(),
+                taught.csv_spec(&dir)
             );
             Ok(ExitCode::SUCCESS)
         }

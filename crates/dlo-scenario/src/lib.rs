@@ -37,6 +37,7 @@ mod record;
 mod run;
 mod sim;
 pub mod spec;
+mod taught;
 pub mod view;
 
 pub use error::ScenarioError;
@@ -52,3 +53,4 @@ pub use sim::{
     DEFAULT_CLEARANCE_FRACTION, DEFAULT_CONSTRAINT_RADII, DEFAULT_SEPARATION_RADII, MAX_BISECTIONS,
     SimError, Simulation, isometry, rod_params,
 };
+pub use taught::{TaughtGoals, teach_goals};

@@ -1,5 +1,6 @@
 //! `dlo run`'s outputs from the command line: the animation by default,
-//! `--no-animation`, and `--rerun FILE` with the `rerun` feature (rejected without).
+//! `--no-animation`, and `--rerun FILE` with the `rerun` feature (rejected without);
+//! `dlo teach`'s goal files.
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -82,4 +83,38 @@ fn rerun_flag_needs_the_feature() {
     let out = run_task_a(&dir, &["--rerun", "x.rrd"]);
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("--rerun"));
+}
+
+#[test]
+fn teach_writes_each_goal_as_a_csv_file_and_prints_the_goals_entry() {
+    let dir = scratch("teach");
+    let out = dlo()
+        .args(["teach", "task-b", "--out"])
+        .arg(&dir)
+        .output()
+        .expect("dlo runs");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for k in 1..=3 {
+        let text = std::fs::read_to_string(dir.join(format!("goal_{k}.csv"))).unwrap();
+        // A header and Task B's 48 tracking points.
+        assert_eq!(text.lines().count(), 49, "goal_{k}.csv");
+        assert!(text.starts_with("x,y,z\n"));
+    }
+    assert!(!dir.join("goal_4.csv").exists());
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(stdout.contains("goals: Csv(") && stdout.contains("thresholds: [3.0, 3.0, 3.0]"));
+    // A scenario that does not load is an input error (exit 2), and writes nothing.
+    let missing = scratch("teach-missing");
+    let out = dlo()
+        .args(["teach", "no-such-task.ron", "--out"])
+        .arg(&missing)
+        .output()
+        .expect("dlo runs");
+    assert_eq!(out.status.code(), Some(2));
+    assert!(!missing.exists());
+    std::fs::remove_dir_all(&dir).ok();
 }

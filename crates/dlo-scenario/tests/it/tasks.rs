@@ -169,3 +169,37 @@ fn the_zero_step_refit_is_on_by_default_and_can_be_turned_off() {
     let from_file = run(&strict, &short, &mut |_| {}).unwrap();
     assert!(!from_file.summary.refit_on_zero_step);
 }
+
+#[test]
+fn taught_goals_written_as_csv_give_the_same_run() {
+    // `dlo teach`'s files and `goals:` entry, read back by Task B in place of its
+    // teaching waypoints: the same goals bit for bit, so the same run.
+    let loaded = load("task-b").unwrap();
+    let taught = dlo_scenario::teach_goals(&loaded).unwrap();
+    assert_eq!(taught.goals.len(), 3);
+    assert_eq!(taught.thresholds, [3.0, 3.0, 3.0]);
+    let dir = tmp("teach");
+    std::fs::create_dir_all(&dir).unwrap();
+    let files = taught.write(&dir).unwrap();
+    assert_eq!(files, ["goal_1.csv", "goal_2.csv", "goal_3.csv"]);
+    let text = dlo_scenario::BUILTIN[1].2;
+    let start = text.find("    goals: Taught(").unwrap();
+    let end = start + text[start..].find("\n    ),\n").unwrap() + "\n    ),\n".len();
+    let text = format!(
+        "{}    {}\n{}",
+        &text[..start],
+        taught.csv_spec(&dir),
+        &text[end..]
+    );
+    let path = dir.join("task_b_csv.ron");
+    std::fs::write(&path, text).unwrap();
+    let from_csv = dlo_scenario::load_file(&path).unwrap();
+    assert!(matches!(
+        from_csv.scenario.goals,
+        dlo_scenario::spec::GoalsSpec::Csv { .. }
+    ));
+    let (a, b) = (quiet_run(&loaded), quiet_run(&from_csv));
+    assert!(b.summary.success, "{}", b.report());
+    assert_eq!(a.trace_csv(), b.trace_csv());
+    std::fs::remove_dir_all(&dir).ok();
+}
