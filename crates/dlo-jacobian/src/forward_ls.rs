@@ -14,8 +14,11 @@
 //!
 //! The forward problem is well posed when the gripper increments excite every
 //! DOF: `Y_s` must have full column rank `m` (singular values above
-//! `rcond σ_max`), otherwise the refit fails with
-//! [`JacobianError::RankDeficient`] and the last good model stays.
+//! `rcond σ_max`). When it has not, and a model was fitted before, the refit keeps
+//! that model in the directions the window leaves undetermined and fits the others
+//! ([`ForwardLsConfig::keep_unexcited`], the default); without a previous model, or
+//! with the option off, it fails with [`JacobianError::RankDeficient`] and the last
+//! good model stays.
 //!
 //! Drift of the running statistics is handled as in
 //! [`InverseLeastSquares`](crate::InverseLeastSquares): a rebuild from the raw
@@ -55,6 +58,12 @@ pub struct ForwardLsConfig {
     pub recompute_every: u64,
     /// Per-DOF scales of `dr`; `None` means unit scales (the thesis).
     pub scales: Option<DofScales>,
+    /// When the window does not excite every DOF and a model was fitted before: keep
+    /// that model in the directions the window leaves undetermined and fit the
+    /// others (`true`, the default), or refuse the refit (`false`). A window whose
+    /// decisions moved few of the DOF then still updates the model where it has data,
+    /// instead of leaving all of it stale.
+    pub keep_unexcited: bool,
 }
 
 impl Default for ForwardLsConfig {
@@ -65,6 +74,7 @@ impl Default for ForwardLsConfig {
             min_samples: None,
             recompute_every: 10_000,
             scales: None,
+            keep_unexcited: true,
         }
     }
 }
@@ -198,6 +208,7 @@ pub(crate) fn batch_forward(
         scales,
         rcond,
         0.0,
+        None,
         eig,
         &mut a,
     )?;
@@ -233,6 +244,7 @@ impl Estimator for ForwardLeastSquares {
             self.min_samples,
         )?;
         let n = self.moments.n;
+        let previous = self.a.as_ref().filter(|_| self.config.keep_unexcited);
         let (rank, condition, rss) = forward_from_moments(
             &self.moments.yty,
             &self.moments.xty,
@@ -240,6 +252,7 @@ impl Estimator for ForwardLeastSquares {
             &self.scales,
             self.config.rcond,
             self.moments.floor_yy(),
+            previous,
             &mut self.eig,
             &mut self.a_next,
         )?;

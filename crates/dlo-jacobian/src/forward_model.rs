@@ -15,9 +15,11 @@ use crate::window::SampleWindow;
 /// writes the unscaled forward Jacobian `A = A_s diag(1/s)` (`d x m`) into `a_out`.
 ///
 /// `A_sᵀ = (Y_sᵀY_s)⁻¹ Y_sᵀX`. The data must determine every column: the rank of
-/// `Y_s` (singular values above `rcond σ_max`) must be `m`. Returns
-/// `(rank, condition of Y_s, residual sum of squares ||X - Y Aᵀ||²)`; `xx` is
-/// `Σ||x||²`.
+/// `Y_s` (singular values above `rcond σ_max`) must be `m`, unless a `previous`
+/// model is given, which then keeps the directions the data leave undetermined:
+/// `A_s = (XᵀY_s) V_k Λ_k⁻¹ V_kᵀ + A_prev,s V_u V_uᵀ` (`V_k` the eigenvectors of
+/// `Y_sᵀY_s` kept, `V_u` the others). Returns `(rank, condition of Y_s, residual sum
+/// of squares ||X - Y Aᵀ||²)`; `xx` is `Σ||x||²`.
 pub(crate) fn forward_from_moments(
     yty: &[f64],
     xty: &[f64],
@@ -25,6 +27,7 @@ pub(crate) fn forward_from_moments(
     scales: &[f64],
     rcond: f64,
     floor_yy: f64,
+    previous: Option<&DMatrix<f64>>,
     eig: &mut SymEig,
     a_out: &mut DMatrix<f64>,
 ) -> Result<(usize, f64, f64), JacobianError> {
@@ -39,16 +42,21 @@ pub(crate) fn forward_from_moments(
     // The floor is in unscaled units; the smallest scale bounds it in scaled ones.
     let smin = scales.iter().fold(f64::INFINITY, |a, &b| a.min(b));
     let (first, rank, cond) = gram_rank_floor(eig, rcond, floor_yy / (smin * smin));
-    if rank < m {
-        return Err(JacobianError::RankDeficient {
-            rank,
-            required: m,
-            condition: gram_condition(eig),
-        });
-    }
-    debug_assert_eq!(first, 0);
-    let inv = gram_inverse(eig);
-    let a = jacobian_from_inverse(&inv, xty, scales);
+    let a = match previous {
+        _ if rank == m => jacobian_from_inverse(&gram_inverse(eig, 0), xty, scales),
+        Some(prev) if rank > 0 && prev.shape() == (xty.len() / m, m) => {
+            let mut a = jacobian_from_inverse(&gram_inverse(eig, first), xty, scales);
+            add_unexcited(&mut a, prev, eig, first, scales);
+            a
+        }
+        _ => {
+            return Err(JacobianError::RankDeficient {
+                rank,
+                required: m,
+                condition: gram_condition(eig),
+            });
+        }
+    };
     let rss = rss_from_moments(a.as_slice(), yty, xty, xx, m);
     if a.as_slice().iter().any(|v| !v.is_finite()) {
         return Err(JacobianError::Numerical {
@@ -60,22 +68,48 @@ pub(crate) fn forward_from_moments(
     Ok((rank, cond, rss.max(0.0)))
 }
 
-/// `(Y_sᵀY_s)⁻¹ = V diag(1/λ) Vᵀ` from the decomposition in `eig` (every
-/// eigenvalue kept), row-major `m x m`.
-fn gram_inverse(eig: &SymEig) -> Vec<f64> {
+/// `V_k diag(1/λ_k) V_kᵀ` over the eigenvalues from index `first` on (ascending; all
+/// of them for `first = 0`: `(Y_sᵀY_s)⁻¹`) of the decomposition in `eig`, row-major
+/// `m x m`.
+fn gram_inverse(eig: &SymEig, first: usize) -> Vec<f64> {
     let m = eig.n();
     let v = &eig.vectors;
     let mut inv = vec![0.0; m * m];
     for k in 0..m {
         for l in 0..m {
             let mut s = 0.0;
-            for i in 0..m {
+            for i in first..m {
                 s += v[(k, i)] * v[(l, i)] / eig.value(i);
             }
             inv[k * m + l] = s;
         }
     }
     inv
+}
+
+/// Adds to the unscaled `a` the previous model's part in the directions the data
+/// leave undetermined (eigenvectors `0..first` of `eig`, in scaled coordinates):
+/// `A_s += A_prev,s V_u V_uᵀ`, with `A_s = A diag(s)`.
+fn add_unexcited(
+    a: &mut DMatrix<f64>,
+    prev: &DMatrix<f64>,
+    eig: &SymEig,
+    first: usize,
+    scales: &[f64],
+) {
+    let (d, m) = a.shape();
+    let v = &eig.vectors;
+    for k in 0..m {
+        for l in 0..m {
+            let p: f64 = (0..first).map(|i| v[(l, i)] * v[(k, i)]).sum();
+            if p == 0.0 {
+                continue;
+            }
+            let c = p * scales[l] / scales[k];
+            let col = &prev.as_slice()[l * d..(l + 1) * d];
+            axpy(&mut a.as_mut_slice()[k * d..(k + 1) * d], c, col);
+        }
+    }
 }
 
 /// The unscaled `A` (`d x m`) from `inv = (Y_sᵀY_s)⁻¹` and `XᵀY`:

@@ -14,9 +14,19 @@ fn fitted(
     seed: u64,
     n: usize,
 ) -> (ChaCha8Rng, SampleWindow, Box<dyn Estimator>) {
+    fitted_with(&kind.default_config(), a, seed, n)
+}
+
+/// As [`fitted`], for the estimator `config`.
+fn fitted_with(
+    config: &EstimatorConfig,
+    a: &DMatrix<f64>,
+    seed: u64,
+    n: usize,
+) -> (ChaCha8Rng, SampleWindow, Box<dyn Estimator>) {
     let mut r = rng(seed);
     let mut w = SampleWindow::new(M, D, n).unwrap();
-    let mut e = kind.default_config().build(M, D).unwrap();
+    let mut e = config.build(M, D).unwrap();
     feed(&mut r, &mut w, e.as_mut(), a, n, 0.01);
     e.refit(&w).unwrap();
     (r, w, e)
@@ -122,7 +132,38 @@ fn rank_deficient_data_keep_the_last_good_model() {
             record(&mut w, e.as_mut(), &dr, &dc).unwrap();
         }
         let g_after_observe = e.inverse().unwrap().clone();
+        let a_before = e.forward().cloned();
         match kind {
+            EstimatorKind::ForwardLs => {
+                // The first DOF's column from the new data, the others kept.
+                let rep = e.refit(&w).unwrap();
+                assert_eq!(rep.rank, 1);
+                let (new, old) = (e.forward().unwrap(), a_before.unwrap());
+                assert!(rel_err(&new.columns(0, 1).into(), &a.columns(0, 1).into()) < 1e-10);
+                assert!(
+                    rel_err(&new.columns(1, M - 1).into(), &old.columns(1, M - 1).into()) < 1e-12
+                );
+                // Refused as the other batch models are, with the option off.
+                let off = EstimatorConfig::ForwardLs(ForwardLsConfig {
+                    keep_unexcited: false,
+                    ..ForwardLsConfig::default()
+                });
+                let (mut r_off, mut w_off, mut e_off) = fitted_with(&off, &a, 36, 100);
+                let good_off = e_off.inverse().unwrap().clone();
+                for _ in 0..100 {
+                    let dr = [normal(&mut r_off), 0.0, 0.0, 0.0];
+                    let dc = (&a * nalgebra::DVector::from_column_slice(&dr))
+                        .as_slice()
+                        .to_vec();
+                    record(&mut w_off, e_off.as_mut(), &dr, &dc).unwrap();
+                }
+                let err = e_off.refit(&w_off).unwrap_err();
+                assert!(
+                    matches!(err, JacobianError::RankDeficient { .. }),
+                    "{err:?}"
+                );
+                assert_eq!(e_off.inverse().unwrap(), &good_off);
+            }
             EstimatorKind::Rls | EstimatorKind::Broyden => {
                 // Recursive models keep a valid (if stale) model; refit reports it.
                 let rep = e.refit(&w).unwrap();
