@@ -85,14 +85,19 @@ fn rerun_flag_needs_the_feature() {
     assert!(String::from_utf8_lossy(&out.stderr).contains("--rerun"));
 }
 
+/// `dlo teach SCENARIO --out OUT`.
+fn teach(scenario: &str, out: &Path) -> std::process::Output {
+    dlo()
+        .args(["teach", scenario, "--out"])
+        .arg(out)
+        .output()
+        .expect("dlo runs")
+}
+
 #[test]
 fn teach_writes_each_goal_as_a_csv_file_and_prints_the_goals_entry() {
     let dir = scratch("teach");
-    let out = dlo()
-        .args(["teach", "task-b", "--out"])
-        .arg(&dir)
-        .output()
-        .expect("dlo runs");
+    let out = teach("task-b", &dir);
     assert!(
         out.status.success(),
         "{}",
@@ -109,11 +114,7 @@ fn teach_writes_each_goal_as_a_csv_file_and_prints_the_goals_entry() {
     assert!(stdout.contains("goals: Csv(") && stdout.contains("thresholds: [3.0, 3.0, 3.0]"));
     // A scenario that does not load is an input error (exit 2), and writes nothing.
     let missing = scratch("teach-missing");
-    let out = dlo()
-        .args(["teach", "no-such-task.ron", "--out"])
-        .arg(&missing)
-        .output()
-        .expect("dlo runs");
+    let out = teach("no-such-task.ron", &missing);
     assert_eq!(out.status.code(), Some(2));
     assert!(!missing.exists());
     std::fs::remove_dir_all(&dir).ok();
