@@ -243,12 +243,9 @@ fn planner_for(
 ) -> Result<Planner, ScenarioError> {
     let p = &s.planner;
     let rotations = sim.rotation_dofs();
-    let thresholds = match &s.goals {
-        GoalsSpec::Taught { thresholds, .. } | GoalsSpec::Csv { thresholds, .. } => thresholds,
-    };
     let goals: Vec<Goal> = goals
         .iter()
-        .zip(thresholds)
+        .zip(s.goals.thresholds())
         .map(|(g, eps)| Goal::new(g.iter().flatten().copied().collect::<Vec<f64>>(), *eps))
         .collect();
     let motions = if opts.skip_initial_motions {

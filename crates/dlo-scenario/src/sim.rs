@@ -352,12 +352,9 @@ impl Simulation {
         let Some(contacts) = &self.contacts else {
             return Ok(());
         };
-        let iso = isometry(&g.pose);
-        // The clamp holds the end edge, its nodes half an edge either side of the clamp
-        // point: check both.
-        let half = iso.rotation * Vector3::x() * (0.5 * self.rod.params().edge_length());
-        let p0 = Point3::from(iso.translation.vector);
-        for p in [p0 - half, p0 + half] {
+        // The clamp holds the end edge: check both its nodes.
+        let (outer, inner) = self.rod.clamped_nodes(g.end, &isometry(&g.pose));
+        for p in [outer, inner] {
             contacts
                 .check_point(&p, self.clearance + self.radius)
                 .map_err(|e| SimError::GripperRefused {

@@ -288,6 +288,15 @@ pub enum GoalsSpec {
     },
 }
 
+impl GoalsSpec {
+    /// One MSE threshold per goal, whichever way the goals are given.
+    pub fn thresholds(&self) -> &[f64] {
+        match self {
+            GoalsSpec::Taught { thresholds, .. } | GoalsSpec::Csv { thresholds, .. } => thresholds,
+        }
+    }
+}
+
 fn default_teach_step() -> f64 {
     0.5
 }

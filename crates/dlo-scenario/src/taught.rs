@@ -8,7 +8,6 @@ use crate::error::ScenarioError;
 use crate::load::LoadedScenario;
 use crate::output::write_points_csv;
 use crate::sim::Simulation;
-use crate::spec::GoalsSpec;
 
 /// A scenario's goals, each the tracking points of one goal shape, with the MSE
 /// threshold the scenario gives it.
@@ -68,11 +67,8 @@ impl TaughtGoals {
 pub fn teach_goals(loaded: &LoadedScenario) -> Result<TaughtGoals, ScenarioError> {
     let s = &loaded.scenario;
     let sim = Simulation::new(s, s.seed)?;
-    let goals = crate::run::teach(loaded, &sim)?;
-    let thresholds = match &s.goals {
-        GoalsSpec::Taught { thresholds, .. } | GoalsSpec::Csv { thresholds, .. } => {
-            thresholds.clone()
-        }
-    };
-    Ok(TaughtGoals { goals, thresholds })
+    Ok(TaughtGoals {
+        goals: crate::run::teach(loaded, &sim)?,
+        thresholds: s.goals.thresholds().to_vec(),
+    })
 }

@@ -55,12 +55,9 @@ impl Rod {
     }
 
     /// The end edge's nodes `(end node, inner node)` a clamp at `pose` holds: half the edge's
-    /// rest length either side of the clamp point along the pose's +x axis.
-    pub(super) fn clamped_nodes(
-        &self,
-        end: End,
-        pose: &Isometry3<f64>,
-    ) -> (Point3<f64>, Point3<f64>) {
+    /// rest length either side of the clamp point along the pose's +x axis (the convention
+    /// of [`Rod::clamp`]).
+    pub fn clamped_nodes(&self, end: End, pose: &Isometry3<f64>) -> (Point3<f64>, Point3<f64>) {
         let ex = pose.rotation * Vector3::x();
         let p = Point3::from(pose.translation.vector);
         let n = self.state.x.len();
