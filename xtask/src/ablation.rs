@@ -109,14 +109,17 @@ impl Ord for Noise {
     }
 }
 
-/// The tracker's errors of the noisy cells besides their level (`--outliers`,
-/// `--missing`).
+/// What every cell of a grid shares besides its axes: the tracker's errors of the
+/// noisy cells besides their level (`--outliers`, `--missing`) and the goal test
+/// (`--goal-test`).
 #[derive(Debug, Clone, Copy, Default, PartialEq)]
-pub(crate) struct NoiseExtras {
+pub(crate) struct SharedSettings {
     /// Outlier fraction and magnitude.
     pub(crate) outliers: (f64, f64),
     /// Fraction of hidden points.
     pub(crate) missing: f64,
+    /// When the goal is tested (`None`: the scenario's).
+    pub(crate) goal_test: Option<dlo_planner::GoalTest>,
 }
 
 impl Cell {
@@ -326,7 +329,7 @@ pub(crate) fn run_cell(
     cell: &Cell,
     max_samples_total: Option<usize>,
     refit_on_zero_step: Option<bool>,
-    extras: NoiseExtras,
+    extras: SharedSettings,
 ) -> CellResult {
     let start = Instant::now();
     let mut result = match run_cell_inner(cell, max_samples_total, refit_on_zero_step, extras) {
@@ -377,7 +380,7 @@ fn run_cell_inner(
     cell: &Cell,
     max_samples_total: Option<usize>,
     refit_on_zero_step: Option<bool>,
-    extras: NoiseExtras,
+    extras: SharedSettings,
 ) -> Result<CellResult> {
     let loaded = dlo_scenario::load(&cell.task)?;
     // The prior alone is an estimator of its own in the grid: the estimator it
@@ -423,6 +426,7 @@ fn run_cell_inner(
         window: Some(window),
         skip_initial_motions: prior.is_some(),
         prior,
+        goal_test: extras.goal_test,
     };
     let record = dlo_scenario::run(&loaded, &opts, &mut |_| {})?;
     let s: &Summary = &record.summary;

@@ -90,6 +90,10 @@ struct AblationArgs {
     /// Outliers of the noisy cells: `FRACTION,MAGNITUDE`, e.g. `0.02,10`.
     #[arg(long, value_delimiter = ',', num_args = 2)]
     outliers: Vec<f64>,
+    /// When the goal is tested: `decisions` (before each control decision, the
+    /// thesis's) or `every-sample` [default: each scenario's].
+    #[arg(long)]
+    goal_test: Option<String>,
     /// Fraction of the points hidden in each observation of the noisy cells.
     #[arg(long, default_value_t = 0.0)]
     missing: f64,
@@ -155,13 +159,19 @@ fn run_ablation(args: AblationArgs) -> Result<()> {
     if args.seeds == 0 || args.seeds > 1000 {
         bail!("--seeds {}: must be in 1..=1000", args.seeds);
     }
-    let extras = ablation::NoiseExtras {
+    let extras = ablation::SharedSettings {
         outliers: match args.outliers[..] {
             [] => (0.0, 0.0),
             [f, a] => (f, a),
             _ => bail!("--outliers: expected FRACTION,MAGNITUDE"),
         },
         missing: args.missing,
+        goal_test: match args.goal_test.as_deref() {
+            None => None,
+            Some("decisions") => Some(dlo_planner::GoalTest::Decisions),
+            Some("every-sample") => Some(dlo_planner::GoalTest::EverySample),
+            Some(other) => bail!("--goal-test `{other}`: expected decisions or every-sample"),
+        },
     };
 
     let decisions = or_default(

@@ -110,6 +110,11 @@ struct RunArgs {
     /// Skip the scenario's initial motions (needs a prior: the scenario's or --prior).
     #[arg(long)]
     no_initial_motions: bool,
+    /// When the goal is tested, in place of the scenario's: `decisions` (before each
+    /// control decision, the thesis's Algorithm 2) or `every-sample` (also after
+    /// every sample, stopping a decision where the goal is reached).
+    #[arg(long)]
+    goal_test: Option<GoalTestArg>,
     /// Let the simulated gripper slide along an obstacle it is driven into,
     /// instead of refusing the move (`simulator.slide_along_obstacles`).
     #[arg(long)]
@@ -216,6 +221,7 @@ fn run(args: RunArgs) -> Result<ExitCode, ScenarioError> {
         window,
         prior,
         no_initial_motions,
+        goal_test,
         slide,
         no_animation,
         #[cfg(feature = "rerun")]
@@ -240,6 +246,7 @@ fn run(args: RunArgs) -> Result<ExitCode, ScenarioError> {
         window: window.map(WindowArg::rule),
         prior: prior.map(PriorArg::spec),
         skip_initial_motions: no_initial_motions,
+        goal_test: goal_test.map(GoalTestArg::rule),
         ..RunOptions::default()
     };
     let mut loaded = dlo_scenario::load(&scenario)?;
@@ -252,6 +259,12 @@ fn run(args: RunArgs) -> Result<ExitCode, ScenarioError> {
     let mut on_progress = |p: Progress| {
         bar.set_length(p.budget as u64);
         bar.set_position(p.samples as u64);
+        // While planning, `samples` counts the search's simulated segments.
+        bar.set_prefix(if p.phase == "planning" {
+            "segments"
+        } else {
+            "samples"
+        });
         bar.set_message(format!(
             "{} | goal {}/{} | mse {:.3}",
             p.phase, p.goal, p.goals, p.mse
@@ -346,6 +359,22 @@ impl WindowArg {
     }
 }
 
+/// `--goal-test`.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum GoalTestArg {
+    Decisions,
+    EverySample,
+}
+
+impl GoalTestArg {
+    fn rule(self) -> dlo_planner::GoalTest {
+        match self {
+            Self::Decisions => dlo_planner::GoalTest::Decisions,
+            Self::EverySample => dlo_planner::GoalTest::EverySample,
+        }
+    }
+}
+
 /// `--prior`.
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum PriorArg {
@@ -380,8 +409,10 @@ fn progress_bar(show: bool) -> ProgressBar {
     }
     let bar = ProgressBar::new(1);
     bar.set_style(
-        ProgressStyle::with_template("{spinner} [{elapsed_precise}] {wide_msg} {pos} samples")
-            .unwrap_or_else(|_| ProgressStyle::default_spinner()),
+        ProgressStyle::with_template(
+            "{spinner} [{elapsed_precise}] {wide_msg} {pos}/{len} {prefix}",
+        )
+        .unwrap_or_else(|_| ProgressStyle::default_spinner()),
     );
     bar.enable_steady_tick(Duration::from_millis(120));
     bar

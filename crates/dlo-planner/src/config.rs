@@ -384,10 +384,29 @@ pub struct PlannerConfig {
     /// most recent ones, or none ([`TraceRetention`]). Bound it on a long run.
     #[serde(default)]
     pub trace: TraceRetention,
+    /// When the goal is tested: before each control decision ([`GoalTest::Decisions`],
+    /// the default, Algorithm 2's) or after every sample as well
+    /// ([`GoalTest::EverySample`]).
+    #[serde(default)]
+    pub goal_test: GoalTest,
 }
 
 fn refit_on_zero_step_default() -> bool {
     true
+}
+
+/// When the planner tests whether the tracked goal is reached
+/// ([`PlannerConfig::goal_test`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub enum GoalTest {
+    /// Before each control decision, as Algorithm 2: a decision is executed to its
+    /// end even if the cable passes through the goal on the way.
+    #[default]
+    Decisions,
+    /// Before each decision and after every sample of one: the goal is reached at the
+    /// first sample whose MSE is within the threshold, and the rest of the decision is
+    /// dropped (a robot stops where the shape is right instead of overshooting it).
+    EverySample,
 }
 
 /// The most interior-point iterations a constrained decision may be given
@@ -451,6 +470,7 @@ impl PlannerConfig {
             window: WindowRule::Fixed,
             prior: None,
             trace: TraceRetention::Full,
+            goal_test: GoalTest::Decisions,
         }
     }
 

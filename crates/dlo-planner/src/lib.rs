@@ -206,8 +206,8 @@ mod trace;
 mod window;
 
 pub use config::{
-    ConfigError, DEFAULT_HALF_CYCLES, DofLimit, Excitation, Goal, ObstacleId, PlannerConfig,
-    StallConfig, StepSizes,
+    ConfigError, DEFAULT_HALF_CYCLES, DofLimit, Excitation, Goal, GoalTest, ObstacleId,
+    PlannerConfig, StallConfig, StepSizes,
 };
 pub use constraint::{ConstraintKind, Constraints, LinearConstraint, PointClearance};
 pub use decision::{

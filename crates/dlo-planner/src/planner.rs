@@ -5,7 +5,7 @@ use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
 use tracing::{debug, warn};
 
-use crate::config::{ConfigError, PlannerConfig};
+use crate::config::{ConfigError, GoalTest, PlannerConfig};
 use crate::decision::{DecisionCache, DecisionRule};
 use crate::excitation::Dither;
 use crate::failure::{EstimatorStage, Failure, PlantOperation};
@@ -646,6 +646,16 @@ impl Planner {
         }
     }
 
+    /// Whether `goal` is reached at the MSE `current`: the shape estimate's test MSE
+    /// (the MSE itself with a perfect tracker) within the goal's threshold.
+    fn passes(&self, goal: usize, current: f64) -> bool {
+        let tested = self
+            .shape
+            .as_ref()
+            .map_or(current, |s| s.goal_test_mse(current));
+        tested <= self.config.goals[goal].eps
+    }
+
     /// One step of tracking `goal`: the next increment of the queued decision, or the
     /// goal test, the checks and a new decision (`None`: queued, emit it next).
     fn track(
@@ -662,6 +672,12 @@ impl Planner {
                 return Some(self.fail(f));
             }
         }
+        if self.decision.as_ref().is_some_and(|d| d.remaining > 0) {
+            if self.config.goal_test == GoalTest::EverySample && self.passes(goal, current) {
+                self.decision = None;
+                return Some(self.goal_reached(goal, current));
+            }
+        }
         if let Some(dec) = self.decision.as_mut()
             && dec.remaining > 0
         {
@@ -670,12 +686,7 @@ impl Planner {
             return Some(self.emit(inc, r, current, Vec::new()));
         }
         self.decision = None;
-        let eps = self.config.goals[goal].eps;
-        let tested = self
-            .shape
-            .as_ref()
-            .map_or(current, |s| s.goal_test_mse(current));
-        if tested <= eps {
+        if self.passes(goal, current) {
             return Some(self.goal_reached(goal, current));
         }
         if let Some(f) = self.stall_failure(goal, current) {

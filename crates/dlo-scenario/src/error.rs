@@ -64,6 +64,22 @@ pub enum ScenarioError {
         /// The simulator's reason.
         reason: String,
     },
+    /// The search for intermediate goals (`intermediate_goals: Auto(..)`) found no way
+    /// to a goal in the digital twin.
+    #[error(
+        "no way to goal {goal} found in the digital twin ({reason}, {expansions} segments \
+         simulated): the best MSE reached was {best_mse:.4}"
+    )]
+    NoWay {
+        /// 1-based index of the scenario's goal.
+        goal: usize,
+        /// The smallest MSE to it the search reached.
+        best_mse: f64,
+        /// Segments simulated in all.
+        expansions: usize,
+        /// Why the search stopped.
+        reason: String,
+    },
     /// Writing an output file failed.
     #[error("cannot write `{path}`: {detail}")]
     Output {

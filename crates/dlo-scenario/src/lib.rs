@@ -34,6 +34,7 @@ pub mod noise;
 pub mod output;
 pub mod plot;
 mod record;
+mod route;
 mod run;
 mod sim;
 pub mod spec;
@@ -48,6 +49,7 @@ pub use record::{
 };
 #[cfg(feature = "rerun")]
 pub use record::{RERUN_APPLICATION_ID, RERUN_TIMELINE};
+pub use route::{GeneratedGoal, PlannedWay, Planning};
 pub use run::{Equilibrium, Progress, RunOptions, check, equilibrium, run, teach};
 pub use sim::{
     DEFAULT_CLEARANCE_FRACTION, DEFAULT_CONSTRAINT_RADII, DEFAULT_SEPARATION_RADII, MAX_BISECTIONS,

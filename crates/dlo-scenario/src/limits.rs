@@ -45,6 +45,17 @@ pub const MAX_SAMPLES: usize = 2_000_000;
 /// (about 0.3 ms on Task C's cable), so this is about half a minute.
 pub const MAX_TEACH_INCREMENTS: f64 = 100_000.0;
 
+/// Largest beam of the search for intermediate goals
+/// (`planner.intermediate_goals.beam_width`): each configuration kept is a copy of
+/// the simulator, and each is expanded into two children per actuated DOF.
+pub const MAX_BEAM_WIDTH: usize = 256;
+
+/// Most simulator solves the search for intermediate goals may take (its
+/// `max_expansions` segments times the increments of a segment): each is one
+/// quasi-static solve, about 0.1 to 0.3 ms on Task C's cable, so a search stays
+/// within about ten minutes.
+pub const MAX_SEARCH_SOLVES: f64 = 2_000_000.0;
+
 /// Largest memory the sample window may reach, in bytes (512 MiB): its samples
 /// `min(n_max, max_samples_total)` times `(m + 3 N_t)` values of 8 bytes.
 pub const MAX_WINDOW_BYTES: f64 = 512.0 * 1024.0 * 1024.0;

@@ -1,6 +1,8 @@
 //! Reading scenario files: RON parsing with positions, and validation that names the
 //! field, the value and the rule.
 
+mod auto_goals;
+
 use std::path::{Path, PathBuf};
 
 use crate::error::ScenarioError;
@@ -217,6 +219,7 @@ pub fn validate(s: &Scenario) -> Result<(), ScenarioError> {
     validate_goals(&s.goals, m)?;
     validate_teaching(s)?;
     validate_planner(&s.planner, m)?;
+    auto_goals::validate_intermediate_goals(s)?;
     validate_sizes(s, m)?;
     if let Some(n) = &s.noise {
         validate_noise(n)?;

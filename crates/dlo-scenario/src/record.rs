@@ -138,6 +138,11 @@ pub struct Summary {
     /// `start`, `regularised` or `alone`.
     #[serde(default)]
     pub prior: String,
+    /// What the search for intermediate goals did (`PlannerSpec::intermediate_goals:
+    /// Auto(..)`): the goals it generated with their waypoints and thresholds, and the
+    /// way to each scenario goal; `null` without it.
+    #[serde(default)]
+    pub planning: Option<crate::route::Planning>,
 }
 
 /// Everything a run produced.

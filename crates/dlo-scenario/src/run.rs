@@ -14,8 +14,11 @@ use crate::error::ScenarioError;
 use crate::load::LoadedScenario;
 use crate::output::{read_points_csv, write_points_csv};
 use crate::record::{RunRecord, Summary};
+use crate::route::{self, RunGoals};
 use crate::sim::Simulation;
-use crate::spec::{EndSpec, EstimatorSpec, GoalsSpec, NoiseSpec, PriorSpec, Scenario};
+use crate::spec::{
+    EndSpec, EstimatorSpec, GoalsSpec, IntermediateGoals, NoiseSpec, PriorSpec, Scenario,
+};
 use crate::view::SceneView;
 
 mod closed_loop;
@@ -47,12 +50,15 @@ pub struct RunOptions {
     pub prior: Option<PriorSpec>,
     /// Skip the scenario's initial motions (needs a prior).
     pub skip_initial_motions: bool,
+    /// When the goal is tested (`PlannerSpec::goal_test`).
+    pub goal_test: Option<dlo_planner::GoalTest>,
 }
 
 /// Where a run is, reported to the caller's progress callback.
 #[derive(Debug, Clone)]
 pub struct Progress {
-    /// `teaching`, `initial motions`, `tracking`, `done` or `failed`.
+    /// `teaching`, `planning` (the search for intermediate goals), `initial motions`,
+    /// `tracking`, `done` or `failed`.
     pub phase: &'static str,
     /// 1-based goal index (0 before tracking starts).
     pub goal: usize,
@@ -60,9 +66,9 @@ pub struct Progress {
     pub goals: usize,
     /// MSE to the current goal.
     pub mse: f64,
-    /// Samples so far.
+    /// Samples so far (while `planning`: the segments the search simulated).
     pub samples: usize,
-    /// The total sample budget.
+    /// The total sample budget (while `planning`: the search's segment budget).
     pub budget: usize,
 }
 
@@ -126,7 +132,10 @@ pub fn check(loaded: &LoadedScenario) -> Result<String, ScenarioError> {
         }
     };
     // The planner validates its configuration on creation.
-    let dummy_goals = vec![vec![[0.0; 3]; s.tracking_points]; goal_count(s)];
+    let dummy_goals = RunGoals::given(
+        vec![vec![[0.0; 3]; s.tracking_points]; goal_count(s)],
+        s.goals.thresholds(),
+    );
     planner_for(s, &sim, &dummy_goals, &RunOptions::default())?;
     Ok(format!(
         "{}: {}\ncable {} mm, {} nodes, N_t = {}, {} actuated DOF ({}), {} obstacles, {}, \
@@ -162,7 +171,7 @@ fn resolve(loaded: &LoadedScenario, file: &str) -> std::path::PathBuf {
 }
 
 /// Converts a file waypoint (degrees for rotations) to a configuration (radians).
-fn to_internal(values: &[f64], rotations: &[bool]) -> Vec<f64> {
+pub(crate) fn to_internal(values: &[f64], rotations: &[bool]) -> Vec<f64> {
     values
         .iter()
         .zip(rotations)
@@ -213,20 +222,12 @@ pub fn teach(
                         ),
                     });
                 }
-                let increments = count as usize;
-                for j in 1..=increments {
-                    let t = j as f64 / increments as f64;
-                    let r: Vec<f64> = from
-                        .iter()
-                        .zip(&target)
-                        .map(|(a, b)| a + (b - a) * t)
-                        .collect();
-                    sim.move_to(&r).map_err(|e| ScenarioError::Teach {
+                sim.walk_to(&target, &steps)
+                    .map_err(|e| ScenarioError::Teach {
                         goal: i + 1,
                         waypoint: wp.clone(),
                         reason: e.to_string(),
                     })?;
-                }
                 goals.push(sim.tracking());
             }
             Ok(goals)
@@ -238,14 +239,15 @@ pub fn teach(
 fn planner_for(
     s: &Scenario,
     sim: &Simulation,
-    goals: &[Vec<[f64; 3]>],
+    goals: &RunGoals,
     opts: &RunOptions,
 ) -> Result<Planner, ScenarioError> {
     let p = &s.planner;
     let rotations = sim.rotation_dofs();
     let goals: Vec<Goal> = goals
+        .shapes
         .iter()
-        .zip(s.goals.thresholds())
+        .zip(&goals.thresholds)
         .map(|(g, eps)| Goal::new(g.iter().flatten().copied().collect::<Vec<f64>>(), *eps))
         .collect();
     let motions = if opts.skip_initial_motions {
@@ -284,6 +286,7 @@ fn planner_for(
     config.window = opts.window.or(p.window).unwrap_or_default();
     config.prior = prior_spec.map(|spec| prior_for(s, &spec));
     config.min_step = p.min_step;
+    config.goal_test = opts.goal_test.or(p.goal_test).unwrap_or_default();
     let scales = match &p.dof_scales {
         Some(v) => Some(DofScales::new(to_internal(v, &rotations)).map_err(|e| {
             ScenarioError::Invalid {
@@ -330,7 +333,7 @@ fn planner_for(
 }
 
 /// The limits of every actuated DOF, in `r`'s order (rotations in radians).
-fn dof_limits(s: &Scenario) -> Vec<Option<DofLimit>> {
+pub(crate) fn dof_limits(s: &Scenario) -> Vec<Option<DofLimit>> {
     s.grippers
         .iter()
         .flat_map(|g| {
@@ -443,24 +446,25 @@ pub fn run(
     let s = &*s;
     let seed = opts.seed.unwrap_or(s.seed);
     let initial = Simulation::new(s, seed)?;
-    let n_goals = goal_count(s);
     progress(Progress {
         phase: "teaching",
         goal: 0,
-        goals: n_goals,
+        goals: goal_count(s),
         mse: f64::NAN,
         samples: 0,
         budget: 1,
     });
     let teach_start = Instant::now();
-    let goals = teach(loaded, &initial)?;
+    let taught = teach(loaded, &initial)?;
     let teach_seconds = teach_start.elapsed().as_secs_f64();
+    let goals = run_goals(s, &initial, taught, progress)?;
 
     let mut sim = initial.clone();
     let mut planner = planner_for(s, &sim, &goals, opts)?;
     let settings = Settings::of(planner.config());
     let start = Instant::now();
-    let mut seen = ClosedLoop::new(&goals, n_goals).drive(&mut planner, &mut sim, progress);
+    let n_goals = goals.shapes.len();
+    let mut seen = ClosedLoop::new(&goals.shapes, n_goals).drive(&mut planner, &mut sim, progress);
     let wall_seconds = start.elapsed().as_secs_f64();
     let failure = planner.failure().map(|f| f.to_string());
     let trace = planner.into_trace();
@@ -496,6 +500,7 @@ pub fn run(
         decision: settings.decision.into(),
         window: settings.window.into(),
         prior: settings.prior.into(),
+        planning: goals.planning,
         window_cuts: trace
             .events
             .iter()
@@ -506,13 +511,39 @@ pub fn run(
         summary,
         dof_names: sim.dof_names(),
         initial: initial.tracking(),
-        goals,
+        goals: goals.shapes,
         achieved: seen.achieved,
         scene: SceneView::of(s),
         snapshots: seen.snapshots,
         sim: seen.sims,
         trace,
     })
+}
+
+/// The goals the run tracks: the scenario's `taught` goals, with the intermediate
+/// goals the search finds in the twin if the scenario asks for them.
+fn run_goals(
+    s: &Scenario,
+    initial: &Simulation,
+    taught: Vec<Vec<[f64; 3]>>,
+    progress: &mut dyn FnMut(Progress),
+) -> Result<RunGoals, ScenarioError> {
+    let thresholds = s.goals.thresholds();
+    let IntermediateGoals::Auto(auto) = &s.planner.intermediate_goals else {
+        return Ok(RunGoals::given(taught, thresholds));
+    };
+    let goals = taught.len();
+    let mut report = |goal: usize, spent: usize, best: f64| {
+        progress(Progress {
+            phase: "planning",
+            goal,
+            goals,
+            mse: best,
+            samples: spent,
+            budget: auto.max_expansions,
+        });
+    };
+    route::plan(s, auto, initial, taught, thresholds, &mut report)
 }
 
 /// The scenario with the tracker's errors `noise` in place of its own, if given

@@ -382,11 +382,7 @@ impl Simulation {
     pub fn dof_names(&self) -> Vec<String> {
         self.grippers
             .iter()
-            .flat_map(|g| {
-                g.actuated
-                    .iter()
-                    .map(move |d| format!("{}.{}", g.name, format!("{d:?}").to_lowercase()))
-            })
+            .flat_map(|g| g.actuated.iter().map(move |d| d.name_on(&g.name)))
             .collect()
     }
 
@@ -518,6 +514,65 @@ impl Simulation {
         result?;
         self.last_iterations = iterations;
         self.refresh_report();
+        Ok(())
+    }
+
+    /// Moves the actuated configuration to `target` along the straight line from the
+    /// current one, in equal increments no larger than `steps` per DOF (radians for
+    /// angles), solving the equilibrium at each: a quasi-static path. On error the
+    /// state is the last increment reached.
+    ///
+    /// # Errors
+    /// [`SimError::BadIncrement`] for a bad `target` or `steps`, or more than
+    /// [`MAX_TEACH_INCREMENTS`](crate::limits::MAX_TEACH_INCREMENTS) increments; else
+    /// [`Simulation::move_to`]'s.
+    pub fn walk_to(&mut self, target: &[f64], steps: &[f64]) -> Result<(), SimError> {
+        self.walk_to_with(target, steps, &mut |_| {})
+    }
+
+    /// [`walk_to`](Self::walk_to), calling `on_increment` with the simulation after
+    /// each increment.
+    ///
+    /// # Errors
+    /// As [`walk_to`](Self::walk_to).
+    pub fn walk_to_with(
+        &mut self,
+        target: &[f64],
+        steps: &[f64],
+        on_increment: &mut dyn FnMut(&Simulation),
+    ) -> Result<(), SimError> {
+        let from = self.r();
+        if target.len() != from.len() || steps.len() != from.len() {
+            return Err(SimError::BadIncrement(format!(
+                "{} values and {} steps but {} DOF are actuated",
+                target.len(),
+                steps.len(),
+                from.len()
+            )));
+        }
+        if steps.iter().any(|s| !(s.is_finite() && *s > 0.0)) {
+            return Err(SimError::BadIncrement(format!(
+                "steps {steps:?} must be finite and > 0"
+            )));
+        }
+        let count = crate::limits::increments(&from, target, steps);
+        if !(count <= crate::limits::MAX_TEACH_INCREMENTS) {
+            return Err(SimError::BadIncrement(format!(
+                "{count:e} increments; the limit is {}",
+                crate::limits::MAX_TEACH_INCREMENTS
+            )));
+        }
+        let increments = count as usize;
+        for j in 1..=increments {
+            let t = j as f64 / increments as f64;
+            let r: Vec<f64> = from
+                .iter()
+                .zip(target)
+                .map(|(a, b)| a + (b - a) * t)
+                .collect();
+            self.move_to(&r)?;
+            on_increment(self);
+        }
         Ok(())
     }
 

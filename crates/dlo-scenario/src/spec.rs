@@ -127,6 +127,11 @@ impl Dof {
     pub fn index(self) -> usize {
         self as usize
     }
+
+    /// The DOF's name on gripper `gripper`, as `trace.csv`'s columns: `left.yaw`.
+    pub fn name_on(self, gripper: &str) -> String {
+        format!("{gripper}.{}", format!("{self:?}").to_lowercase())
+    }
 }
 
 /// A pose: position and roll-pitch-yaw angles in degrees (applied as
@@ -417,6 +422,96 @@ pub struct PlannerSpec {
     /// prior, `initial_motions` may be empty. Absent: none.
     #[serde(default)]
     pub prior: Option<PriorSpec>,
+    /// Where the goals between the scenario's come from: `Given` (the default: only
+    /// the scenario's goals, as the thesis's hand-taught ones) or `Auto(..)` (found
+    /// before the run by a search in the digital twin; [`AutoGoals`]' fields, all
+    /// optional).
+    #[serde(default)]
+    pub intermediate_goals: IntermediateGoals,
+    /// When the goal is tested (`PlannerConfig::goal_test`): `Decisions` (before each
+    /// decision, Algorithm 2's) or `EverySample`. Absent: `Decisions`.
+    #[serde(default)]
+    pub goal_test: Option<dlo_planner::GoalTest>,
+}
+
+/// Where the goals between a scenario's goals come from
+/// ([`PlannerSpec::intermediate_goals`]).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub enum IntermediateGoals {
+    /// None: the planner tracks the scenario's goals only.
+    #[default]
+    Given,
+    /// Before the closed loop starts, a beam search over gripper waypoints in the
+    /// scenario's own simulator (the digital twin) finds a way from the cable after the
+    /// initial motions to each of the scenario's goals in turn, and the cable shapes
+    /// along it become goals in between (`crate::route`).
+    Auto(AutoGoals),
+}
+
+/// The search for intermediate goals ([`IntermediateGoals::Auto`]), every field
+/// optional. Lengths in scene units, angles in degrees, MSEs as the planner's
+/// (eq. 2.13, squared length units).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct AutoGoals {
+    /// Gripper configurations kept at each depth of the search. Default 12.
+    pub beam_width: usize,
+    /// Most segments (moves of one DOF by one step) on the way to one goal.
+    /// Default 60.
+    pub max_segments: usize,
+    /// Most segments simulated in all (the search's budget). Default 20 000.
+    pub max_expansions: usize,
+    /// Length of a translation segment. Default 10.
+    pub step: f64,
+    /// Angle of a rotation segment, degrees. Default 15.
+    pub step_deg: f64,
+    /// Largest translation the simulator takes at once along a segment. Default 1.
+    pub increment: f64,
+    /// Largest rotation the simulator takes at once along a segment, degrees.
+    /// Default 2.
+    pub increment_deg: f64,
+    /// The search stops when the twin's MSE to the goal is at most this (or the
+    /// goal's own threshold, if larger): the closed loop does the rest. Default 15.
+    pub handoff: f64,
+    /// Smallest MSE between two consecutive generated goals (and between the last
+    /// one and the scenario's goal). Default 60.
+    pub spacing: f64,
+    /// MSE threshold of each generated goal. Default 15.
+    pub threshold: f64,
+    /// Weight of the winding error in the search's cost: the cost is the MSE to the
+    /// goal plus this times the sum over obstacles of the squared difference (radians)
+    /// between the cable's and the goal's winding angle about the obstacle's vertical
+    /// axis, seen from above. Default 100.
+    pub winding_weight: f64,
+    /// The largest jump of the cable in one increment of a segment, relative to the
+    /// farthest a rigid cable's point would move (the increment's translation plus its
+    /// rotation times the cable length): a segment in which the tracking points move
+    /// more than this (their RMS displacement) is refused, as a snap-through or a
+    /// slide off an obstacle the closed loop's local model cannot follow. Default 3.
+    pub max_jump: f64,
+    /// Actuated DOF the search does not move, by name (`left.z`, as `trace.csv`'s
+    /// columns). Default none.
+    pub fixed: Vec<String>,
+}
+
+impl Default for AutoGoals {
+    fn default() -> Self {
+        Self {
+            beam_width: 12,
+            max_segments: 60,
+            max_expansions: 20_000,
+            step: 10.0,
+            step_deg: 15.0,
+            increment: 1.0,
+            increment_deg: 2.0,
+            handoff: 15.0,
+            spacing: 60.0,
+            threshold: 15.0,
+            winding_weight: 100.0,
+            max_jump: 3.0,
+            fixed: Vec::new(),
+        }
+    }
 }
 
 /// A prior model of the cable ([`PlannerSpec::prior`]).

@@ -40,7 +40,7 @@ fn csv_without_wall(dir: &Path) -> String {
 fn thread_count_does_not_change_results() {
     let cells = small_grid();
     let (a, b) = (tmp("t1"), tmp("t2"));
-    let runner = |c: &Cell| run_cell(c, Some(900), None, NoiseExtras::default());
+    let runner = |c: &Cell| run_cell(c, Some(900), None, SharedSettings::default());
     run_grid(&cells, &opts(a.clone(), 1), &runner).unwrap();
     run_grid(&cells, &opts(b.clone(), 2), &runner).unwrap();
     let (ca, cb) = (csv_without_wall(&a), csv_without_wall(&b));
@@ -69,7 +69,7 @@ fn thread_count_does_not_change_results() {
 fn merged_shards_equal_the_unsharded_run() {
     let cells = small_grid();
     let (whole, s1, s2, merged) = (tmp("whole"), tmp("s1"), tmp("s2"), tmp("merged"));
-    let runner = |c: &Cell| run_cell(c, Some(900), None, NoiseExtras::default());
+    let runner = |c: &Cell| run_cell(c, Some(900), None, SharedSettings::default());
     run_grid(&cells, &opts(whole.clone(), 2), &runner).unwrap();
     for (k, dir) in [(1, &s1), (2, &s2)] {
         let mut o = opts(dir.clone(), 1);
@@ -105,7 +105,7 @@ fn a_failing_or_panicking_cell_does_not_stop_the_grid() {
         if c.n_max == 2000 && c.estimator == "inverse-ls" {
             panic!("injected failure");
         }
-        run_cell(c, Some(900), None, NoiseExtras::default())
+        run_cell(c, Some(900), None, SharedSettings::default())
     };
     let results = run_grid(&cells, &opts(out.clone(), 2), &runner).unwrap();
     assert_eq!(results.len(), cells.len());
@@ -153,7 +153,7 @@ fn an_unknown_task_is_a_failed_cell() {
         },
         Some(10),
         None,
-        NoiseExtras::default(),
+        SharedSettings::default(),
     );
     assert!(!r.success);
     assert!(r.failure.unwrap().contains("no-such-task"));
@@ -225,7 +225,7 @@ fn the_table_gives_success_over_seeds_per_noise_level() {
 fn resume_skips_finished_cells() {
     let cells = small_grid();
     let out = tmp("resume");
-    let runner = |c: &Cell| run_cell(c, Some(900), None, NoiseExtras::default());
+    let runner = |c: &Cell| run_cell(c, Some(900), None, SharedSettings::default());
     run_grid(&cells, &opts(out.clone(), 2), &runner).unwrap();
     let mut o = opts(out.clone(), 2);
     o.resume = true;
