@@ -43,6 +43,9 @@ use crate::fit::estimator_config;
 /// trace: what `Planner.trace()` keeps: "full" (default), "off", or
 ///     `(samples, events)`, at least that many of the newest records and at most twice
 ///     as many, for bounded memory on a long run.
+/// goal_test: when the goal is tested: "decisions" (before each control decision,
+///     Algorithm 2's, the default) or "every-sample" (after every sample too, so a
+///     decision stops where the cable enters the goal).
 #[pyclass(name = "PlannerConfig", module = "dlo", frozen)]
 #[derive(Debug, Clone)]
 pub(crate) struct PyPlannerConfig {
@@ -54,6 +57,17 @@ pub(crate) struct PyPlannerConfig {
     pub(crate) m: usize,
     /// Tracking points.
     pub(crate) n_t: usize,
+}
+
+/// `goal_test="decisions"` or `"every-sample"`.
+fn read_goal_test(name: &str) -> PyResult<dlo_planner::GoalTest> {
+    match name {
+        "decisions" => Ok(dlo_planner::GoalTest::Decisions),
+        "every-sample" => Ok(dlo_planner::GoalTest::EverySample),
+        other => Err(value_error(format!(
+            "invalid parameter `goal_test` = {other:?}: must be \"decisions\" or \"every-sample\""
+        ))),
+    }
 }
 
 /// The goals: a sequence of `(N_t, 3)` arrays (or a `(goals, N_t, 3)` array), every
@@ -166,7 +180,7 @@ impl PyPlannerConfig {
         dof_scales=None, min_step=None, limits=None, forbidden=None, goal_forbidden=None,
         max_samples_per_goal=None, max_samples_total=None, stall=true, stall_window=None,
         stall_min_improvement=None, excitation=None, half_cycles=None,
-        refit_on_zero_step=None, tracker_std=None, trace=None
+        refit_on_zero_step=None, tracker_std=None, trace=None, goal_test=None
     ))]
     fn new(
         goals: &Bound<'_, PyAny>,
@@ -194,6 +208,7 @@ impl PyPlannerConfig {
         refit_on_zero_step: Option<bool>,
         tracker_std: Option<f64>,
         trace: Option<&Bound<'_, PyAny>>,
+        goal_test: Option<&str>,
     ) -> PyResult<Self> {
         let (goal_points, n_t) = read_goals(goals)?;
         let eps = arrays::vector(thresholds, Some(goal_points.len()), "thresholds")?;
@@ -270,6 +285,9 @@ impl PyPlannerConfig {
         }
         if let Some(trace) = trace {
             config.trace = read_trace(trace)?;
+        }
+        if let Some(test) = goal_test {
+            config.goal_test = read_goal_test(test)?;
         }
 
         let mut estimator = estimator_config(estimator, estimator_options)?;

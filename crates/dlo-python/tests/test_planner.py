@@ -226,6 +226,7 @@ def test_a_non_finite_observation_fails_the_run():
         (dict(trace="some"), "`trace` = \"some\""),
         (dict(trace=(0, 5)), "`trace.samples` = 0: must be at least 1"),
         (dict(trace=(1, 2, 3)), "`trace`: must be"),
+        (dict(goal_test="often"), "`goal_test` = \"often\""),
     ],
 )
 def test_bad_configuration_raises_value_error_naming_the_field(change, message):
@@ -251,6 +252,21 @@ def test_a_bounded_trace_keeps_the_newest_records_and_changes_no_command():
     assert 20 <= len(kept["samples"]) < 40 and 4 <= len(kept["events"]) < 8
     assert kept["samples"] == whole["samples"][kept["dropped_samples"]:]
     assert none["samples"] == [] and none["dropped_samples"] == len(whole["samples"])
+
+
+def test_every_sample_goal_test_reaches_the_goal_within_its_threshold_in_fewer_samples():
+    def reached(goal_test):
+        planner = dlo.Planner(config(thresholds=[2.0], goal_test=goal_test))
+        r, moves = np.zeros(3), 0
+        while (command := planner.step(toy_points(r), r)).kind == "move":
+            r, moves = r + command.dr, moves + 1
+        assert command.kind == "goal_reached", command
+        return command.mse, moves
+
+    (mse_d, moves_d), (mse_s, moves_s) = reached("decisions"), reached("every-sample")
+    assert mse_d <= 2.0 and mse_s <= 2.0
+    assert moves_s <= moves_d
+    assert config(goal_test="every-sample").to_dict()["planner"]["goal_test"] == "EverySample"
 
 
 def test_config_reads_back():

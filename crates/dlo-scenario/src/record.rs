@@ -471,12 +471,26 @@ impl RunRecord {
     }
 
     /// Writes every output into `dir`: `trace.csv`, `summary.json`, `cable.csv`,
-    /// `grippers.csv`, `mse.svg`, `shapes.svg` and `animation.gif`.
+    /// `grippers.csv`, the goals the run tracked as `goals/goal_K.csv` (the generated
+    /// ones among them), `mse.svg`, `shapes.svg` and `animation.gif`.
     ///
     /// # Errors
     /// [`ScenarioError::Output`] naming the file.
     pub fn write(&self, dir: &Path) -> Result<(), ScenarioError> {
         self.write_with(dir, &WriteOptions::default())
+    }
+
+    /// Writes every goal the run tracked, in order, as `goal_K.csv` into `dir` (the
+    /// format `goals: Csv(...)` reads; `summary.json`'s `planning` says which were
+    /// generated).
+    fn write_goals(&self, dir: &Path) -> Result<(), ScenarioError> {
+        crate::output::prepare_dir(dir)?;
+        crate::taught::TaughtGoals {
+            goals: self.goals.clone(),
+            thresholds: self.trace.eps.clone(),
+        }
+        .write(dir)
+        .map(drop)
     }
 
     /// As [`RunRecord::write`], the optional outputs as `opts` says.
@@ -493,6 +507,7 @@ impl RunRecord {
         write_atomic(&dir.join("summary.json"), json.as_bytes())?;
         write_atomic(&dir.join("cable.csv"), self.cable_csv().as_bytes())?;
         write_atomic(&dir.join("grippers.csv"), self.grippers_csv().as_bytes())?;
+        self.write_goals(&dir.join("goals"))?;
         let (series, markers) = self.mse_series();
         plot::run_mse_plot(
             &dir.join("mse.svg"),

@@ -286,7 +286,7 @@ fn planner_for(
     config.window = opts.window.or(p.window).unwrap_or_default();
     config.prior = prior_spec.map(|spec| prior_for(s, &spec));
     config.min_step = p.min_step;
-    config.goal_test = opts.goal_test.or(p.goal_test).unwrap_or_default();
+    config.goal_test = opts.goal_test.unwrap_or_else(|| p.goal_test_rule());
     let scales = match &p.dof_scales {
         Some(v) => Some(DofScales::new(to_internal(v, &rotations)).map_err(|e| {
             ScenarioError::Invalid {

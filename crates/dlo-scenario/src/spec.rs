@@ -428,8 +428,10 @@ pub struct PlannerSpec {
     /// optional).
     #[serde(default)]
     pub intermediate_goals: IntermediateGoals,
-    /// When the goal is tested (`PlannerConfig::goal_test`): `Decisions` (before each
-    /// decision, Algorithm 2's) or `EverySample`. Absent: `Decisions`.
+    /// When the goal is tested (`PlannerConfig::goal_test`): `EverySample` (after
+    /// every sample too, so a decision stops where the cable enters the goal) or
+    /// `Decisions` (before each decision only, Algorithm 2's). Absent: `EverySample`,
+    /// unlike the planner library's default.
     #[serde(default)]
     pub goal_test: Option<dlo_planner::GoalTest>,
 }
@@ -557,6 +559,11 @@ impl Default for RigiditySpec {
 }
 
 impl PlannerSpec {
+    /// The goal test: the given one, else after every sample.
+    pub fn goal_test_rule(&self) -> dlo_planner::GoalTest {
+        self.goal_test.unwrap_or(dlo_planner::GoalTest::EverySample)
+    }
+
     /// The decision rule: the given one, else the constrained decision.
     pub fn decision_rule(&self) -> dlo_planner::DecisionRule {
         self.decision.clone().unwrap_or_else(|| {

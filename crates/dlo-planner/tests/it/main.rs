@@ -7,6 +7,7 @@ mod cadence;
 mod constraints;
 mod excitation;
 mod failures;
+mod goal_test;
 mod linear;
 mod noise;
 mod nonlinear;
