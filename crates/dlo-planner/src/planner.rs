@@ -672,11 +672,12 @@ impl Planner {
                 return Some(self.fail(f));
             }
         }
-        if self.decision.as_ref().is_some_and(|d| d.remaining > 0) {
-            if self.config.goal_test == GoalTest::EverySample && self.passes(goal, current) {
-                self.decision = None;
-                return Some(self.goal_reached(goal, current));
-            }
+        if self.decision.as_ref().is_some_and(|d| d.remaining > 0)
+            && self.config.goal_test == GoalTest::EverySample
+            && self.passes(goal, current)
+        {
+            self.decision = None;
+            return Some(self.goal_reached(goal, current));
         }
         if let Some(dec) = self.decision.as_mut()
             && dec.remaining > 0

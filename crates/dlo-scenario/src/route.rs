@@ -26,6 +26,10 @@ use crate::sim::Simulation;
 use crate::spec::{AutoGoals, Scenario};
 use search::{SearchSpace, Target, Way};
 
+/// A gripper configuration (the simulator's units) and the twin's tracking points
+/// there.
+type Sample = (Vec<f64>, Vec<[f64; 3]>);
+
 /// A goal the search generated, as `summary.json` lists it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct GeneratedGoal {
@@ -213,7 +217,7 @@ fn replay(
     twin: &mut Simulation,
     way: &Way,
     space: &SearchSpace,
-) -> Result<Vec<(Vec<f64>, Vec<[f64; 3]>)>, ScenarioError> {
+) -> Result<Vec<Sample>, ScenarioError> {
     let mut samples = Vec::new();
     for wp in &way.waypoints {
         twin.walk_to_with(wp, &space.increments, &mut |sim| {
@@ -226,13 +230,8 @@ fn replay(
 
 /// The samples of a way whose shapes become goals: walking from `from`, each shape
 /// at least `spacing` (MSE) from the last goal taken and from the `target`.
-fn pick(
-    samples: Vec<(Vec<f64>, Vec<[f64; 3]>)>,
-    from: &[[f64; 3]],
-    target: &[[f64; 3]],
-    spacing: f64,
-) -> Vec<(Vec<f64>, Vec<[f64; 3]>)> {
-    let mut picked: Vec<(Vec<f64>, Vec<[f64; 3]>)> = Vec::new();
+fn pick(samples: Vec<Sample>, from: &[[f64; 3]], target: &[[f64; 3]], spacing: f64) -> Vec<Sample> {
+    let mut picked: Vec<Sample> = Vec::new();
     for (r, shape) in samples {
         let last = picked.last().map_or(from, |(_, s)| s.as_slice());
         if shape_mse(&shape, last) >= spacing && shape_mse(&shape, target) >= spacing {

@@ -42,7 +42,10 @@ fn every_sample_stops_a_decision_where_it_enters_the_goal() {
     let mut every = config;
     every.goal_test = GoalTest::EverySample;
     let (at_sample, samples_every) = first_goal(every, &lin, r0);
-    assert!(at_decisions < 1e-6, "Algorithm 2 lands on the goal: {at_decisions}");
+    assert!(
+        at_decisions < 1e-6,
+        "Algorithm 2 lands on the goal: {at_decisions}"
+    );
     assert!(
         at_sample <= 0.5 && at_sample > 0.1,
         "reached on entering the ball: {at_sample}"

@@ -197,12 +197,7 @@ pub(super) fn search(
         }
         let children = expand(space, &beam, &score);
         *spent += beam.len() * space.moves.len();
-        let mut children: Vec<Node> = children
-            .into_iter()
-            .filter(|c| visited.insert(key(space, &c.sim)))
-            .collect();
-        children.sort_by(|a, b| a.cost.total_cmp(&b.cost));
-        children.truncate(opts.beam_width);
+        let mut children = keep_best(space, children, &mut visited, opts.beam_width);
         if children.is_empty() {
             break;
         }
@@ -226,6 +221,28 @@ pub(super) fn search(
         expansions: *spent,
         budget_spent: false,
     })
+}
+
+/// The `width` cheapest of `children` whose configuration was not kept before (the
+/// cheapest of each), in order of cost (ties in the children's order); their keys
+/// join `visited`.
+fn keep_best(
+    space: &SearchSpace,
+    mut children: Vec<Node>,
+    visited: &mut HashSet<Vec<i64>>,
+    width: usize,
+) -> Vec<Node> {
+    children.sort_by(|a, b| a.cost.total_cmp(&b.cost));
+    let mut kept = Vec::with_capacity(width);
+    for child in children {
+        if kept.len() == width {
+            break;
+        }
+        if visited.insert(key(space, &child.sim)) {
+            kept.push(child);
+        }
+    }
+    kept
 }
 
 /// Every move from every configuration of the beam, simulated in parallel; the
@@ -285,11 +302,7 @@ fn segment(space: &SearchSpace, from: &Simulation, delta: &[f64]) -> Option<Simu
 
 /// Whether the cable jumped from `before` to `after` (configuration, tracking
 /// points): its RMS displacement beyond `max_jump` times the rigid bound.
-fn jumped(
-    space: &SearchSpace,
-    before: &(Vec<f64>, Vec<[f64; 3]>),
-    after: &(Vec<f64>, Vec<[f64; 3]>),
-) -> bool {
+fn jumped(space: &SearchSpace, before: &super::Sample, after: &super::Sample) -> bool {
     let bound: f64 = before
         .0
         .iter()

@@ -3,6 +3,7 @@
 
 mod common;
 
+mod auto_goals;
 mod mutations;
 mod noise;
 mod obstacles;
