@@ -60,11 +60,12 @@ pub struct ShapeFilterConfig {
     /// How many of the estimate's standard errors the goal test allows for: a goal
     /// counts as reached when `(sqrt(mse(c_est)) + k e)^2 <= eps`, with `e` the
     /// estimate's RMS point error (`sqrt(3 mean P_i)`), an upper bound of the true
-    /// MSE by the triangle inequality when the error is at most `k e`. Default 2:
-    /// with the goal tested after every sample (`GoalTest::EverySample`) a goal
-    /// gets hundreds of tests, and at 1 the lowest of them let Task B through at
-    /// true MSEs above its threshold (2 of 10 seeds at 0.5 mm); 0 tests the
-    /// estimate itself. Without filtering `e = 0`.
+    /// MSE by the triangle inequality when the error is at most `k e`. Default 1;
+    /// 0 tests the estimate itself. Without filtering `e = 0`. A goal tested after
+    /// every sample (`GoalTest::EverySample`) gets hundreds of tests, so it wants a
+    /// wider bound: the scenario layer uses 2 there (at 1 the lowest of the tests
+    /// let Task B through at true MSEs above its threshold on 2 of 10 seeds at
+    /// 0.5 mm).
     pub goal_confidence: f64,
     /// What a sample's `dc` is formed from ([`SampleSource`]). Default
     /// [`SampleSource::Estimate`].
@@ -91,7 +92,7 @@ impl Default for ShapeFilterConfig {
             process_std: None,
             gate: 16.0,
             max_rejections: 8,
-            goal_confidence: 2.0,
+            goal_confidence: 1.0,
             samples: SampleSource::Estimate,
         }
     }
@@ -732,10 +733,9 @@ mod tests {
             ShapeEstimate::new_unchecked(noisy(1.0), &truth_at(&DVector::zeros(2)), &[true; N]);
         let e = est.rms_error();
         assert!((e - 3f64.sqrt()).abs() < 1e-12, "{e}");
-        // The default bound allows for two standard errors.
-        assert_eq!(est.goal_test_mse(4.0), (2.0 + 2.0 * e).powi(2));
-        est.config.goal_confidence = 1.0;
         assert_eq!(est.goal_test_mse(4.0), (2.0 + e).powi(2));
+        est.config.goal_confidence = 2.0;
+        assert_eq!(est.goal_test_mse(4.0), (2.0 + 2.0 * e).powi(2));
         est.config.goal_confidence = 0.0;
         assert_eq!(est.goal_test_mse(4.0), 4.0);
     }

@@ -50,7 +50,9 @@ pub use record::{
 #[cfg(feature = "rerun")]
 pub use record::{RERUN_APPLICATION_ID, RERUN_TIMELINE};
 pub use route::{GeneratedGoal, PlannedWay, Planning};
-pub use run::{Equilibrium, Progress, RunOptions, check, equilibrium, run, teach};
+pub use run::{
+    EVERY_SAMPLE_GOAL_CONFIDENCE, Equilibrium, Progress, RunOptions, check, equilibrium, run, teach,
+};
 pub use sim::{
     DEFAULT_CLEARANCE_FRACTION, DEFAULT_CONSTRAINT_RADII, DEFAULT_SEPARATION_RADII, MAX_BISECTIONS,
     SimError, Simulation, isometry, rod_params,

@@ -6,8 +6,8 @@ use std::time::Instant;
 
 use dlo_jacobian::DofScales;
 use dlo_planner::{
-    DofLimit, Excitation, Goal, ObstacleId, Planner, PlannerConfig, ShapeFilterConfig, StallConfig,
-    StepSizes,
+    DofLimit, Excitation, Goal, GoalTest, ObstacleId, Planner, PlannerConfig, ShapeFilterConfig,
+    StallConfig, StepSizes,
 };
 
 use crate::error::ScenarioError;
@@ -71,6 +71,12 @@ pub struct Progress {
     /// The total sample budget (while `planning`: the search's segment budget).
     pub budget: usize,
 }
+
+/// The shape estimate's `goal_confidence` when the goal is tested after every sample
+/// and the scenario gives no `shape_filter`: two standard errors, not the planner's
+/// one, since a goal then gets hundreds of tests and at one the lowest of them let
+/// Task B through at true MSEs above its threshold (seeds 7 and 9 of 10 at 0.5 mm).
+pub const EVERY_SAMPLE_GOAL_CONFIDENCE: f64 = 2.0;
 
 /// How often (in samples) the progress callback is called.
 const PROGRESS_EVERY: usize = 200;
@@ -315,7 +321,14 @@ fn planner_for(
     }
     config.shape_filter = p.shape_filter.unwrap_or_else(|| {
         let noise = opts.noise.or(s.noise);
-        ShapeFilterConfig::for_tracker(noise.map_or(0.0, |n| n.std_dev))
+        let filter = ShapeFilterConfig::for_tracker(noise.map_or(0.0, |n| n.std_dev));
+        match config.goal_test {
+            GoalTest::EverySample => ShapeFilterConfig {
+                goal_confidence: EVERY_SAMPLE_GOAL_CONFIDENCE,
+                ..filter
+            },
+            GoalTest::Decisions => filter,
+        }
     });
     if let Some(w) = p.stall_window {
         config.stall = Some(StallConfig {
