@@ -71,6 +71,9 @@ class PlannerConfig:
     trace: what ``Planner.trace()`` keeps: ``"full"`` (default), ``"off"``, or
         ``(samples, events)``, at least that many of the newest records and at most
         twice as many, for bounded memory on a long run.
+    goal_test: when the goal is tested: ``"decisions"`` (before each control decision,
+        Algorithm 2's, the default) or ``"every-sample"`` (after every sample too, so a
+        decision stops where the cable enters the goal).
     """
 
     def __init__(
@@ -101,6 +104,7 @@ class PlannerConfig:
         refit_on_zero_step: bool | None = None,
         tracker_std: float | None = None,
         trace: Literal["full", "off"] | tuple[int, int] | None = None,
+        goal_test: Literal["decisions", "every-sample"] | None = None,
     ) -> None: ...
     @property
     def dof(self) -> int:
