@@ -319,17 +319,9 @@ fn planner_for(
     if let Some(b) = opts.max_samples_total.or(p.max_samples_total) {
         config.max_samples_total = b;
     }
-    config.shape_filter = p.shape_filter.unwrap_or_else(|| {
-        let noise = opts.noise.or(s.noise);
-        let filter = ShapeFilterConfig::for_tracker(noise.map_or(0.0, |n| n.std_dev));
-        match config.goal_test {
-            GoalTest::EverySample => ShapeFilterConfig {
-                goal_confidence: EVERY_SAMPLE_GOAL_CONFIDENCE,
-                ..filter
-            },
-            GoalTest::Decisions => filter,
-        }
-    });
+    config.shape_filter = p
+        .shape_filter
+        .unwrap_or_else(|| default_shape_filter(opts.noise.or(s.noise), config.goal_test));
     if let Some(w) = p.stall_window {
         config.stall = Some(StallConfig {
             window: w,
@@ -343,6 +335,20 @@ fn planner_for(
         value: s.name.clone(),
         rule: e.to_string(),
     })
+}
+
+/// The shape estimate of a scenario that gives none: the tracker's `noise` as its
+/// measurement error, and two standard errors in the goal test when it runs after
+/// every sample ([`EVERY_SAMPLE_GOAL_CONFIDENCE`]).
+fn default_shape_filter(noise: Option<NoiseSpec>, goal_test: GoalTest) -> ShapeFilterConfig {
+    let filter = ShapeFilterConfig::for_tracker(noise.map_or(0.0, |n| n.std_dev));
+    match goal_test {
+        GoalTest::EverySample => ShapeFilterConfig {
+            goal_confidence: EVERY_SAMPLE_GOAL_CONFIDENCE,
+            ..filter
+        },
+        GoalTest::Decisions => filter,
+    }
 }
 
 /// The limits of every actuated DOF, in `r`'s order (rotations in radians).
