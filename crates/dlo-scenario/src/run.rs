@@ -128,15 +128,24 @@ pub fn equilibrium(loaded: &LoadedScenario) -> Result<Equilibrium, ScenarioError
 pub fn check(loaded: &LoadedScenario) -> Result<String, ScenarioError> {
     let s = &loaded.scenario;
     let sim = Simulation::new(s, s.seed)?;
-    let goals = match &s.goals {
-        GoalsSpec::Taught { waypoints, .. } => format!("{} taught goals", waypoints.len()),
+    let plural = |n: usize| if n == 1 { "" } else { "s" };
+    let mut goals = match &s.goals {
+        GoalsSpec::Taught { waypoints, .. } => {
+            format!("{} taught goal{}", waypoints.len(), plural(waypoints.len()))
+        }
         GoalsSpec::Csv { files, .. } => {
             for f in files {
                 read_points_csv(&resolve(loaded, f), s.tracking_points)?;
             }
-            format!("{} goals from CSV", files.len())
+            format!("{} goal{} from CSV", files.len(), plural(files.len()))
         }
     };
+    if let IntermediateGoals::Auto(a) = &s.planner.intermediate_goals {
+        goals.push_str(&format!(
+            " and the goals on the way found by a search (beam {}, at most {} moves)",
+            a.beam_width, a.max_expansions
+        ));
+    }
     // The planner validates its configuration on creation.
     let dummy_goals = RunGoals::given(
         vec![vec![[0.0; 3]; s.tracking_points]; goal_count(s)],
