@@ -267,8 +267,14 @@ impl ShapeEstimate {
         if !self.config.is_active() {
             return 0.0;
         }
-        let finite: Vec<f64> = self.var.iter().copied().filter(|v| v.is_finite()).collect();
-        let mean = finite.iter().sum::<f64>() / finite.len().max(1) as f64;
+        // Summed in order, as a collected list would be, without allocating: the goal
+        // test after every sample calls this once per sample.
+        let (sum, count) = self
+            .var
+            .iter()
+            .filter(|v| v.is_finite())
+            .fold((0.0, 0usize), |(s, n), v| (s + v, n + 1));
+        let mean = sum / count.max(1) as f64;
         (3.0 * mean).sqrt()
     }
 

@@ -8,8 +8,8 @@
 //! The search is a beam search ([`search`]): each configuration kept is expanded by
 //! moving one actuated DOF by `±step`, simulated quasi-statically in small
 //! increments; the children are ranked by their MSE to the goal plus the winding
-//! error about each obstacle ([`winding`]), and the best `beam_width` not seen
-//! before are kept. It stops when a child is within the hand-off MSE of the goal; the
+//! error about each obstacle ([`winding`]), and the `beam_width` cheapest whose
+//! configuration was not kept before are kept. It stops when a child is within the hand-off MSE of the goal; the
 //! closed loop does the rest. Children are simulated in parallel (rayon) and ranked
 //! in a fixed order, so the result is the same with any thread count.
 
@@ -110,7 +110,13 @@ pub(crate) fn plan(
 ) -> Result<RunGoals, ScenarioError> {
     let start = Instant::now();
     let mut twin = after_initial_motions(s, opts, initial)?;
-    let space = SearchSpace::new(&twin, opts, dof_limits(s), obstacle_axes(s), s.cable.length);
+    let space = SearchSpace::new(
+        &twin,
+        opts,
+        crate::run::dof_limits(s),
+        obstacle_axes(s),
+        s.cable.length,
+    );
     let mut goals = RunGoals::given(Vec::new(), &[]);
     let mut planning = Planning {
         generated: Vec::new(),
@@ -253,14 +259,6 @@ fn to_file_units(r: &[f64], rotations: &[bool]) -> Vec<f64> {
     r.iter()
         .zip(rotations)
         .map(|(v, rot)| if *rot { v.to_degrees() } else { *v })
-        .collect()
-}
-
-/// Each actuated DOF's interval in the simulator's units, in `r`'s order.
-fn dof_limits(s: &Scenario) -> Vec<Option<(f64, f64)>> {
-    crate::run::dof_limits(s)
-        .into_iter()
-        .map(|l| l.map(|l| (l.min, l.max)))
         .collect()
 }
 

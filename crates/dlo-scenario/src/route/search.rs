@@ -5,9 +5,10 @@
 
 use std::collections::HashSet;
 
-use dlo_planner::mse;
+use dlo_planner::DofLimit;
 use rayon::prelude::*;
 
+use super::shape_mse;
 use super::winding::windings;
 use crate::sim::Simulation;
 use crate::spec::AutoGoals;
@@ -20,7 +21,7 @@ pub(super) struct SearchSpace {
     /// The simulator's largest increment per DOF along a move.
     pub increments: Vec<f64>,
     /// Each DOF's allowed interval (`None`: unbounded).
-    pub limits: Vec<Option<(f64, f64)>>,
+    pub limits: Vec<Option<DofLimit>>,
     /// The cell size per DOF of the visited set (half a step).
     pub cells: Vec<f64>,
     /// The obstacles' vertical axes, seen from above.
@@ -37,7 +38,7 @@ impl SearchSpace {
     pub(super) fn new(
         sim: &Simulation,
         opts: &AutoGoals,
-        limits: Vec<Option<(f64, f64)>>,
+        limits: Vec<Option<DofLimit>>,
         centres: Vec<[f64; 2]>,
         length: f64,
     ) -> Self {
@@ -100,7 +101,7 @@ pub(super) struct NoWay {
     pub budget_spent: bool,
 }
 
-/// A searched configuration: the twin there and where it came from.
+/// A searched configuration: the twin there, where it came from and what it scored.
 #[derive(Clone)]
 struct Node {
     sim: Simulation,
@@ -108,6 +109,38 @@ struct Node {
     at: Option<usize>,
     cost: f64,
     mse: f64,
+    /// Its visited-set key ([`key`]).
+    key: Vec<i64>,
+}
+
+/// Scores a configuration for the search's goal: its cost, MSE and visited-set key,
+/// from one read of its tracking points.
+struct Scorer<'a> {
+    space: &'a SearchSpace,
+    goal: &'a [[f64; 3]],
+    goal_windings: Vec<f64>,
+    winding_weight: f64,
+}
+
+impl Scorer<'_> {
+    /// The node of `sim`, come from the segment `at`.
+    fn node(&self, sim: Simulation, at: Option<usize>) -> Node {
+        let shape = sim.tracking();
+        let mse = shape_mse(&shape, self.goal);
+        let turns = windings(&shape, &self.space.centres);
+        let w: f64 = turns
+            .iter()
+            .zip(&self.goal_windings)
+            .map(|(a, b)| (a - b).powi(2))
+            .sum();
+        Node {
+            key: key(self.space, &sim.r(), &turns),
+            sim,
+            at,
+            cost: mse + self.winding_weight * w,
+            mse,
+        }
+    }
 }
 
 /// The segments of the beams kept, each with its parent: the ways found so far.
@@ -155,38 +188,25 @@ pub(super) fn search(
     spent: &mut usize,
     report: &mut dyn FnMut(usize, f64),
 ) -> Result<Way, NoWay> {
-    let flat: Vec<f64> = target.shape.iter().flatten().copied().collect();
-    let goal_windings = windings(target.shape, &space.centres);
-    let score = |sim: &Simulation| -> (f64, f64) {
-        let shape = sim.tracking();
-        let flat_shape: Vec<f64> = shape.iter().flatten().copied().collect();
-        let e = mse(&flat_shape, &flat).unwrap_or(f64::INFINITY);
-        let w: f64 = windings(&shape, &space.centres)
-            .iter()
-            .zip(&goal_windings)
-            .map(|(a, b)| (a - b).powi(2))
-            .sum();
-        (e + opts.winding_weight * w, e)
+    let scorer = Scorer {
+        space,
+        goal: target.shape,
+        goal_windings: windings(target.shape, &space.centres),
+        winding_weight: opts.winding_weight,
     };
-    let (cost, e) = score(start);
     let mut arena = Arena::default();
     let done = |node: &Node, arena: &Arena| Way {
         waypoints: arena.way(node.at),
         mse: node.mse,
     };
-    let first = Node {
-        sim: start.clone(),
-        at: None,
-        cost,
-        mse: e,
-    };
-    if e <= target.reach {
+    let first = scorer.node(start.clone(), None);
+    if first.mse <= target.reach {
         return Ok(done(&first, &arena));
     }
     let mut visited: HashSet<Vec<i64>> = HashSet::new();
-    visited.insert(key(space, &first.sim));
+    visited.insert(first.key.clone());
+    let mut best = first.mse;
     let mut beam = vec![first];
-    let mut best = e;
     for _depth in 0..opts.max_segments {
         if *spent >= opts.max_expansions {
             return Err(NoWay {
@@ -195,9 +215,9 @@ pub(super) fn search(
                 budget_spent: true,
             });
         }
-        let children = expand(space, &beam, &score);
+        let children = expand(&scorer, &beam);
         *spent += beam.len() * space.moves.len();
-        let mut children = keep_best(space, children, &mut visited, opts.beam_width);
+        let mut children = keep_best(children, &mut visited, opts.beam_width);
         if children.is_empty() {
             break;
         }
@@ -226,19 +246,14 @@ pub(super) fn search(
 /// The `width` cheapest of `children` whose configuration was not kept before (the
 /// cheapest of each), in order of cost (ties in the children's order); their keys
 /// join `visited`.
-fn keep_best(
-    space: &SearchSpace,
-    mut children: Vec<Node>,
-    visited: &mut HashSet<Vec<i64>>,
-    width: usize,
-) -> Vec<Node> {
+fn keep_best(mut children: Vec<Node>, visited: &mut HashSet<Vec<i64>>, width: usize) -> Vec<Node> {
     children.sort_by(|a, b| a.cost.total_cmp(&b.cost));
     let mut kept = Vec::with_capacity(width);
     for child in children {
         if kept.len() == width {
             break;
         }
-        if visited.insert(key(space, &child.sim)) {
+        if visited.insert(child.key.clone()) {
             kept.push(child);
         }
     }
@@ -248,11 +263,8 @@ fn keep_best(
 /// Every move from every configuration of the beam, simulated in parallel; the
 /// children come back in the order (parent, move), whatever the thread count. A
 /// child's `at` is its parent's segment until it is kept.
-fn expand(
-    space: &SearchSpace,
-    beam: &[Node],
-    score: &(dyn Fn(&Simulation) -> (f64, f64) + Sync),
-) -> Vec<Node> {
+fn expand(scorer: &Scorer<'_>, beam: &[Node]) -> Vec<Node> {
+    let space = scorer.space;
     let jobs: Vec<(usize, usize)> = (0..beam.len())
         .flat_map(|b| (0..space.moves.len()).map(move |m| (b, m)))
         .collect();
@@ -260,13 +272,7 @@ fn expand(
         .filter_map(|&(b, m)| {
             let parent = &beam[b];
             let sim = segment(space, &parent.sim, &space.moves[m])?;
-            let (cost, mse) = score(&sim);
-            Some(Node {
-                sim,
-                at: parent.at,
-                cost,
-                mse,
-            })
+            Some(scorer.node(sim, parent.at))
         })
         .collect()
 }
@@ -281,7 +287,7 @@ fn segment(space: &SearchSpace, from: &Simulation, delta: &[f64]) -> Option<Simu
         .zip(delta)
         .zip(&space.limits)
         .map(|((x, d), lim)| match lim {
-            Some((lo, hi)) => (x + d).clamp(*lo, *hi),
+            Some(l) => (x + d).clamp(l.min, l.max),
             None => x + d,
         })
         .collect();
@@ -320,17 +326,15 @@ fn jumped(space: &SearchSpace, before: &super::Sample, after: &super::Sample) ->
     rms > space.max_jump * bound
 }
 
-/// The visited-set key of a configuration: its cell in r and its winding about each
-/// obstacle to the nearest radian (two cables at the same gripper pose that go round
-/// a peg differently are different configurations).
-fn key(space: &SearchSpace, sim: &Simulation) -> Vec<i64> {
-    let r = sim.r();
+/// The visited-set key of a configuration `r` whose cable winds `turns` about the
+/// obstacles: its cell in r and each winding to the nearest radian (two cables at the
+/// same gripper pose that go round a peg differently are different configurations).
+fn key(space: &SearchSpace, r: &[f64], turns: &[f64]) -> Vec<i64> {
     let cells = r
         .iter()
         .zip(&space.cells)
         .map(|(x, c)| (x / c).round() as i64);
-    let turns = windings(&sim.tracking(), &space.centres)
-        .into_iter()
-        .map(|w| w.round() as i64);
-    cells.chain(turns).collect()
+    cells
+        .chain(turns.iter().map(|w| w.round() as i64))
+        .collect()
 }
