@@ -5,9 +5,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::decision::DecisionRule;
 use crate::prior::Prior;
+use crate::recovery::Recovery;
 use crate::shape::ShapeFilterConfig;
 use crate::trace::TraceRetention;
-use crate::window::WindowRule;
+use crate::window::{TravelWindow, WindowRule};
 
 /// Identifier of an obstacle, as the caller numbers them.
 ///
@@ -268,13 +269,39 @@ pub struct PlannerConfig {
     /// the grippers are. May be empty only if the estimator already holds a model
     /// or a [`prior`](Self::prior) is given.
     pub initial_paths: Vec<Vec<Vec<f64>>>,
-    /// `n_max`: samples kept in the window; older ones are dropped first. Default 2000
-    /// (Task A of the reference; B uses 3000, C 5000).
+    /// `n_max`: samples kept in the window at most; older ones are dropped first.
+    /// Default 10 000: with the default [`travel`](Self::travel) window only a cap
+    /// on memory, since 50 step bounds of travel are 5 000 samples of `u / 100`. The
+    /// thesis's windows are 2000 (its Task A), 3000 (B) and 5000 (C) with
+    /// `travel: None`.
     pub n_max: usize,
     /// `t_max`: the model is refitted every `t_max` samples while tracking goals,
     /// counted from the initial fit and across goal changes (Algorithm 2 resets its
-    /// counter only at a fit). Default 1000 (all tasks of the reference).
+    /// counter only at a fit), or earlier by the [`travel`](Self::travel) rule.
+    /// Default 10 000: with the default travel rule only a cap. The thesis's is 1000.
     pub t_max: usize,
+    /// The window and the refit period in gripper travel ([`TravelWindow`]), with
+    /// `n_max` and `t_max` as caps: the same window on any plant, whatever its sample
+    /// increment. Default `Some(TravelWindow::default())`: 50 step bounds of travel,
+    /// a refit every 10. `None`: the thesis's windows in samples alone.
+    #[serde(default = "travel_default")]
+    pub travel: Option<TravelWindow>,
+    /// A proposal whose (scaled) norm is at most this fraction of the step bound is a
+    /// zero step: it starts a [`recovery`](Self::recovery), or, without one or once
+    /// its budget is spent, ends the run with
+    /// [`Failure::ZeroStep`](crate::Failure::ZeroStep). Near a goal the fraction is
+    /// of the model's longest step for the remaining error instead, when that is
+    /// shorter than the step bound (`‖S⁻¹ G‖_F ‖c_D - c_C‖`, `S` the DOF scales): a
+    /// short step is then the right one, and only a proposal that sees almost none of
+    /// the error is a zero step. In `[0, 1)`; default 0.01. The thesis's algorithm
+    /// stops only at an exact stationary point ([`Self::THESIS_ZERO_STEP`]).
+    #[serde(default = "zero_step_default")]
+    pub zero_step: f64,
+    /// The recovery from false fixed points ([`Recovery`]): a probe of every DOF and
+    /// a local fit when the steps collapse or the MSE stops falling before the goal.
+    /// Default `Some(Recovery::default())`; `None` is the thesis's algorithm.
+    #[serde(default = "recovery_default")]
+    pub recovery: Option<Recovery>,
     /// `u` of eq. 2.12: a control decision `dr = G (c_D - c_C)` with a norm above `u`
     /// is scaled down to norm `u`. In the gripper configuration's units, so there is
     /// no default: [`new`](Self::new) takes it ([`StepSizes`]).
@@ -395,6 +422,18 @@ fn refit_on_zero_step_default() -> bool {
     true
 }
 
+fn travel_default() -> Option<TravelWindow> {
+    Some(TravelWindow::default())
+}
+
+fn zero_step_default() -> f64 {
+    PlannerConfig::DEFAULT_ZERO_STEP
+}
+
+fn recovery_default() -> Option<Recovery> {
+    Some(Recovery::default())
+}
+
 /// When the planner tests whether the tracked goal is reached
 /// ([`PlannerConfig::goal_test`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -444,6 +483,39 @@ impl PlannerConfig {
     pub const DEFAULT_MAX_SAMPLES_PER_GOAL: usize = 50_000;
     /// [`max_samples_total`](Self::max_samples_total)'s default.
     pub const DEFAULT_MAX_SAMPLES_TOTAL: usize = 500_000;
+    /// [`n_max`](Self::n_max)'s default.
+    pub const DEFAULT_N_MAX: usize = 10_000;
+    /// [`t_max`](Self::t_max)'s default.
+    pub const DEFAULT_T_MAX: usize = 10_000;
+    /// [`zero_step`](Self::zero_step)'s default.
+    pub const DEFAULT_ZERO_STEP: f64 = 0.01;
+    /// [`zero_step`](Self::zero_step) in [`thesis_rules`](Self::thesis_rules): only a
+    /// proposal that vanishes to rounding is a zero step.
+    pub const THESIS_ZERO_STEP: f64 = 1e-12;
+
+    /// The same configuration with the thesis's rules for the window and for a
+    /// vanishing step, as Algorithm 2 is written: windows in samples alone
+    /// ([`travel`](Self::travel) `None`), no [`recovery`](Self::recovery), and a zero
+    /// step only where the proposal vanishes to rounding
+    /// ([`THESIS_ZERO_STEP`](Self::THESIS_ZERO_STEP)). For reproducing the thesis's
+    /// studies of `n_max` and `t_max`, which count samples.
+    ///
+    /// ```
+    /// use dlo_planner::{Goal, PlannerConfig, StepSizes};
+    ///
+    /// let steps = StepSizes { step_bound: 5.0, sample_increment: 0.05 };
+    /// let config = PlannerConfig::new(vec![Goal::new(vec![0.0; 3], 1.0)], Vec::new(), steps);
+    /// assert!(config.travel.is_some() && config.recovery.is_some());
+    /// let thesis = config.thesis_rules();
+    /// assert!(thesis.travel.is_none() && thesis.recovery.is_none());
+    /// ```
+    #[must_use]
+    pub fn thesis_rules(mut self) -> Self {
+        self.travel = None;
+        self.recovery = None;
+        self.zero_step = Self::THESIS_ZERO_STEP;
+        self
+    }
 
     /// A configuration with `goals`, `initial_paths`, the step sizes `steps` and every
     /// other parameter at its default (documented on each field; none of them is a
@@ -452,8 +524,11 @@ impl PlannerConfig {
         Self {
             goals,
             initial_paths,
-            n_max: 2000,
-            t_max: 1000,
+            n_max: Self::DEFAULT_N_MAX,
+            t_max: Self::DEFAULT_T_MAX,
+            travel: travel_default(),
+            zero_step: zero_step_default(),
+            recovery: recovery_default(),
             step_bound: steps.step_bound,
             min_step: None,
             sample_increment: steps.sample_increment,
@@ -609,6 +684,19 @@ impl PlannerConfig {
         if let WindowRule::Adaptive(w) = &self.window
             && let Some((field, value, rule)) = w.check(self.n_max)
         {
+            return Err(invalid(field, value, rule));
+        }
+        if let Some((field, value, rule)) = self.travel.as_ref().and_then(TravelWindow::check) {
+            return Err(invalid(field, value, rule));
+        }
+        if !(self.zero_step.is_finite() && (0.0..1.0).contains(&self.zero_step)) {
+            return Err(invalid(
+                "zero_step",
+                self.zero_step,
+                "must lie in [0, 1) (of the step bound)",
+            ));
+        }
+        if let Some((field, value, rule)) = self.recovery.as_ref().and_then(Recovery::check) {
             return Err(invalid(field, value, rule));
         }
         if let Some(prior) = &self.prior {

@@ -201,6 +201,7 @@ mod planner;
 mod plant;
 mod prior;
 mod qp;
+mod recovery;
 mod shape;
 mod trace;
 mod window;
@@ -216,12 +217,13 @@ pub use decision::{
 };
 pub use failure::{EstimatorStage, Failure, PlantOperation};
 pub use observation::{MseError, Observation, mse};
-pub use planner::{Command, Phase, Planner, ZERO_STEP_RELATIVE};
+pub use planner::{Command, Phase, Planner};
 pub use plant::{Outcome, Plant};
 pub use prior::{
     CableGeometry, DiminishingRigidity, DofMotion, Prior, PriorUse, Regularisation,
     least_squares_inverse,
 };
+pub use recovery::{Recovery, RecoveryAction, RecoveryReason};
 pub use shape::{SampleSource, ShapeEstimate, ShapeFilterConfig, UpdateStats};
 pub use trace::{Event, GoalRow, SampleRecord, Stage, Trace, TraceRetention};
-pub use window::{AdaptiveWindow, WindowRule};
+pub use window::{AdaptiveWindow, TravelWindow, WindowRule};

@@ -1,5 +1,7 @@
 //! The state machine of Algorithm 2.
 
+use std::collections::VecDeque;
+
 use dlo_jacobian::{Estimator, JacobianError, SampleWindow};
 use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
@@ -20,12 +22,10 @@ mod decide;
 mod goal;
 mod initial;
 mod learn;
+mod recover;
 
 use goal::GoalProgress;
-
-/// A proposal whose (scaled) norm is at most this fraction of the step bound is a
-/// zero step ([`Failure::ZeroStep`]).
-pub const ZERO_STEP_RELATIVE: f64 = 1e-12;
+use recover::Probe;
 
 /// Where the planner is in Algorithm 2.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -140,6 +140,12 @@ pub struct Planner {
     current_mse: Option<f64>,
     samples_total: usize,
     since_refit: usize,
+    /// Commanded (scaled) travel since the last fit, while tracking.
+    travel_since_refit: f64,
+    /// The commanded (scaled) norm of each sample in the window, oldest first.
+    travel: VecDeque<f64>,
+    /// The recovery's probe under way.
+    probe: Option<Probe>,
     /// The adaptive window's watch ([`WindowRule::Adaptive`]); `None` with a fixed one.
     watch: Option<PredictionWatch>,
     /// The constrained decision's solver, kept for the next decision of its shape.
@@ -222,6 +228,9 @@ impl Planner {
             current_mse: None,
             samples_total: 0,
             since_refit: 0,
+            travel_since_refit: 0.0,
+            travel: VecDeque::new(),
+            probe: None,
             watch,
             decision_cache: DecisionCache::default(),
             trace,
@@ -560,6 +569,7 @@ impl Planner {
         self.phase = Phase::Failed(failure.clone());
         self.segment = None;
         self.decision = None;
+        self.probe = None;
         Command::Failed(failure)
     }
 
@@ -672,11 +682,10 @@ impl Planner {
                 return Some(self.fail(f));
             }
         }
-        if self.decision.as_ref().is_some_and(|d| d.remaining > 0)
-            && self.config.goal_test == GoalTest::EverySample
-            && self.passes(goal, current)
-        {
+        let busy = self.decision.as_ref().is_some_and(|d| d.remaining > 0) || self.probe.is_some();
+        if busy && self.config.goal_test == GoalTest::EverySample && self.passes(goal, current) {
             self.decision = None;
+            self.probe = None;
             return Some(self.goal_reached(goal, current));
         }
         if let Some(dec) = self.decision.as_mut()
@@ -685,6 +694,11 @@ impl Planner {
             dec.remaining -= 1;
             let inc = dec.increment.clone();
             return Some(self.emit(inc, r, current, Vec::new()));
+        }
+        if self.probe.is_some()
+            && let Some(command) = self.continue_probe(goal, r, current)
+        {
+            return Some(command);
         }
         self.decision = None;
         if self.passes(goal, current) {
@@ -697,6 +711,9 @@ impl Planner {
             return Some(self.fail(f));
         }
         self.adapt_window(goal, current);
+        if self.check_progress(goal, obs, current) {
+            return None;
+        }
         if let Err(f) = self.decide(goal, obs, estimate, current) {
             return Some(self.fail(f));
         }

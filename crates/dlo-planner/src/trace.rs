@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 use crate::config::Excitation;
 use crate::constraint::ConstraintKind;
 use crate::failure::Failure;
+use crate::recovery::{RecoveryAction, RecoveryReason};
 
 /// The part of the run a sample belongs to.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -125,6 +126,20 @@ pub enum Event {
         from: usize,
         /// Samples in the window after it.
         to: usize,
+    },
+    /// The planner found its steps collapsed or its MSE no longer falling before the
+    /// goal, and did something about it ([`Recovery`](crate::Recovery)).
+    Recovery {
+        /// Samples so far.
+        sample: usize,
+        /// The goal being tracked.
+        goal: usize,
+        /// MSE to the goal then.
+        mse: f64,
+        /// Why.
+        reason: RecoveryReason,
+        /// What it did.
+        action: RecoveryAction,
     },
     /// A fit failed; the previous model (if any) stays in use.
     RefitFailed {

@@ -20,6 +20,71 @@ use dlo_jacobian::Estimator;
 use nalgebra::DVector;
 use serde::{Deserialize, Serialize};
 
+/// The window and the refit period measured in gripper travel
+/// ([`PlannerConfig::travel`](crate::PlannerConfig::travel)), in step bounds `u`.
+///
+/// `n_max` and `t_max` count samples, and a sample is one increment of at most
+/// `sample_increment`: the same `n_max` spans ten times the gripper motion at ten
+/// times the sample increment, and a window that spans far-apart poses averages
+/// local models that no longer describe the cable where it is. Travel does not
+/// depend on the sample increment. With a travel window the planner keeps only the
+/// newest samples whose commanded increments (scaled norms) add up to at most
+/// `window * u`, and refits once the grippers have been commanded `refit * u` since
+/// the last fit; `n_max` and `t_max` are then only caps (whichever comes first).
+///
+/// The defaults are the thesis's Task C window, in travel: 5 000 samples of 0.05 mm
+/// are 250 mm, 50 step bounds of 5 mm, and a refit every 1 000 samples is one every
+/// 10 step bounds. With them a plant sampled in 0.5 mm increments gets the same
+/// window as one sampled in 0.05 mm increments.
+///
+/// ```
+/// use dlo_planner::TravelWindow;
+///
+/// let travel = TravelWindow::default();
+/// assert_eq!((travel.window, travel.refit), (50.0, 10.0));
+/// // With u = 5 mm: a window of 250 mm of gripper travel, a refit every 50 mm.
+/// assert_eq!(travel.window * 5.0, 250.0);
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct TravelWindow {
+    /// The window's length in gripper travel, in step bounds (finite, > 0). Default 50.
+    pub window: f64,
+    /// The refit period in gripper travel, in step bounds (finite, > 0). Default 10.
+    pub refit: f64,
+}
+
+impl Default for TravelWindow {
+    fn default() -> Self {
+        Self {
+            window: 50.0,
+            refit: 10.0,
+        }
+    }
+}
+
+impl TravelWindow {
+    /// The relative slack within which a sum of increments counts as equal to a
+    /// travel limit: `n` increments of exactly `sample_increment` add up to
+    /// `n * sample_increment` only up to rounding, and such a window must keep its
+    /// `n` samples.
+    pub(crate) const ROUNDING: f64 = 1e-9;
+
+    /// The first rule this breaks, as `(field, value, rule)`.
+    pub(crate) fn check(&self) -> Option<(&'static str, String, &'static str)> {
+        for (field, value) in [("travel.window", self.window), ("travel.refit", self.refit)] {
+            if !(value.is_finite() && value > 0.0) {
+                return Some((
+                    field,
+                    value.to_string(),
+                    "must be finite and > 0 (step bounds)",
+                ));
+            }
+        }
+        None
+    }
+}
+
 /// How the sample window's length is chosen ([`PlannerConfig::window`](crate::PlannerConfig::window)).
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
 pub enum WindowRule {

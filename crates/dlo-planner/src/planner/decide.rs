@@ -3,14 +3,15 @@
 
 use dlo_jacobian::Estimator;
 use nalgebra::DVector;
-use tracing::{debug, info};
+use tracing::debug;
 
-use super::{Decision, Planner, ZERO_STEP_RELATIVE};
+use super::{Decision, Planner};
 use crate::decision::{
     BLOCKED_RELATIVE, ConstrainedDecision, DecisionError, DecisionProblem, DecisionRule,
 };
 use crate::failure::{EstimatorStage, Failure};
 use crate::observation::Observation;
+use crate::recovery::RecoveryReason;
 use crate::trace::Event;
 
 impl Planner {
@@ -31,21 +32,12 @@ impl Planner {
             .estimator
             .propose(dc.as_slice())
             .map_err(|e| self.estimator_failure(EstimatorStage::Propose, &e))?;
-        let u = self.config.step_bound;
-        if self.config.refit_on_zero_step
-            && self.since_refit > 0
-            && let Some(dr) = &proposal
-            && self.scaled_norm(dr) <= ZERO_STEP_RELATIVE * u
+        let zero = self.config.zero_step * self.zero_step_reference(&dc);
+        if let Some(dr) = &proposal
+            && self.scaled_norm(dr) <= zero
+            && self.zero_step_refit(goal, current, self.scaled_norm(dr))
         {
-            // A stale model's stationary point: fit the window again before giving up.
-            info!(
-                goal,
-                sample = self.samples_total,
-                mse = current,
-                "zero step: fitting the model again"
-            );
-            self.since_refit = 0;
-            self.refit(Some(goal), current).ok();
+            // A stale model's stationary point: decide with the window fitted again.
             proposal = self
                 .estimator
                 .propose(dc.as_slice())
@@ -64,7 +56,13 @@ impl Planner {
         }
         let proposed_norm = self.scaled_norm(&dr);
         // `dr` is finite, so the norm is not NaN.
-        if proposed_norm <= ZERO_STEP_RELATIVE * u {
+        if proposed_norm <= zero {
+            let reason = RecoveryReason::ZeroStep {
+                norm: proposed_norm,
+            };
+            if self.start_probe(goal, obs, current, reason) {
+                return Ok(());
+            }
             return Err(Failure::ZeroStep {
                 goal,
                 norm: proposed_norm,
@@ -104,6 +102,29 @@ impl Planner {
             remaining: increments,
         });
         Ok(())
+    }
+
+    /// What a zero step is measured against: the step bound, or the longest step the
+    /// model could propose for the error `dc` if it were all in the model's range
+    /// (`‖S⁻¹ G‖_F ‖dc‖`, scaled), when that is shorter: near a goal with a fine
+    /// threshold a short step is the right one.
+    fn zero_step_reference(&self, dc: &DVector<f64>) -> f64 {
+        let u = self.config.step_bound;
+        let Some(g) = self.estimator.inverse() else {
+            return u;
+        };
+        let gain = g
+            .row_iter()
+            .zip(&self.scales)
+            .map(|(row, s)| row.norm_squared() / (s * s))
+            .sum::<f64>()
+            .sqrt();
+        let longest = gain * dc.norm();
+        if longest.is_finite() {
+            u.min(longest)
+        } else {
+            u
+        }
     }
 
     /// The thesis's bound (eq. 2.12): scaled down to norm `u`, or up to the minimum

@@ -22,6 +22,14 @@ pub(super) struct GoalProgress {
     pub(super) stall_reference_sample: usize,
     /// The lowest MSE seen on it.
     pub(super) best_mse: f64,
+    /// The MSE the recovery's no-progress count measures decisions against.
+    pub(super) recovery_reference: f64,
+    /// Decisions in a row that did not improve on `recovery_reference`.
+    pub(super) without_progress: usize,
+    /// Probes made for it.
+    pub(super) probes: usize,
+    /// Refits made for it because of a zero step.
+    pub(super) zero_step_refits: usize,
 }
 
 impl Default for GoalProgress {
@@ -34,6 +42,10 @@ impl Default for GoalProgress {
             stall_reference: f64::INFINITY,
             stall_reference_sample: 0,
             best_mse: f64::INFINITY,
+            recovery_reference: f64::INFINITY,
+            without_progress: 0,
+            probes: 0,
+            zero_step_refits: 0,
         }
     }
 }
@@ -81,7 +93,7 @@ impl Planner {
                 // The prior may be the model now, without a fit having succeeded.
                 self.update_prediction_model();
             }
-            self.since_refit = 0;
+            self.reset_refit_clock();
         }
         info!(
             goal,
@@ -146,6 +158,7 @@ impl Planner {
             return;
         }
         self.window.drop_oldest(from - to);
+        self.sync_travel();
         info!(
             sample = self.samples_total,
             goal,
@@ -163,7 +176,7 @@ impl Planner {
         });
         let fit = self.estimator.refit_afresh(&self.window);
         self.fitted(fit, Some(goal), current).ok();
-        self.since_refit = 0;
+        self.reset_refit_clock();
     }
 
     pub(super) fn stall_failure(&self, goal: usize, current: f64) -> Option<Failure> {

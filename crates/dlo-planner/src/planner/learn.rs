@@ -11,6 +11,7 @@ use crate::failure::{EstimatorStage, Failure};
 use crate::observation::Observation;
 use crate::shape::{SampleSource, UpdateStats};
 use crate::trace::{Event, SampleRecord};
+use crate::window::TravelWindow;
 
 impl Planner {
     pub(super) fn record_sample(
@@ -49,6 +50,9 @@ impl Planner {
             dc.as_slice(),
         )
         .map_err(|e| self.estimator_failure(EstimatorStage::Observe, &e))?;
+        let travelled = self.scaled_norm(&DVector::from_column_slice(&issued.commanded));
+        self.travel.push_back(travelled);
+        self.sync_travel();
         let tracking = matches!(self.phase, Phase::Tracking { .. });
         let index = self.samples_total;
         self.samples_total += 1;
@@ -86,8 +90,9 @@ impl Planner {
                 .map_or(0.0, |s| s.min_relative_improvement);
             self.progress.sample(current, rel);
             self.since_refit += 1;
-            if self.since_refit >= self.config.t_max {
-                self.since_refit = 0;
+            self.travel_since_refit += travelled;
+            if self.refit_due() {
+                self.reset_refit_clock();
                 // A failed periodic fit keeps the previous model (recorded in the
                 // trace); with no model at all, the next decision fails.
                 self.refit(Some(goal), current).ok();
@@ -96,9 +101,58 @@ impl Planner {
         Ok(())
     }
 
-    /// Fits the model on the window. `Err` only if it failed *and* no earlier model
-    /// is left to use.
+    /// Whether the periodic refit is due: `t_max` samples, or the travel rule's
+    /// refit period, since the last fit.
+    fn refit_due(&self) -> bool {
+        let travelled = self.config.travel.is_some_and(|t| {
+            let period = t.refit * self.config.step_bound;
+            self.travel_since_refit >= period * (1.0 - TravelWindow::ROUNDING)
+        });
+        self.since_refit >= self.config.t_max || travelled
+    }
+
+    /// Starts the refit period over (after any fit).
+    pub(super) fn reset_refit_clock(&mut self) {
+        self.since_refit = 0;
+        self.travel_since_refit = 0.0;
+    }
+
+    /// Drops the travel of samples no longer in the window (evicted or cut): the
+    /// window and `travel` hold the same newest samples.
+    pub(super) fn sync_travel(&mut self) {
+        while self.travel.len() > self.window.len() {
+            self.travel.pop_front();
+        }
+    }
+
+    /// Cuts the window to the travel rule's length ([`TravelWindow::window`] step
+    /// bounds of the newest samples), before a fit: the window is read only then.
+    fn apply_travel_window(&mut self) {
+        let Some(rule) = self.config.travel else {
+            return;
+        };
+        self.sync_travel();
+        let limit = rule.window * self.config.step_bound * (1.0 + TravelWindow::ROUNDING);
+        let (mut sum, mut kept) = (0.0, 0usize);
+        for &norm in self.travel.iter().rev() {
+            if sum + norm > limit {
+                break;
+            }
+            sum += norm;
+            kept += 1;
+        }
+        let len = self.window.len();
+        let kept = kept.max(1).min(len);
+        if kept < len {
+            self.window.drop_oldest(len - kept);
+            self.sync_travel();
+        }
+    }
+
+    /// Fits the model on the window (cut to the travel rule's length first). `Err`
+    /// only if it failed *and* no earlier model is left to use.
     pub(super) fn refit(&mut self, goal: Option<usize>, current: f64) -> Result<(), JacobianError> {
+        self.apply_travel_window();
         let fit = self.estimator.refit(&self.window);
         self.fitted(fit, goal, current)
     }

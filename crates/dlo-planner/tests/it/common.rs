@@ -290,7 +290,8 @@ pub fn two_goal_linear_run() -> (Linear, Vec<f64>, PlannerConfig) {
 
 /// The complex-square plant's run from `polar(10, 0)` to the shape at
 /// `polar(10, 150)` (eps 1e-4): a square of initial waypoints, decisions of at most 2
-/// in samples of 0.25, `n_max` 60, at most 20 000 samples for the goal.
+/// in samples of 0.25, `n_max` 60, at most 20 000 samples for the goal, with the
+/// thesis's rules ([`PlannerConfig::thesis_rules`]).
 pub fn complex_square_config(t_max: usize, refit_on_zero_step: bool) -> PlannerConfig {
     let start = polar(10.0, 0.0);
     let goal = Goal::new(complex_square_cable(&polar(10.0, 150.0)), 1e-4);
@@ -303,7 +304,8 @@ pub fn complex_square_config(t_max: usize, refit_on_zero_step: bool) -> PlannerC
         step_bound: 2.0,
         sample_increment: 0.25,
     };
-    let mut c = PlannerConfig::new(vec![goal], initial, steps);
+    // The thesis's rules: these runs show what Algorithm 2 does as written.
+    let mut c = PlannerConfig::new(vec![goal], initial, steps).thesis_rules();
     c.t_max = t_max;
     c.refit_on_zero_step = refit_on_zero_step;
     c.n_max = 60;

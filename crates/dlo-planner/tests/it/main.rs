@@ -13,4 +13,5 @@ mod noise;
 mod nonlinear;
 mod prior;
 mod real_estimators;
+mod recovery;
 mod trace_retention;

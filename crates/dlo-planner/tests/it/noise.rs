@@ -102,12 +102,19 @@ fn run(filter: ShapeFilterConfig, plant: &mut MapPlant) -> dlo_planner::Outcome 
 fn the_shape_estimate_reaches_what_the_raw_observations_cannot() {
     let mut raw_plant = tracked(1, 0.0, 0);
     let raw = run(ShapeFilterConfig::default(), &mut raw_plant);
-    // The observed MSE cannot fall below about 3 sigma^2 = 0.75 > eps.
+    // The observed MSE cannot fall below about 3 sigma^2 = 0.75 > eps: the run stalls,
+    // or, once its recoveries are spent, the model's step at the noise floor is zero.
     assert!(!raw.is_done(), "{:?}", raw.result);
-    assert!(matches!(
-        raw.result,
-        Err(Failure::Stalled { .. } | Failure::GoalBudgetExhausted { .. })
-    ));
+    assert!(
+        matches!(
+            raw.result,
+            Err(Failure::Stalled { .. }
+                | Failure::GoalBudgetExhausted { .. }
+                | Failure::ZeroStep { .. })
+        ),
+        "{:?}",
+        raw.result
+    );
 
     for seed in 1..=3 {
         let mut plant = tracked(seed, 0.0, 0);

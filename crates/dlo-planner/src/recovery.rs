@@ -1,0 +1,157 @@
+//! The recovery from false fixed points: what triggers it, what it does, and its
+//! settings ([`PlannerConfig::recovery`](crate::PlannerConfig::recovery)).
+//!
+//! A local model fitted on samples from far-apart poses can give `G e ≈ 0` while the
+//! goal is far: it still predicts local motion, but the error `e` lies where its
+//! average over the window's poses says the grippers have no effect. The thesis's
+//! law then commands ever smaller decisions, each a full plant move and settle, and
+//! refitting the same window changes nothing. The planner detects this in two ways:
+//!
+//! - **a zero step**: the proposal's (scaled) norm is at most
+//!   [`PlannerConfig::zero_step`](crate::PlannerConfig::zero_step) times the step
+//!   bound `u` ([`RecoveryReason::ZeroStep`]);
+//! - **no progress**: [`Recovery::patience`] decisions in a row have not lowered the
+//!   goal's MSE by [`Recovery::min_relative_improvement`] ([`RecoveryReason::NoProgress`]).
+//!
+//! It then finds a way down instead of refitting the same window:
+//!
+//! 1. **A probe** ([`RecoveryAction::Probe`]): a small motion of each DOF in turn,
+//!    out by [`Recovery::probe`] step bounds and back, so that the samples excite
+//!    every direction at the grippers' current pose. A DOF whose probe would leave
+//!    its limits goes the other way; one whose probe breaks one of the observation's
+//!    linear constraints in both directions is not probed.
+//! 2. **A local fit** ([`RecoveryAction::LocalFit`]): the window is cut to the probe's
+//!    samples and those of the last [`Recovery::local_travel`] step bounds of travel
+//!    before it, and the model is fitted afresh on them
+//!    ([`Estimator::refit_afresh`](dlo_jacobian::Estimator::refit_afresh)). With an
+//!    inverse model this is the plant's own Gauss–Newton step at this pose: the
+//!    probe's `dC = A dR` with `dR` of full rank gives `G = A⁺`. The window then
+//!    grows again from there.
+//!
+//! A zero step first refits the window once if samples came in since the last fit
+//! ([`RecoveryAction::Refit`], free in samples: the thesis's stale model between two
+//! periodic refits). Every recovery is an [`Event::Recovery`](crate::Event::Recovery)
+//! with its reason. At most [`Recovery::max_per_goal`] probes are made per goal;
+//! after that a zero step ends the run with
+//! [`Failure::ZeroStep`](crate::Failure::ZeroStep) and a plateau with the stall test,
+//! so refits per goal stay bounded.
+
+use serde::{Deserialize, Serialize};
+
+/// Settings of the recovery from false fixed points (see the module documentation).
+///
+/// ```
+/// use dlo_planner::Recovery;
+///
+/// let recovery = Recovery::default();
+/// assert_eq!(recovery.patience, 4);
+/// assert_eq!(recovery.probe, 0.2); // step bounds: 1 mm with u = 5 mm
+/// ```
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct Recovery {
+    /// Decisions in a row without progress that trigger a probe (at least 1).
+    /// Default 4.
+    pub patience: usize,
+    /// The relative MSE decrease that counts as progress, in `[0, 1)`. Default 0.01.
+    pub min_relative_improvement: f64,
+    /// The probe's amplitude per DOF, in step bounds (scaled norm; finite, in
+    /// `(0, 1]`). Default 0.2.
+    pub probe: f64,
+    /// Travel before the probe whose samples the local fit keeps, in step bounds
+    /// (finite, `>= 0`). Default 2.
+    pub local_travel: f64,
+    /// Most probes per goal (at least 1). Default 8.
+    pub max_per_goal: usize,
+}
+
+impl Default for Recovery {
+    fn default() -> Self {
+        Self {
+            patience: 4,
+            min_relative_improvement: 0.01,
+            probe: 0.2,
+            local_travel: 2.0,
+            max_per_goal: 8,
+        }
+    }
+}
+
+impl Recovery {
+    /// The first rule this breaks, as `(field, value, rule)`.
+    pub(crate) fn check(&self) -> Option<(&'static str, String, &'static str)> {
+        if self.patience == 0 {
+            return Some(("recovery.patience", "0".into(), "must be at least 1"));
+        }
+        let r = self.min_relative_improvement;
+        if !(r.is_finite() && (0.0..1.0).contains(&r)) {
+            return Some((
+                "recovery.min_relative_improvement",
+                r.to_string(),
+                "must lie in [0, 1)",
+            ));
+        }
+        if !(self.probe.is_finite() && self.probe > 0.0 && self.probe <= 1.0) {
+            return Some((
+                "recovery.probe",
+                self.probe.to_string(),
+                "must lie in (0, 1] (step bounds)",
+            ));
+        }
+        if !(self.local_travel.is_finite() && self.local_travel >= 0.0) {
+            return Some((
+                "recovery.local_travel",
+                self.local_travel.to_string(),
+                "must be finite and >= 0 (step bounds)",
+            ));
+        }
+        if self.max_per_goal == 0 {
+            return Some(("recovery.max_per_goal", "0".into(), "must be at least 1"));
+        }
+        None
+    }
+}
+
+/// Why the planner started a recovery ([`Event::Recovery`](crate::Event::Recovery)).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum RecoveryReason {
+    /// The model's proposal was a zero step.
+    ZeroStep {
+        /// Its (scaled) norm.
+        norm: f64,
+    },
+    /// No progress over the last decisions.
+    NoProgress {
+        /// Decisions in a row without progress.
+        decisions: usize,
+        /// The MSE they failed to improve on.
+        reference_mse: f64,
+    },
+}
+
+/// What a recovery did ([`Event::Recovery`](crate::Event::Recovery)).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum RecoveryAction {
+    /// The model was fitted again on the window (a
+    /// [`Refit`](crate::Event::Refit) or [`RefitFailed`](crate::Event::RefitFailed)
+    /// follows).
+    Refit,
+    /// A probe began.
+    Probe {
+        /// DOF probed (those whose probe breaks a constraint both ways are left out).
+        dofs: usize,
+        /// Samples it is driven in.
+        samples: usize,
+        /// Probes made for this goal, this one included.
+        count: usize,
+    },
+    /// The probe ended: the window was cut to its local samples and the model fitted
+    /// afresh on them (a [`Refit`](crate::Event::Refit) or
+    /// [`RefitFailed`](crate::Event::RefitFailed) follows).
+    LocalFit {
+        /// Samples in the window before the cut.
+        from: usize,
+        /// Samples in it after.
+        to: usize,
+    },
+}
