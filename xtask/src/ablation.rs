@@ -17,7 +17,9 @@ use anyhow::{Context, Result, bail};
 use dlo_planner::{AdaptiveWindow, ConstrainedDecision, DecisionRule, PriorUse, WindowRule};
 use dlo_scenario::output::{CsvTable, write_atomic};
 use dlo_scenario::plot::{self, MseSeries};
-use dlo_scenario::spec::{EstimatorSpec, NoiseSpec, PriorSpec, RigiditySpec};
+use dlo_scenario::spec::{
+    EstimatorSpec, NoiseSpec, PriorSpec, RecoverySpec, RigiditySpec, TravelSpec,
+};
 use dlo_scenario::{RunOptions, Summary};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
@@ -110,9 +112,9 @@ impl Ord for Noise {
 }
 
 /// What every cell of a grid shares besides its axes: the tracker's errors of the
-/// noisy cells besides their level (`--outliers`, `--missing`) and the goal test
-/// (`--goal-test`).
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+/// noisy cells besides their level (`--outliers`, `--missing`), the goal test
+/// (`--goal-test`) and the recovery (`--recovery`).
+#[derive(Debug, Clone, Copy, PartialEq)]
 pub(crate) struct SharedSettings {
     /// Outlier fraction and magnitude.
     pub(crate) outliers: (f64, f64),
@@ -120,6 +122,21 @@ pub(crate) struct SharedSettings {
     pub(crate) missing: f64,
     /// When the goal is tested (`None`: the scenario's).
     pub(crate) goal_test: Option<dlo_planner::GoalTest>,
+    /// Whether the planner recovers from false fixed points (`--recovery`; the
+    /// default, as in the scenarios).
+    pub(crate) recovery: bool,
+}
+
+impl Default for SharedSettings {
+    /// No outliers, nothing hidden, each scenario's goal test, the recovery on.
+    fn default() -> Self {
+        Self {
+            outliers: (0.0, 0.0),
+            missing: 0.0,
+            goal_test: None,
+            recovery: true,
+        }
+    }
 }
 
 impl Cell {
@@ -427,6 +444,10 @@ fn run_cell_inner(
         skip_initial_motions: prior.is_some(),
         prior,
         goal_test: extras.goal_test,
+        // The grid is the thesis's study of n_max and t_max, which count samples: the
+        // travel window would cap both.
+        travel: Some(TravelSpec::Off),
+        recovery: (!extras.recovery).then_some(RecoverySpec::Off),
     };
     let record = dlo_scenario::run(&loaded, &opts, &mut |_| {})?;
     let s: &Summary = &record.summary;

@@ -97,6 +97,10 @@ struct AblationArgs {
     /// Fraction of the points hidden in each observation of the noisy cells.
     #[arg(long, default_value_t = 0.0)]
     missing: f64,
+    /// The recovery from false fixed points: `on` (the default) or `off` (the
+    /// thesis's algorithm: a zero step ends the run, a plateau the stall test).
+    #[arg(long, default_value = "on")]
+    recovery: String,
 }
 
 #[derive(Subcommand)]
@@ -171,6 +175,11 @@ fn run_ablation(args: AblationArgs) -> Result<()> {
             Some("decisions") => Some(dlo_planner::GoalTest::Decisions),
             Some("every-sample") => Some(dlo_planner::GoalTest::EverySample),
             Some(other) => bail!("--goal-test `{other}`: expected decisions or every-sample"),
+        },
+        recovery: match args.recovery.as_str() {
+            "on" => true,
+            "off" => false,
+            other => bail!("--recovery `{other}`: expected on or off"),
         },
     };
 

@@ -10,7 +10,7 @@ use std::process::ExitCode;
 use std::time::Duration;
 
 use clap::{Parser, Subcommand};
-use dlo_scenario::spec::{EstimatorSpec, NoiseSpec};
+use dlo_scenario::spec::{EstimatorSpec, NoiseSpec, RecoverySpec, TravelSpec};
 use dlo_scenario::{LoadedScenario, Progress, RunOptions, ScenarioError, WriteOptions};
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
 
@@ -115,6 +115,16 @@ struct RunArgs {
     /// every sample, stopping a decision where the goal is reached).
     #[arg(long)]
     goal_test: Option<GoalTestArg>,
+    /// The window and refit period in gripper travel, in place of the scenario's:
+    /// `on` (50 and 10 step bounds, n_max and t_max only caps) or `off` (the
+    /// thesis's windows in samples alone).
+    #[arg(long)]
+    travel: Option<Switch>,
+    /// The recovery from false fixed points, in place of the scenario's: `on` (a
+    /// probe and a local fit when the steps collapse or the MSE stops falling) or
+    /// `off` (a zero step ends the run, a plateau the stall test).
+    #[arg(long)]
+    recovery: Option<Switch>,
     /// Let the simulated gripper slide along an obstacle it is driven into,
     /// instead of refusing the move (`simulator.slide_along_obstacles`).
     #[arg(long)]
@@ -222,6 +232,8 @@ fn run(args: RunArgs) -> Result<ExitCode, ScenarioError> {
         prior,
         no_initial_motions,
         goal_test,
+        travel,
+        recovery,
         slide,
         no_animation,
         #[cfg(feature = "rerun")]
@@ -247,6 +259,14 @@ fn run(args: RunArgs) -> Result<ExitCode, ScenarioError> {
         prior: prior.map(PriorArg::spec),
         skip_initial_motions: no_initial_motions,
         goal_test: goal_test.map(GoalTestArg::rule),
+        travel: travel.map(|on| match on {
+            Switch::On => TravelSpec::On(dlo_planner::TravelWindow::default()),
+            Switch::Off => TravelSpec::Off,
+        }),
+        recovery: recovery.map(|on| match on {
+            Switch::On => RecoverySpec::On(dlo_planner::Recovery::default()),
+            Switch::Off => RecoverySpec::Off,
+        }),
         ..RunOptions::default()
     };
     let mut loaded = dlo_scenario::load(&scenario)?;
@@ -357,6 +377,13 @@ impl WindowArg {
             }
         }
     }
+}
+
+/// `--travel`, `--recovery`.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum Switch {
+    On,
+    Off,
 }
 
 /// `--goal-test`.

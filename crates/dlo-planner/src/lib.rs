@@ -53,7 +53,10 @@
 //! along the straight line from the observed configuration to each waypoint (or
 //! along the dithered path, with an excitation).
 //! **`t_max`, `n_max`, the budgets and the stall window all count samples**, not
-//! decisions. A sample is formed from two consecutive observations around a move,
+//! decisions. Since a sample's length is the plant's choice, the default window and
+//! refit period are measured in gripper travel instead ([`PlannerConfig::travel`],
+//! [`TravelWindow`]: 50 and 10 step bounds of commanded motion), with `n_max` and
+//! `t_max` as caps; [`PlannerConfig::thesis_rules`] counts samples alone. A sample is formed from two consecutive observations around a move,
 //! using the *observed* gripper configurations: `dr = r_new - r_old`,
 //! `dc = c_new - c_old`. A plant that executes something else than the command is
 //! therefore recorded truthfully.
@@ -93,9 +96,19 @@
 //!   ([`Goal::forbidden`]).
 //! - [`Failure::Estimator`]: the estimator failed with no earlier good model (a
 //!   failed periodic refit just keeps the previous model and is logged in the trace).
-//! - [`Failure::ZeroStep`]: the model proposes no motion at all, also after it was
-//!   fitted again on the samples since its last fit
-//!   ([`PlannerConfig::refit_on_zero_step`]).
+//! - [`Failure::ZeroStep`]: the model proposes no motion (at most
+//!   [`PlannerConfig::zero_step`] of the step bound), also after it was fitted again
+//!   on the samples since its last fit ([`PlannerConfig::refit_on_zero_step`]) and
+//!   after the goal's recoveries ([`PlannerConfig::recovery`]) are spent.
+//!
+//! # False fixed points
+//!
+//! A model fitted on samples from far-apart poses can propose `G e ≈ 0` while the goal
+//! is far. With [`PlannerConfig::recovery`] (on by default, [`Recovery`]) a zero step
+//! or a run of decisions without progress starts a probe of every DOF, out and back,
+//! and a fit afresh on the probe's samples and the last few step bounds of travel: a
+//! local model at the grippers' pose. Each is an [`Event::Recovery`] with its
+//! [`RecoveryReason`]; probes per goal are bounded.
 //! - [`Failure::Infeasible`], [`Failure::Blocked`], [`Failure::DecisionSolver`]: the
 //!   constrained decision has no admissible increment, none towards the goal, or its
 //!   solver stopped; [`Failure::InvalidConstraints`]: malformed constraints.

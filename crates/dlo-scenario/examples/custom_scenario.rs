@@ -94,7 +94,7 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     }
     // 3. A scenario changed in code is checked by `validate`, with the same errors.
     let mut changed = loaded.scenario.clone();
-    changed.planner.n_max = 0;
+    changed.planner.n_max = Some(0);
     match dlo_scenario::validate(&changed) {
         Err(e @ ScenarioError::Invalid { .. }) => println!("n_max = 0, set in code:\n  {e}"),
         other => return Err(format!("n_max = 0 gave {other:?}").into()),

@@ -600,11 +600,11 @@ fn validate_goals(goals: &GoalsSpec, m: usize) -> Result<(), ScenarioError> {
 }
 
 fn validate_planner(p: &PlannerSpec, m: usize) -> Result<(), ScenarioError> {
-    if p.n_max == 0 {
-        return Err(invalid("planner.n_max", p.n_max, "must be at least 1"));
+    if p.n_max == Some(0) {
+        return Err(invalid("planner.n_max", 0, "must be at least 1"));
     }
-    if p.t_max == 0 {
-        return Err(invalid("planner.t_max", p.t_max, "must be at least 1"));
+    if p.t_max == Some(0) {
+        return Err(invalid("planner.t_max", 0, "must be at least 1"));
     }
     positive("planner.step_bound", p.step_bound)?;
     positive("planner.sample_increment", p.sample_increment)?;
@@ -813,14 +813,14 @@ fn validate_sizes(s: &Scenario, m: usize) -> Result<(), ScenarioError> {
     let p = &s.planner;
     at_most(
         "planner.n_max",
-        p.n_max,
+        p.n_max_or_default(),
         limits::MAX_SAMPLES,
         "the largest sample budget; a larger window never fills",
     )?;
     let budget = p
         .max_samples_total
         .unwrap_or(dlo_planner::PlannerConfig::DEFAULT_MAX_SAMPLES_TOTAL);
-    limits::window_memory(p.n_max, budget, m, s.tracking_points)?;
+    limits::window_memory(p.n_max_or_default(), budget, m, s.tracking_points)?;
     let d = 3 * s.tracking_points;
     if matches!(p.estimator, EstimatorSpec::InverseLeastSquares(_))
         && d > dlo_jacobian::InverseLeastSquares::MAX_D

@@ -52,6 +52,10 @@ pub struct RunOptions {
     pub skip_initial_motions: bool,
     /// When the goal is tested (`PlannerSpec::goal_test`).
     pub goal_test: Option<dlo_planner::GoalTest>,
+    /// The travel window (`PlannerSpec::travel`).
+    pub travel: Option<crate::spec::TravelSpec>,
+    /// The recovery from false fixed points (`PlannerSpec::recovery`).
+    pub recovery: Option<crate::spec::RecoverySpec>,
 }
 
 /// Where a run is, reported to the caller's progress callback.
@@ -165,8 +169,8 @@ pub fn check(loaded: &LoadedScenario) -> Result<String, ScenarioError> {
         s.obstacles.len(),
         goals,
         s.planner.estimator.name(),
-        s.planner.n_max,
-        s.planner.t_max,
+        s.planner.n_max_or_default(),
+        s.planner.t_max_or_default(),
         sim.last_iterations()
     ))
 }
@@ -292,8 +296,17 @@ fn planner_for(
         sample_increment: p.sample_increment,
     };
     let mut config = PlannerConfig::new(goals, paths, steps);
-    config.n_max = opts.n_max.unwrap_or(p.n_max);
-    config.t_max = opts.t_max.unwrap_or(p.t_max);
+    config.n_max = opts.n_max.unwrap_or(p.n_max_or_default());
+    config.t_max = opts.t_max.unwrap_or(p.t_max_or_default());
+    if let Some(travel) = opts.travel.or(p.travel) {
+        config.travel = travel.rule();
+    }
+    if let Some(recovery) = opts.recovery.or(p.recovery) {
+        config.recovery = recovery.rule();
+    }
+    if let Some(zero) = p.zero_step {
+        config.zero_step = zero;
+    }
     if let Some(b) = opts.refit_on_zero_step.or(p.refit_on_zero_step) {
         config.refit_on_zero_step = b;
     }
@@ -339,11 +352,26 @@ fn planner_for(
     }
     let spec = opts.estimator.as_ref().unwrap_or(&p.estimator);
     let estimator = estimator_for(spec, scales, sim)?;
-    Planner::new(config, estimator).map_err(|e| ScenarioError::Invalid {
-        field: "planner".into(),
-        value: s.name.clone(),
-        rule: e.to_string(),
-    })
+    Planner::new(config, estimator).map_err(planner_error)
+}
+
+/// The planner's refusal of a configuration, with the field named as the scenario's
+/// (`planner.window.keep`), not the scenario's name as the value.
+fn planner_error(e: dlo_planner::ConfigError) -> ScenarioError {
+    match e {
+        dlo_planner::ConfigError::InvalidParameter { field, value, rule } => {
+            ScenarioError::Invalid {
+                field: format!("planner.{field}"),
+                value,
+                rule: rule.into(),
+            }
+        }
+        other => ScenarioError::Invalid {
+            field: "planner".into(),
+            value: String::new(),
+            rule: other.to_string(),
+        },
+    }
 }
 
 /// The shape estimate of a scenario that gives none: the tracker's `noise` as its

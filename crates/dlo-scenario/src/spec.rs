@@ -363,10 +363,28 @@ impl EstimatorSpec {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct PlannerSpec {
-    /// Window capacity: the most samples kept.
-    pub n_max: usize,
-    /// Re-fit interval, in samples.
-    pub t_max: usize,
+    /// Window capacity: the most samples kept. Absent: the planner's default
+    /// (`PlannerConfig::DEFAULT_N_MAX`, only a cap beside the travel window).
+    #[serde(default)]
+    pub n_max: Option<usize>,
+    /// Re-fit interval, in samples. Absent: the planner's default
+    /// (`PlannerConfig::DEFAULT_T_MAX`, only a cap beside the travel refit period).
+    #[serde(default)]
+    pub t_max: Option<usize>,
+    /// The window and the refit period in gripper travel (`PlannerConfig::travel`):
+    /// `On(window: .., refit: ..)` in step bounds (`dlo_planner::TravelWindow`'s
+    /// fields, both optional) with `n_max` and `t_max` as caps, or `Off` (the
+    /// thesis's windows in samples alone). Absent: `On()`.
+    #[serde(default)]
+    pub travel: Option<TravelSpec>,
+    /// The recovery from false fixed points (`PlannerConfig::recovery`): `On(..)`
+    /// with `dlo_planner::Recovery`'s fields (all optional) or `Off`. Absent: `On()`.
+    #[serde(default)]
+    pub recovery: Option<RecoverySpec>,
+    /// The zero step, as a fraction of the step bound (`PlannerConfig::zero_step`).
+    /// Absent: the planner's default, 0.01.
+    #[serde(default)]
+    pub zero_step: Option<f64>,
     /// Step bound u on the norm of one control decision (eq. 2.12).
     pub step_bound: f64,
     /// Optional minimum norm of a control decision (off by default).
@@ -434,6 +452,44 @@ pub struct PlannerSpec {
     /// unlike the planner library's default.
     #[serde(default)]
     pub goal_test: Option<dlo_planner::GoalTest>,
+}
+
+/// The travel window ([`PlannerSpec::travel`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum TravelSpec {
+    /// The thesis's windows in samples alone.
+    Off,
+    /// The window and the refit period in gripper travel, in step bounds.
+    On(dlo_planner::TravelWindow),
+}
+
+impl TravelSpec {
+    /// The planner's setting.
+    pub fn rule(self) -> Option<dlo_planner::TravelWindow> {
+        match self {
+            Self::Off => None,
+            Self::On(t) => Some(t),
+        }
+    }
+}
+
+/// The recovery from false fixed points ([`PlannerSpec::recovery`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum RecoverySpec {
+    /// None: a zero step ends the run, a plateau the stall test.
+    Off,
+    /// A probe and a local fit when the steps collapse or the MSE stops falling.
+    On(dlo_planner::Recovery),
+}
+
+impl RecoverySpec {
+    /// The planner's setting.
+    pub fn rule(self) -> Option<dlo_planner::Recovery> {
+        match self {
+            Self::Off => None,
+            Self::On(r) => Some(r),
+        }
+    }
 }
 
 /// Where the goals between a scenario's goals come from
@@ -559,6 +615,16 @@ impl Default for RigiditySpec {
 }
 
 impl PlannerSpec {
+    /// The window's capacity: the given `n_max`, else the planner's default.
+    pub fn n_max_or_default(&self) -> usize {
+        self.n_max.unwrap_or(dlo_planner::PlannerConfig::DEFAULT_N_MAX)
+    }
+
+    /// The refit interval in samples: the given `t_max`, else the planner's default.
+    pub fn t_max_or_default(&self) -> usize {
+        self.t_max.unwrap_or(dlo_planner::PlannerConfig::DEFAULT_T_MAX)
+    }
+
     /// The goal test: the given one, else after every sample.
     pub fn goal_test_rule(&self) -> dlo_planner::GoalTest {
         self.goal_test.unwrap_or(dlo_planner::GoalTest::EverySample)
