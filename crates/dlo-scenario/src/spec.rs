@@ -617,12 +617,14 @@ impl Default for RigiditySpec {
 impl PlannerSpec {
     /// The window's capacity: the given `n_max`, else the planner's default.
     pub fn n_max_or_default(&self) -> usize {
-        self.n_max.unwrap_or(dlo_planner::PlannerConfig::DEFAULT_N_MAX)
+        self.n_max
+            .unwrap_or(dlo_planner::PlannerConfig::DEFAULT_N_MAX)
     }
 
     /// The refit interval in samples: the given `t_max`, else the planner's default.
     pub fn t_max_or_default(&self) -> usize {
-        self.t_max.unwrap_or(dlo_planner::PlannerConfig::DEFAULT_T_MAX)
+        self.t_max
+            .unwrap_or(dlo_planner::PlannerConfig::DEFAULT_T_MAX)
     }
 
     /// The goal test: the given one, else after every sample.
