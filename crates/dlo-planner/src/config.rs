@@ -293,7 +293,10 @@ pub struct PlannerConfig {
     /// of the model's longest step for the remaining error instead, when that is
     /// shorter than the step bound (`‖S⁻¹ G‖_F ‖c_D - c_C‖`, `S` the DOF scales): a
     /// short step is then the right one, and only a proposal that sees almost none of
-    /// the error is a zero step. In `[0, 1)`; default 0.01. The thesis's algorithm
+    /// the error is a zero step. While the MSE is within the goal's threshold (the
+    /// goal test held back by the shape estimate's uncertainty) only a vanishing
+    /// proposal is one ([`Self::THESIS_ZERO_STEP`]), and no recovery starts there.
+    /// In `[0, 1)`; default 0.01. The thesis's algorithm
     /// stops only at an exact stationary point ([`Self::THESIS_ZERO_STEP`]).
     #[serde(default = "zero_step_default")]
     pub zero_step: f64,
@@ -302,6 +305,14 @@ pub struct PlannerConfig {
     /// Default `Some(Recovery::default())`; `None` is the thesis's algorithm.
     #[serde(default = "recovery_default")]
     pub recovery: Option<Recovery>,
+    /// The largest observed gripper increment accepted after a move, in sample
+    /// increments (scaled norms): an observation farther than `jump_limit *
+    /// sample_increment` plus the commanded increment from the last one ends the run
+    /// with [`Failure::GripperJump`](crate::Failure::GripperJump) instead of becoming a
+    /// sample (a plant that did not execute the command, or reports a wrong pose).
+    /// Finite and > 0; default 10.
+    #[serde(default = "jump_limit_default")]
+    pub jump_limit: f64,
     /// `u` of eq. 2.12: a control decision `dr = G (c_D - c_C)` with a norm above `u`
     /// is scaled down to norm `u`. In the gripper configuration's units, so there is
     /// no default: [`new`](Self::new) takes it ([`StepSizes`]).
@@ -434,6 +445,10 @@ fn recovery_default() -> Option<Recovery> {
     Some(Recovery::default())
 }
 
+fn jump_limit_default() -> f64 {
+    10.0
+}
+
 /// When the planner tests whether the tracked goal is reached
 /// ([`PlannerConfig::goal_test`]).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -529,6 +544,7 @@ impl PlannerConfig {
             travel: travel_default(),
             zero_step: zero_step_default(),
             recovery: recovery_default(),
+            jump_limit: jump_limit_default(),
             step_bound: steps.step_bound,
             min_step: None,
             sample_increment: steps.sample_increment,
@@ -689,6 +705,7 @@ impl PlannerConfig {
         if let Some((field, value, rule)) = self.travel.as_ref().and_then(TravelWindow::check) {
             return Err(invalid(field, value, rule));
         }
+        positive("jump_limit", self.jump_limit)?;
         if !(self.zero_step.is_finite() && (0.0..1.0).contains(&self.zero_step)) {
             return Err(invalid(
                 "zero_step",

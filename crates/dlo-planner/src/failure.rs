@@ -132,6 +132,23 @@ pub enum Failure {
         /// The entry.
         value: f64,
     },
+    /// The grippers moved much farther between two observations than the planner
+    /// commanded: the plant did not execute the command, or it reports the wrong
+    /// configuration ([`PlannerConfig::jump_limit`](crate::PlannerConfig::jump_limit)).
+    #[error(
+        "the gripper configuration jumped: observed increment of norm {observed:.4} after a \
+         command of norm {commanded:.4} (at most {limit:.4} accepted), sample {samples}"
+    )]
+    GripperJump {
+        /// The observed increment's (scaled) norm.
+        observed: f64,
+        /// The commanded increment's (scaled) norm.
+        commanded: f64,
+        /// The largest accepted.
+        limit: f64,
+        /// Samples before it.
+        samples: usize,
+    },
     /// An observation had the wrong length.
     #[error("observation `{field}` has length {got}, expected {expected}")]
     ObservationShape {

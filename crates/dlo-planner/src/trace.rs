@@ -261,8 +261,9 @@ pub enum TraceRetention {
     /// The most recent records: at least the newest `samples` sample records and
     /// `events` events (both at least 1), and at most twice as many; older ones are
     /// dropped in batches and counted ([`Trace::dropped_samples`]). Memory stays
-    /// bounded however long the run. Summaries that need a whole goal
-    /// ([`Trace::goal_rows`]) see only what is kept.
+    /// bounded however long the run. [`Trace::goal_rows`] is whole all the same;
+    /// the other summaries ([`Trace::refits`], [`Trace::failure`]...) see only what
+    /// is kept.
     Recent {
         /// Sample records kept at least.
         samples: usize,
@@ -334,10 +335,149 @@ fn push_bounded<T>(records: &mut Vec<T>, keep: Option<usize>, record: impl FnOnc
     }
 }
 
+/// The numbers [`Trace::goal_rows`] needs, per goal, tallied from every sample and
+/// event the trace is given (whatever its retention keeps).
+///
+/// Memory: a few numbers per goal and one per fit while it was tracked, and, for
+/// the goal being tracked, the MSEs of its newest two thirds of samples (8 bytes
+/// each): the MSE after a third of a goal's samples is only known once the goal
+/// ends, and every sample from a third of the way on may still become it. A
+/// reached goal keeps its three MSEs and drops the rest, so only the goal being
+/// tracked holds samples, at most
+/// [`max_samples_per_goal`](crate::PlannerConfig::max_samples_per_goal).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(transparent)]
+pub(crate) struct GoalTally {
+    /// Per goal index; a goal without any event or sample yet is `None`.
+    goals: Vec<Option<GoalCounts>>,
+}
+
+/// One goal's tally ([`GoalTally`]).
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+struct GoalCounts {
+    /// The MSE of its first [`Event::GoalStarted`].
+    start_mse: Option<f64>,
+    /// The MSE of its first [`Event::GoalReached`].
+    reached_mse: Option<f64>,
+    /// [`Event::Decision`]s for it.
+    decisions: usize,
+    /// `(samples so far, MSE)` of each fit while it was tracked ([`Event::Refit`]).
+    refit_mse: Vec<(usize, f64)>,
+    /// Its samples so far.
+    samples: usize,
+    /// Index (among the goal's samples) of `tail[0]`.
+    tail_start: usize,
+    /// The MSEs of its samples from `tail_start` on, the ones the 1/3, 2/3 and final
+    /// MSEs may still need; empty once the goal is reached (`frozen`).
+    tail: std::collections::VecDeque<f64>,
+    /// The MSEs after 1/3, 2/3 and all of its samples, fixed when it was reached.
+    frozen: Option<[Option<f64>; 3]>,
+}
+
+impl GoalCounts {
+    /// The MSE after the first `k` of the goal's samples (`k = 0`: at its start).
+    fn after(&self, k: usize) -> Option<f64> {
+        match k.checked_sub(1) {
+            None => self.start_mse,
+            Some(i) => i
+                .checked_sub(self.tail_start)
+                .and_then(|j| self.tail.get(j).copied()),
+        }
+    }
+
+    /// The MSEs after 1/3, 2/3 and all of the goal's samples.
+    fn thirds(&self) -> [Option<f64>; 3] {
+        self.frozen.unwrap_or_else(|| {
+            let n = self.samples;
+            [self.after(n / 3), self.after(2 * n / 3), self.after(n)]
+        })
+    }
+
+    fn sample(&mut self, mse: f64) {
+        if self.frozen.is_some() {
+            // The planner records no sample of a goal after reaching it.
+            return;
+        }
+        self.tail.push_back(mse);
+        self.samples += 1;
+        // The earliest sample any later count may still ask for: the one after
+        // which a third of the goal's samples have passed.
+        let needed = (self.samples / 3).saturating_sub(1);
+        while self.tail_start < needed && self.tail.pop_front().is_some() {
+            self.tail_start += 1;
+        }
+    }
+}
+
+impl GoalTally {
+    /// Whether nothing was tallied (a new trace, or one read from an older file).
+    pub(crate) fn is_empty(&self) -> bool {
+        self.goals.is_empty()
+    }
+
+    /// Goal `goal`'s counts, made on first use.
+    fn counts(&mut self, goal: usize) -> &mut GoalCounts {
+        if self.goals.len() <= goal {
+            self.goals.resize(goal + 1, None);
+        }
+        self.goals[goal].get_or_insert_with(GoalCounts::default)
+    }
+
+    /// A sample taken while tracking `goal`, with its MSE.
+    fn sample(&mut self, goal: usize, mse: f64) {
+        self.counts(goal).sample(mse);
+    }
+
+    /// Counts what `event` says about a goal; other events are ignored.
+    fn event(&mut self, event: &Event) {
+        match *event {
+            Event::GoalStarted { goal, mse, .. } => {
+                self.counts(goal).start_mse.get_or_insert(mse);
+            }
+            Event::Decision { goal, .. } => self.counts(goal).decisions += 1,
+            Event::Refit {
+                sample,
+                goal: Some(goal),
+                mse,
+                ..
+            } => self.counts(goal).refit_mse.push((sample, mse)),
+            Event::GoalReached { goal, mse, .. } => {
+                let counts = self.counts(goal);
+                if counts.reached_mse.is_none() {
+                    counts.reached_mse = Some(mse);
+                    counts.frozen = Some(counts.thirds());
+                    counts.tail = std::collections::VecDeque::new();
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// The row of `goal` (threshold `eps`), if it was started.
+    fn row(&self, goal: usize, eps: f64) -> Option<GoalRow> {
+        let counts = self.goals.get(goal)?.as_ref()?;
+        let start_mse = counts.start_mse?;
+        let [third_mse, two_thirds_mse, last_mse] = counts.thirds();
+        Some(GoalRow {
+            goal,
+            eps,
+            start_mse: Some(start_mse),
+            third_mse,
+            two_thirds_mse,
+            final_mse: counts.reached_mse.or(last_mse),
+            refit_mse: counts.refit_mse.clone(),
+            samples: counts.samples,
+            decisions: counts.decisions,
+            reached: counts.reached_mse.is_some(),
+        })
+    }
+}
+
 /// Everything that happened in a run, serialisable with serde.
 ///
 /// Memory: about `3 m + 10` numbers per sample kept; what is kept is the config's
-/// [`TraceRetention`].
+/// [`TraceRetention`]. The numbers of [`goal_rows`](Self::goal_rows) are kept
+/// whatever it keeps: a few per goal, and one per sample of the goal being tracked.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 pub struct Trace {
     /// The estimator's name.
@@ -372,6 +512,10 @@ pub struct Trace {
     /// Events dropped (or never kept) under the retention.
     #[serde(default)]
     pub dropped_events: usize,
+    /// What [`goal_rows`](Self::goal_rows) is computed from, kept whatever the
+    /// retention (absent in older traces, whose rows come from their records).
+    #[serde(default, skip_serializing_if = "GoalTally::is_empty")]
+    pub(crate) goal_tally: GoalTally,
 }
 
 impl Trace {
@@ -383,14 +527,25 @@ impl Trace {
         }
     }
 
-    /// Records a sample; `record` is called only if it is kept.
-    pub(crate) fn push_sample(&mut self, record: impl FnOnce() -> SampleRecord) {
+    /// Records a sample: its goal's tally first, then the record if the retention
+    /// keeps it.
+    pub(crate) fn push_sample(
+        &mut self,
+        stage: Stage,
+        mse: f64,
+        record: impl FnOnce() -> SampleRecord,
+    ) {
+        if let Stage::Tracking { goal } = stage {
+            self.goal_tally.sample(goal, mse);
+        }
         let keep = self.retention.keep(RecordKind::Sample);
         self.dropped_samples += push_bounded(&mut self.samples, keep, record);
     }
 
-    /// Records an event.
+    /// Records an event: its goal's tally first, then the event if the retention
+    /// keeps it.
     pub(crate) fn push_event(&mut self, event: Event) {
+        self.goal_tally.event(&event);
         let keep = self.retention.keep(RecordKind::Event);
         self.dropped_events += push_bounded(&mut self.events, keep, || event);
     }
@@ -437,7 +592,25 @@ impl Trace {
     }
 
     /// One [`GoalRow`] per goal that was started, in order.
+    ///
+    /// The rows are whole whatever the [`retention`](Self::retention): the trace
+    /// keeps a tally per goal from every sample and event it is given, before the
+    /// retention drops any. A trace read from a file written before the tally
+    /// existed computes them from its records instead.
     pub fn goal_rows(&self) -> Vec<GoalRow> {
+        if self.goal_tally.is_empty() {
+            return self.goal_rows_from_records();
+        }
+        self.eps
+            .iter()
+            .enumerate()
+            .filter_map(|(goal, &eps)| self.goal_tally.row(goal, eps))
+            .collect()
+    }
+
+    /// [`goal_rows`](Self::goal_rows) from the records kept (all of them only with
+    /// [`TraceRetention::Full`]).
+    fn goal_rows_from_records(&self) -> Vec<GoalRow> {
         let mut rows = Vec::new();
         for (goal, &eps) in self.eps.iter().enumerate() {
             let Some(start_mse) = self.events.iter().find_map(|e| match e {
@@ -516,5 +689,165 @@ impl Trace {
             ));
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use dlo_jacobian::{ForwardLeastSquares, ForwardLsConfig};
+
+    use super::*;
+    use crate::{Goal, Observation, Planner, PlannerConfig, Plant, StepSizes};
+
+    /// Two tracking points that move linearly with a 2-DOF gripper.
+    struct Toy([f64; 2]);
+
+    fn points(r: [f64; 2]) -> [f64; 6] {
+        [r[0], r[1], 0.0, 0.5 * r[0], 0.5 * r[1] + 0.1 * r[0], 0.0]
+    }
+
+    impl Plant for Toy {
+        type Error = std::convert::Infallible;
+        fn observe(&mut self) -> Result<Observation, Self::Error> {
+            Ok(Observation::from_slices(&points(self.0), &self.0))
+        }
+        fn apply(&mut self, dr: &[f64]) -> Result<(), Self::Error> {
+            self.0[0] += dr[0];
+            self.0[1] += dr[1];
+            Ok(())
+        }
+    }
+
+    /// A two-goal run of the toy plant keeping what `retention` says.
+    fn toy_run(retention: TraceRetention) -> Trace {
+        let goals = vec![
+            Goal::new(points([12.0, 6.0]), 1e-4),
+            Goal::new(points([-4.0, 9.0]), 1e-4),
+        ];
+        let steps = StepSizes {
+            step_bound: 2.0,
+            sample_increment: 0.25,
+        };
+        let mut config =
+            PlannerConfig::new(goals, vec![vec![vec![1.0, 0.0], vec![1.0, 1.0]]], steps);
+        config.t_max = 7; // periodic refits within each goal
+        config.trace = retention;
+        let estimator = ForwardLeastSquares::new(2, 6, ForwardLsConfig::default()).unwrap();
+        let outcome = Planner::with_estimator(config, estimator)
+            .unwrap()
+            .run(&mut Toy([0.0, 0.0]));
+        assert!(outcome.is_done(), "{:?}", outcome.result);
+        outcome.trace
+    }
+
+    #[test]
+    fn goal_rows_are_whole_whatever_the_retention() {
+        let full = toy_run(TraceRetention::Full);
+        let rows = full.goal_rows();
+        // The tally's rows are the records' rows, and they have something to compare.
+        assert_eq!(rows, full.goal_rows_from_records());
+        assert_eq!(rows.len(), 2);
+        assert!(
+            rows.iter()
+                .all(|r| r.reached && r.samples >= 3 && r.decisions > 0)
+        );
+        assert!(rows.iter().any(|r| !r.refit_mse.is_empty()));
+        for retention in [
+            TraceRetention::Recent {
+                samples: 1,
+                events: 1,
+            },
+            TraceRetention::Off,
+        ] {
+            let bounded = toy_run(retention);
+            assert!(bounded.samples.len() < 2 && bounded.events.len() < 2);
+            // The records alone no longer give the rows; the tally does.
+            assert_ne!(bounded.goal_rows_from_records(), rows);
+            assert_eq!(bounded.goal_rows(), rows, "{retention:?}");
+            assert_eq!(bounded.goal_table_markdown(), full.goal_table_markdown());
+        }
+    }
+
+    fn sample(index: usize, goal: usize, mse: f64) -> SampleRecord {
+        SampleRecord {
+            index,
+            stage: Stage::Tracking { goal },
+            goal,
+            mse,
+            observed_mse: mse,
+            hidden: 0,
+            rejected: 0,
+            commanded: vec![0.0],
+            dr: vec![0.0],
+            r: vec![0.0],
+            clamped: Vec::new(),
+            window_len: 1,
+            evicted: false,
+        }
+    }
+
+    /// Goal 0 started, `n` samples with distinct MSEs, reached or not.
+    fn tallied(retention: TraceRetention, n: usize, reached: bool) -> Trace {
+        let mut trace = Trace::with_retention(retention);
+        trace.eps = vec![0.5, 0.5];
+        trace.push_event(Event::GoalStarted {
+            sample: 0,
+            goal: 0,
+            mse: 100.0,
+        });
+        for k in 0..n {
+            let record = sample(k, 0, 99.0 - k as f64);
+            trace.push_sample(record.stage, record.mse, || record);
+        }
+        if reached {
+            trace.push_event(Event::GoalReached {
+                sample: n,
+                goal: 0,
+                mse: 0.25,
+                samples_in_goal: n,
+                decisions: 0,
+            });
+        }
+        trace
+    }
+
+    #[test]
+    fn the_thirds_of_every_sample_count_are_those_of_the_records() {
+        for n in 0..40 {
+            for reached in [false, true] {
+                let full = tallied(TraceRetention::Full, n, reached);
+                let expected = full.goal_rows_from_records();
+                assert_eq!(expected.len(), 1);
+                assert_eq!(full.goal_rows(), expected, "n = {n}");
+                let off = tallied(TraceRetention::Off, n, reached);
+                assert_eq!(off.goal_rows(), expected, "n = {n}, off");
+                // Only the goal's last two thirds (and one) are held while it runs,
+                // and nothing once it is reached.
+                let counts = off.goal_tally.goals[0].as_ref().unwrap();
+                let held = if reached {
+                    0
+                } else {
+                    n - (n / 3).saturating_sub(1)
+                };
+                assert_eq!(counts.tail.len(), held, "n = {n}");
+            }
+        }
+    }
+
+    #[test]
+    fn a_trace_round_trips_with_its_tally_and_an_old_one_uses_its_records() {
+        let off = tallied(TraceRetention::Off, 10, false);
+        let json = serde_json::to_value(&off).unwrap();
+        let back: Trace = serde_json::from_value(json.clone()).unwrap();
+        assert_eq!(back.goal_rows(), off.goal_rows());
+        assert_eq!(back.goal_rows()[0].samples, 10);
+        // A trace written before the tally: its rows come from its records.
+        let full = tallied(TraceRetention::Full, 10, true);
+        let mut old = serde_json::to_value(&full).unwrap();
+        assert!(old.as_object_mut().unwrap().remove("goal_tally").is_some());
+        assert!(json.get("goal_tally").is_some());
+        let back: Trace = serde_json::from_value(old).unwrap();
+        assert!(back.goal_tally.is_empty());
+        assert_eq!(back.goal_rows(), full.goal_rows());
     }
 }

@@ -54,8 +54,17 @@ pub(crate) fn jacobian(e: &JacobianError) -> PyErr {
     }
 }
 
-/// A planner configuration the planner refused.
+/// A planner configuration the planner refused, its field named as the Python
+/// arguments name it (`prior.grasps` for the library's `prior.geometry.grasps`).
 pub(crate) fn config(e: &ConfigError) -> PyErr {
+    let mut e = e.clone();
+    if let ConfigError::InvalidParameter { field, .. }
+    | ConfigError::DimensionMismatch { field, .. }
+    | ConfigError::TooLarge { field, .. } = &mut e
+        && let Some(rest) = field.strip_prefix("prior.geometry.")
+    {
+        *field = format!("prior.{rest}");
+    }
     value_error(e.to_string())
 }
 

@@ -8,8 +8,11 @@
 //! are `python/dlo/__init__.pyi`.
 //!
 //! - `config`: `dlo.PlannerConfig`, goals and paths from arrays or nested lists;
+//!   `options`: its rules given as a name or a dict (`decision`, `window`, `prior`,
+//!   `shape_filter`), with the scenario layer's defaults;
 //! - `planner`: `dlo.Planner` (`step`, `run`, the trace, the phase) and
-//!   `dlo.Command`;
+//!   `dlo.Command`; `observe`: an observation (points, configuration, contacts,
+//!   visibility, obstacle constraints) from Python values, checked;
 //! - `fit`: `dlo.fit`, one estimator fitted on a batch of samples;
 //! - `scenario`: `dlo.run`, `dlo.check`, `dlo.tasks`;
 //! - `errors`: the exceptions (`ValueError` for bad input, `dlo.PlannerError`,
@@ -27,6 +30,8 @@ mod config;
 mod convert;
 mod errors;
 mod fit;
+mod observe;
+mod options;
 mod planner;
 mod scenario;
 
@@ -47,5 +52,9 @@ fn dlo_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(scenario::check, m)?)?;
     m.add_function(wrap_pyfunction!(scenario::tasks, m)?)?;
     m.add("ESTIMATORS", fit::estimator_names())?;
+    m.add(
+        "EVERY_SAMPLE_GOAL_CONFIDENCE",
+        dlo_scenario::EVERY_SAMPLE_GOAL_CONFIDENCE,
+    )?;
     Ok(())
 }

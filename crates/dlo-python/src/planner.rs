@@ -3,15 +3,17 @@
 
 use std::sync::{Mutex, MutexGuard};
 
-use dlo_planner::{Command, Observation, ObstacleId, Phase, Planner, PlantOperation};
+use dlo_planner::{Command, Observation, Phase, Planner, PlantOperation};
 use numpy::PyArray1;
+use pyo3::exceptions::PyTypeError;
 use pyo3::prelude::*;
-use pyo3::types::{PyDict, PyTuple};
+use pyo3::types::PyDict;
 
 use crate::arrays;
 use crate::config::PyPlannerConfig;
 use crate::convert;
 use crate::errors::{self, PlannerError, value_error};
+use crate::observe::ObservationArgs;
 
 /// A plant error reported from Python, as the library's `Failure::Plant` wants it.
 #[derive(Debug)]
@@ -42,10 +44,16 @@ pub(crate) struct PyCommand {
     /// the initial motions and for `"done"` and `"failed"`.
     #[pyo3(get)]
     goal: Option<usize>,
-    /// The MSE of this observation to the current goal (goal 0 during the initial
-    /// motions); for `"goal_reached"`, the MSE it was reached with.
+    /// The MSE to the current goal (goal 0 during the initial motions) of the shape
+    /// the planner works on: with a tracker's noise set (`tracker_std`,
+    /// `shape_filter`), its filtered estimate of the tracking points; noise-free, the
+    /// observation itself. For `"goal_reached"`, the MSE it was reached with.
     #[pyo3(get)]
     mse: Option<f64>,
+    /// The MSE of the raw observation (its visible points) to the same goal; equal to
+    /// `mse` noise-free with every point visible.
+    #[pyo3(get)]
+    observed_mse: Option<f64>,
     /// The failure's message, for `"failed"`.
     #[pyo3(get)]
     message: Option<String>,
@@ -71,12 +79,13 @@ impl PyCommand {
     fn __repr__(&self, py: Python<'_>) -> String {
         match self.kind {
             "move" => format!(
-                "Command(kind='move', dr={}, goal={}, mse={})",
+                "Command(kind='move', dr={}, goal={}, mse={}, observed_mse={})",
                 self.dr
                     .as_ref()
                     .map_or_else(|| "None".to_owned(), |d| d.bind(py).to_string()),
                 py_opt(self.goal),
-                py_opt(self.mse)
+                py_opt(self.mse),
+                py_opt(self.observed_mse)
             ),
             "goal_reached" => format!(
                 "Command(kind='goal_reached', goal={}, mse={})",
@@ -119,43 +128,19 @@ impl PyPlanner {
             .unwrap_or_else(std::sync::PoisonError::into_inner)
     }
 
-    /// The observation from Python's arrays; shapes are checked here (`ValueError`),
-    /// values by the planner (a non-finite entry fails the run).
-    fn observation(
-        &self,
-        points: &Bound<'_, PyAny>,
-        r: &Bound<'_, PyAny>,
-        contacts: Option<Vec<usize>>,
-        visible: Option<Vec<bool>>,
-    ) -> PyResult<Observation> {
-        let points = arrays::points(points, Some(self.n_t), "points")?;
-        let r = arrays::vector(r, Some(self.m), "r")?;
-        let obs = Observation::from_slices(&points, &r);
-        let obs = match contacts {
-            Some(ids) => obs.with_contacts(ids.into_iter().map(ObstacleId).collect::<Vec<_>>()),
-            None => obs,
-        };
-        match visible {
-            Some(v) if v.len() != self.n_t => {
-                Err(pyo3::exceptions::PyValueError::new_err(format!(
-                    "`visible` has {} flags, expected one per tracking point ({})",
-                    v.len(),
-                    self.n_t
-                )))
-            }
-            Some(v) => Ok(obs.with_visible(v)),
-            None => Ok(obs),
-        }
-    }
-
     /// One step without the GIL, and its command for Python.
     fn step_obs(&self, py: Python<'_>, obs: &Observation) -> PyResult<PyCommand> {
-        let (command, goal, mse) = py.detach(|| {
+        let (command, goal, mse, observed) = py.detach(|| {
             let mut planner = self.lock();
             let command = planner.step(obs);
-            (command, planner.current_goal(), planner.current_mse())
+            (
+                command,
+                planner.current_goal(),
+                planner.current_mse(),
+                planner.observed_mse(),
+            )
         });
-        command_out(py, command, goal, mse)
+        command_out(py, command, goal, mse, observed)
     }
 }
 
@@ -165,12 +150,14 @@ fn command_out(
     command: Command,
     goal: Option<usize>,
     mse: Option<f64>,
+    observed_mse: Option<f64>,
 ) -> PyResult<PyCommand> {
     let mut out = PyCommand {
         kind: "done",
         dr: None,
         goal: None,
         mse,
+        observed_mse,
         message: None,
         failure: None,
     };
@@ -195,26 +182,6 @@ fn command_out(
     Ok(out)
 }
 
-/// `observe()`'s answer: `(points, r)` or `(points, r, contacts)`.
-type Observed<'py> = (Bound<'py, PyAny>, Bound<'py, PyAny>, Option<Vec<usize>>);
-
-fn unpack_observed<'py>(value: &Bound<'py, PyAny>) -> PyResult<Observed<'py>> {
-    let tuple = value.cast::<PyTuple>().map_err(|_| {
-        value_error("`observe()` must return a tuple (points, r) or (points, r, contacts)")
-    })?;
-    match tuple.len() {
-        2 => Ok((tuple.get_item(0)?, tuple.get_item(1)?, None)),
-        3 => Ok((
-            tuple.get_item(0)?,
-            tuple.get_item(1)?,
-            tuple.get_item(2)?.extract()?,
-        )),
-        n => Err(value_error(format!(
-            "`observe()` returned a tuple of {n} items: expected (points, r) or (points, r, contacts)"
-        ))),
-    }
-}
-
 #[pymethods]
 impl PyPlanner {
     /// A planner for `config`, with a new estimator of the configuration's kind.
@@ -233,41 +200,95 @@ impl PyPlanner {
     ///
     /// points: the tracking points, `(N_t, 3)` (or flat `(3 N_t,)`); r: the gripper
     /// configuration, `(m,)`; contacts: the obstacle ids touched now, or None if not
-    /// sensed. After a "move", execute `dr` and step with the new observation; the
-    /// difference is recorded as a sample. A wrong shape raises ValueError and leaves
-    /// the planner as it was; a non-finite value fails the run (kind "failed").
-    /// visible: one flag per tracking point, False where the tracker lost it (its
-    /// coordinates, NaN allowed, are then ignored); None: every point was seen.
-    #[pyo3(signature = (points, r, contacts=None, visible=None))]
-    fn step(
+    /// sensed; visible: one flag per tracking point, False where the tracker lost it
+    /// (its coordinates, NaN allowed, are then ignored), None: every point was seen.
+    /// After a "move", execute `dr` and step with the new observation; the difference
+    /// is recorded as a sample.
+    ///
+    /// The obstacles, for the constrained decision (keywords; linearised at this
+    /// observation): a, b: rows `a @ dr <= b` on the gripper increment, `a` of shape
+    /// `(rows, m)`, `b` `(rows,)`, with optional row_ids (ints, default 0, 1, ...) that
+    /// name them in failures and the trace; gaps, normals: tracking points' gaps to
+    /// obstacles `(k,)` and the obstacles' outward unit normals there `(k, 3)`, which
+    /// the planner keeps positive through its model, with gap_points (the tracking
+    /// point of each; default 0..N_t when k == N_t) and gap_obstacles (obstacle ids,
+    /// default 0). The unconstrained decision ignores them.
+    ///
+    /// A wrong shape, a non-finite visible point or configuration, or an index out of
+    /// range raises ValueError naming the argument, and leaves the planner as it was.
+    #[pyo3(signature = (
+        points, r, contacts=None, visible=None, *, a=None, b=None, row_ids=None,
+        gaps=None, normals=None, gap_points=None, gap_obstacles=None
+    ))]
+    fn step<'py>(
         &self,
-        py: Python<'_>,
-        points: &Bound<'_, PyAny>,
-        r: &Bound<'_, PyAny>,
-        contacts: Option<Vec<usize>>,
-        visible: Option<Vec<bool>>,
+        py: Python<'py>,
+        points: Bound<'py, PyAny>,
+        r: Bound<'py, PyAny>,
+        contacts: Option<Bound<'py, PyAny>>,
+        visible: Option<Bound<'py, PyAny>>,
+        a: Option<Bound<'py, PyAny>>,
+        b: Option<Bound<'py, PyAny>>,
+        row_ids: Option<Bound<'py, PyAny>>,
+        gaps: Option<Bound<'py, PyAny>>,
+        normals: Option<Bound<'py, PyAny>>,
+        gap_points: Option<Bound<'py, PyAny>>,
+        gap_obstacles: Option<Bound<'py, PyAny>>,
     ) -> PyResult<PyCommand> {
-        let obs = self.observation(points, r, contacts, visible)?;
+        let args = ObservationArgs {
+            points: Some(points),
+            r: Some(r),
+            contacts,
+            visible,
+            a,
+            b,
+            row_ids,
+            gaps,
+            normals,
+            gap_points,
+            gap_obstacles,
+        };
+        let obs = args.observation(self.m, self.n_t)?;
         self.step_obs(py, &obs)
     }
 
-    /// Drives a plant to the end: `observe() -> (points, r)` or `(points, r,
-    /// contacts)`, `apply(dr)` executes an increment. Returns the trace (a dict) once
-    /// every goal is reached; raises PlannerError (with `failure` and `trace`) if the
-    /// run fails. An exception from `observe` or `apply` fails the run with a plant
-    /// failure and propagates.
+    /// Drives a plant to the end: `run(plant)` with a plant object that has
+    /// `observe()` and `apply(dr)` methods, or `run(observe, apply)` with the two
+    /// callables. `observe()` returns `(points, r)`, `(points, r, contacts)` or a dict
+    /// of `step`'s arguments (`points`, `r`, and any of `contacts`, `visible`, `a`,
+    /// `b`, `row_ids`, `gaps`, `normals`, `gap_points`, `gap_obstacles`); `apply(dr)`
+    /// executes an increment. Returns the trace (a dict) once every goal is reached;
+    /// raises PlannerError (with `failure` and `trace`) if the run fails. An exception
+    /// from `observe` or `apply`, or an observation `step` refuses (ValueError), fails
+    /// the run with a plant failure and propagates; the planner keeps its trace
+    /// (`trace()`, `goal_rows()`).
+    #[pyo3(signature = (observe, apply=None))]
     fn run<'py>(
         &self,
         py: Python<'py>,
         observe: &Bound<'py, PyAny>,
-        apply: &Bound<'py, PyAny>,
+        apply: Option<&Bound<'py, PyAny>>,
     ) -> PyResult<Bound<'py, PyAny>> {
+        let (observe, apply) = match apply {
+            Some(apply) => (observe.clone(), apply.clone()),
+            None => match (observe.getattr("observe"), observe.getattr("apply")) {
+                (Ok(o), Ok(a)) => (o, a),
+                _ => {
+                    return Err(PyTypeError::new_err(
+                        "`run` takes a plant with observe() and apply(dr) methods, or the \
+                         two callables: run(observe, apply)",
+                    ));
+                }
+            },
+        };
         loop {
-            let observed = match observe.call0().and_then(|v| unpack_observed(&v)) {
-                Ok(o) => o,
+            let observed = observe
+                .call0()
+                .and_then(|v| ObservationArgs::from_observed(&v)?.observation(self.m, self.n_t));
+            let obs = match observed {
+                Ok(obs) => obs,
                 Err(e) => return Err(self.plant_failed(py, PlantOperation::Observe, e)),
             };
-            let obs = self.observation(&observed.0, &observed.1, observed.2, None)?;
             let command = self.step_obs(py, &obs)?;
             match command.kind {
                 "move" => {
@@ -305,12 +326,10 @@ impl PyPlanner {
         let failure = self
             .lock()
             .report_plant_error(operation, &PlantMessage(message.to_owned()));
-        command_out(
-            py,
-            Command::Failed(failure),
-            None,
-            self.lock().current_mse(),
-        )
+        let planner = self.lock();
+        let (mse, observed) = (planner.current_mse(), planner.observed_mse());
+        drop(planner);
+        command_out(py, Command::Failed(failure), None, mse, observed)
     }
 
     /// The trace so far as a dict.
@@ -319,13 +338,15 @@ impl PyPlanner {
         convert::to_py(py, &trace)
     }
 
-    /// One dict per goal started: the thesis-style table's numbers.
+    /// One dict per goal started: the thesis-style table's numbers (MSE at the start,
+    /// after 1/3 and 2/3 of the goal's samples and at the end, the refits, samples and
+    /// decisions), whole whatever the config's `trace` keeps.
     fn goal_rows<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyAny>> {
         let rows = self.lock().trace().goal_rows();
         convert::to_py(py, &rows)
     }
 
-    /// The goal table in Markdown.
+    /// The goal table in Markdown (`goal_rows()` as a table).
     fn goal_table(&self) -> String {
         self.lock().trace().goal_table_markdown()
     }
@@ -356,11 +377,29 @@ impl PyPlanner {
         self.lock().current_goal()
     }
 
-    /// The MSE of the last observation to the current goal (goal 0 during the
-    /// initial motions); `None` before the first step.
+    /// The MSE to the current goal (goal 0 during the initial motions) of the shape
+    /// the planner works on, after the last step: with a tracker's noise set, its
+    /// filtered estimate of the tracking points; noise-free, the last observation
+    /// itself. `None` before the first step.
     #[getter]
     fn current_mse(&self) -> Option<f64> {
         self.lock().current_mse()
+    }
+
+    /// The MSE of the last raw observation (its visible points) to the current goal;
+    /// equal to `current_mse` noise-free with every point visible. `None` before the
+    /// first step.
+    #[getter]
+    fn observed_mse(&self) -> Option<f64> {
+        self.lock().observed_mse()
+    }
+
+    /// Whether the next `step` may make a decision that uses the obstacle
+    /// constraints (the constrained decision, with no decision under way): a plant
+    /// whose constraints are costly may pass them only then.
+    #[getter]
+    fn wants_constraints(&self) -> bool {
+        self.lock().wants_constraints()
     }
 
     /// Samples (executed increments) so far.

@@ -6,7 +6,25 @@ import pathlib
 import dlo
 
 PACKAGE = pathlib.Path(dlo.__file__).parent
-STUB_ONLY = {"ArrayLike", "FloatArray", "EstimatorName", "FitReport", "__version__"}
+STUB_ONLY = {
+    "ArrayLike",
+    "FloatArray",
+    "EstimatorName",
+    "FitReport",
+    "DecisionKind",
+    "WindowKind",
+    "DofName",
+    "PriorUsage",
+    "DecisionOptions",
+    "WindowOptions",
+    "ShapeFilterOptions",
+    "PriorDof",
+    "RegularisationOptions",
+    "PriorOptions",
+    "TravelOptions",
+    "RecoveryOptions",
+    "__version__",
+}
 
 
 def stub_tree():

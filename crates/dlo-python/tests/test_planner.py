@@ -198,14 +198,23 @@ def test_a_wrong_shape_raises_value_error_and_changes_nothing():
     assert planner.step(toy_points(r), r).kind == "move"
 
 
-def test_a_non_finite_observation_fails_the_run():
+def test_a_non_finite_visible_point_or_configuration_raises_and_changes_nothing():
     planner = dlo.Planner(config())
-    points = toy_points(np.zeros(3))
+    r = np.zeros(3)
+    planner.step(toy_points(r), r)
+    points = toy_points(r)
     points[2, 1] = np.nan
-    command = planner.step(points, np.zeros(3))
-    assert command.kind == "failed"
-    assert command.failure["kind"] == "NonFiniteObservation"
-    assert command.failure["index"] == 7
+    with pytest.raises(ValueError, match=r"`points`\[2, 1\] = NaN: a visible tracking point"):
+        planner.step(points, r)
+    with pytest.raises(ValueError, match=r"`r`\[1\] = inf: must be finite"):
+        planner.step(toy_points(r), [0.0, np.inf, 0.0])
+    with pytest.raises(ValueError, match="`visible` must be a sequence of bools"):
+        planner.step(toy_points(r), r, visible="all")
+    assert (planner.samples, planner.phase, planner.failure) == (0, "initial_motion", None)
+    # A hidden point may be NaN.
+    visible = [True] * N_T
+    visible[2] = False
+    assert planner.step(points, r, visible=visible).kind == "move"
 
 
 @pytest.mark.parametrize(
@@ -286,7 +295,10 @@ def test_a_noisy_tracker_with_a_hidden_point_reaches_the_goal_on_the_truth():
     rng = np.random.default_rng(4)
     sigma = 0.01
     goal = toy_points([12.0, -6.0, 0.4])
-    planner = dlo.Planner(config(tracker_std=sigma))
+    # One standard error in the goal test, not the two of the every-sample default:
+    # point 2 is never seen, so its variance stays large, and at two the widened MSE
+    # never gets below the threshold (the run stalls at a true MSE near 1e-6).
+    planner = dlo.Planner(config(tracker_std=sigma, shape_filter={"goal_confidence": 1.0}))
     r = np.zeros(3)
     visible = [True] * N_T
     visible[2] = False

@@ -6,6 +6,7 @@ use nalgebra::DVector;
 use tracing::debug;
 
 use super::{Decision, Planner};
+use crate::config::PlannerConfig;
 use crate::decision::{
     BLOCKED_RELATIVE, ConstrainedDecision, DecisionError, DecisionProblem, DecisionRule,
 };
@@ -32,7 +33,13 @@ impl Planner {
             .estimator
             .propose(dc.as_slice())
             .map_err(|e| self.estimator_failure(EstimatorStage::Propose, &e))?;
-        let zero = self.config.zero_step * self.zero_step_reference(&dc);
+        // Within the threshold (the goal test held back by the estimate's uncertainty)
+        // a short step is no fixed point: only a vanishing one is a zero step there.
+        let zero = if current > self.config.goals[goal].eps {
+            self.config.zero_step * self.zero_step_reference(&dc)
+        } else {
+            PlannerConfig::THESIS_ZERO_STEP * self.config.step_bound
+        };
         if let Some(dr) = &proposal
             && self.scaled_norm(dr) <= zero
             && self.zero_step_refit(goal, current, self.scaled_norm(dr))

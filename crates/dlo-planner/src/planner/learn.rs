@@ -29,6 +29,17 @@ impl Planner {
             return Ok(());
         };
         let dr = &obs.gripper - last_r;
+        let commanded = self.scaled_norm(&DVector::from_column_slice(&issued.commanded));
+        let observed = self.scaled_norm(&dr);
+        let limit = self.config.jump_limit * self.config.sample_increment + commanded;
+        if !(observed <= limit) {
+            return Err(Failure::GripperJump {
+                observed,
+                commanded,
+                limit,
+                samples: self.samples_total,
+            });
+        }
         let dc = match (&self.last_observed, self.config.shape_filter.samples) {
             (Some((last_z, last_seen)), SampleSource::Observations) => {
                 let mut dc = estimate - last_c;
@@ -50,7 +61,7 @@ impl Planner {
             dc.as_slice(),
         )
         .map_err(|e| self.estimator_failure(EstimatorStage::Observe, &e))?;
-        let travelled = self.scaled_norm(&DVector::from_column_slice(&issued.commanded));
+        let travelled = commanded;
         self.travel.push_back(travelled);
         self.sync_travel();
         let tracking = matches!(self.phase, Phase::Tracking { .. });
@@ -65,7 +76,7 @@ impl Planner {
             "sample"
         );
         let (stage, observed_mse) = (self.stage(), self.observed_mse.unwrap_or(current));
-        self.trace.push_sample(|| SampleRecord {
+        self.trace.push_sample(stage, current, || SampleRecord {
             index,
             stage,
             goal,
@@ -210,21 +221,23 @@ impl Planner {
         }
     }
 
-    /// Gives the shape estimate the new model's forward Jacobian to predict with:
-    /// the estimator's own, or the pseudo-inverse of its `G`.
-    pub(super) fn update_prediction_model(&mut self) {
-        let Some(shape) = self.shape.as_mut() else {
-            return;
-        };
-        if !self.config.shape_filter.is_active() {
-            return;
-        }
-        let forward = match (self.estimator.forward(), self.estimator.inverse()) {
+    /// The model's forward Jacobian: the estimator's own, or the pseudo-inverse of
+    /// its `G`; `None` before any model.
+    pub(super) fn forward_model(&self) -> Option<nalgebra::DMatrix<f64>> {
+        match (self.estimator.forward(), self.estimator.inverse()) {
             (Some(a), _) => Some(a.clone()),
             (None, Some(g)) => g.clone().pseudo_inverse(1e-12).ok(),
             (None, None) => None,
-        };
-        if let Some(a) = forward {
+        }
+    }
+
+    /// Gives the shape estimate the new model's forward Jacobian to predict with:
+    /// the estimator's own, or the pseudo-inverse of its `G`.
+    pub(super) fn update_prediction_model(&mut self) {
+        if self.shape.is_none() || !self.config.shape_filter.is_active() {
+            return;
+        }
+        if let (Some(a), Some(shape)) = (self.forward_model(), self.shape.as_mut()) {
             // A model with a non-finite entry is refused; the last one stays.
             shape.set_forward(a).ok();
         }

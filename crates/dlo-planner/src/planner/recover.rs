@@ -36,6 +36,11 @@ impl Planner {
         let Some(rule) = self.config.recovery else {
             return false;
         };
+        if current <= self.config.goals[goal].eps {
+            // Within the threshold, and held back only by the goal test's margin for
+            // the estimate's uncertainty: no fixed point to leave.
+            return false;
+        }
         let p = &mut self.progress;
         if current < p.recovery_reference * (1.0 - rule.min_relative_improvement) {
             p.recovery_reference = current;
@@ -95,7 +100,7 @@ impl Planner {
         let Some(rule) = self.config.recovery else {
             return false;
         };
-        if self.progress.probes >= rule.max_per_goal {
+        if self.progress.probes >= rule.max_per_goal || current <= self.config.goals[goal].eps {
             return false;
         }
         let amplitude = rule.probe * self.config.step_bound;
@@ -142,7 +147,8 @@ impl Planner {
 
     /// The signed offset that probes DOF `j` by `amplitude` (absolute units) from
     /// the observed configuration: outwards unless that leaves the DOF's limits, and
-    /// `None` if both ways leave them or break one of the observation's rows.
+    /// `None` if both ways leave them, break one of the observation's rows, or close
+    /// more than half of a tracking point's gap to an obstacle as the model predicts.
     fn probe_offset(&self, j: usize, amplitude: f64, obs: &Observation) -> Option<f64> {
         let r = obs.gripper[j];
         let within = |v: f64| {
@@ -158,9 +164,21 @@ impl Planner {
                 .as_ref()
                 .is_none_or(|c| c.rows.iter().all(|row| row.a[j] * dr <= row.b.max(0.0)))
         };
+        let forward = self.forward_model();
+        let keeps_gaps = |dr: f64| {
+            let (Some(c), Some(a)) = (obs.constraints.as_ref(), forward.as_ref()) else {
+                return true;
+            };
+            c.points.iter().all(|p| {
+                let closing: f64 = (0..3)
+                    .map(|k| p.normal[k] * a[(3 * p.point + k, j)] * dr)
+                    .sum();
+                p.gap + closing >= 0.5 * p.gap
+            })
+        };
         [amplitude, -amplitude]
             .into_iter()
-            .find(|&out| within(r + out) && keeps_rows(out))
+            .find(|&out| within(r + out) && keeps_rows(out) && keeps_gaps(out))
     }
 
     /// The next increment of the probe under way from the observed `r`, or (`None`)

@@ -142,6 +142,41 @@ fn non_finite_observation() {
 }
 
 #[test]
+fn a_gripper_configuration_that_jumps() {
+    // At the seventh observation the plant reports the grippers 50 away from where
+    // the command took them: more than 10 sample increments (of 0.5) off.
+    let (lin, config) = setup(24, [5.0, 5.0], 1e-6);
+    let mut plant = lin.plant(vec![0.0, 0.0]);
+    let f = lin.j.clone();
+    let c0 = lin.c0.clone();
+    plant.tamper = Some(Box::new(move |k, r| {
+        (k == 6).then(|| {
+            let jumped = [r[0] + 50.0, r[1]];
+            let c = &c0 + &f * DVector::from_column_slice(&jumped);
+            Observation::from_slices(c.as_slice(), &jumped)
+        })
+    }));
+    let (failure, trace) = run(config, &mut plant);
+    match &failure {
+        Failure::GripperJump {
+            observed,
+            commanded,
+            limit,
+            samples,
+        } => {
+            assert!((*observed - 50.0).abs() < 1.0, "{observed}");
+            assert!(*commanded <= 0.5 + 1e-12);
+            assert!((*limit - (10.0 * 0.5 + commanded)).abs() < 1e-12);
+            assert_eq!(*samples, 5);
+        }
+        other => panic!("{other}"),
+    }
+    // The jumped observation became no sample.
+    assert_eq!(trace.samples.len(), 5);
+    assert!(failure.to_string().contains("jumped"), "{failure}");
+}
+
+#[test]
 fn wrong_shape() {
     let (lin, config) = setup(25, [5.0, 5.0], 1e-6);
     let mut plant = lin.plant(vec![0.0, 0.0]);

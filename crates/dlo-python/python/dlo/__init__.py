@@ -25,6 +25,7 @@ from importlib.metadata import PackageNotFoundError, version
 
 from ._native import (
     ESTIMATORS,
+    EVERY_SAMPLE_GOAL_CONFIDENCE,
     Command,
     Fit,
     FitError,
@@ -45,6 +46,7 @@ except PackageNotFoundError:  # imported from a source tree, not installed
 
 __all__ = [
     "ESTIMATORS",
+    "EVERY_SAMPLE_GOAL_CONFIDENCE",
     "Command",
     "Fit",
     "FitError",

@@ -15,6 +15,9 @@ EstimatorName = Literal["inverse-ls", "forward-ls", "rls", "broyden", "robust-ls
 ESTIMATORS: list[str]
 """The estimators' names, in the library's order."""
 
+EVERY_SAMPLE_GOAL_CONFIDENCE: float
+"""The goal test's standard errors with goal_test "every-sample" (``dlo run``'s)."""
+
 class PlannerError(RuntimeError):
     """The planner failed (a budget, a stall, a forbidden contact, an estimator or plant failure).
 
@@ -38,23 +41,102 @@ class FitReport(TypedDict):
     residual_rms: float | None
     recomputed_statistics: bool
 
+DecisionKind = Literal["constrained", "unconstrained"]
+WindowKind = Literal["fixed", "adaptive"]
+DofName = Literal["x", "y", "z", "roll", "pitch", "yaw"]
+PriorUsage = Literal["regularised", "start", "alone"]
+
+class DecisionOptions(TypedDict, total=False):
+    """``decision=`` as a dict: the constrained decision's settings."""
+
+    kind: DecisionKind
+    tracking_points: bool
+    max_iterations: int
+
+class WindowOptions(TypedDict, total=False):
+    """``window=`` as a dict: the adaptive window's settings."""
+
+    kind: WindowKind
+    min: int
+    max_error: float
+    keep: float
+
+class ShapeFilterOptions(TypedDict, total=False):
+    """``shape_filter=``: the shape estimate's settings."""
+
+    measurement_std: float
+    model_error: float
+    process_std: float | None
+    gate: float
+    max_rejections: int
+    goal_confidence: float
+    samples: Literal["estimate", "observations"]
+
+class PriorDof(TypedDict, total=False):
+    """One DOF of ``prior["dofs"]`` in the general form."""
+
+    kind: Literal["translation", "rotation"]
+    axis: Sequence[float]
+    gripper: int
+
+class RegularisationOptions(TypedDict, total=False):
+    """``prior["usage"]`` as a dict: how strongly fits are pulled towards the prior."""
+
+    kind: Literal["regularised"]
+    samples: float
+    half_life: float
+
+class PriorOptions(TypedDict, total=False):
+    """``prior=``: the diminishing-rigidity prior (``grasps`` and ``dofs`` required)."""
+
+    kind: Literal["diminishing-rigidity"]
+    grasps: Sequence[float] | ArrayLike
+    dofs: Sequence[DofName | tuple[int, DofName] | PriorDof]
+    point_arc_lengths: Sequence[float] | ArrayLike
+    length: float
+    translation: float
+    rotation: float
+    usage: PriorUsage | RegularisationOptions
+
+class TravelOptions(TypedDict, total=False):
+    """``travel=`` as a dict: the window and the refit period in step bounds of travel."""
+
+    window: float
+    refit: float
+
+class RecoveryOptions(TypedDict, total=False):
+    """``recovery=`` as a dict: the recovery from false fixed points."""
+
+    patience: int
+    min_relative_improvement: float
+    probe: float
+    local_travel: float
+    max_per_goal: int
+
 class PlannerConfig:
     """The planner's configuration; every rule is checked when it is made (``ValueError``).
+
+    Left out, a setting takes the default ``dlo run`` gives a scenario that leaves it
+    out (the goal tested after every sample, the constrained decision), else the
+    planner library's.
 
     goals: one ``(N_t, 3)`` array (or flat ``(3 N_t,)``) per desired cable
         configuration, in order; or one ``(goals, N_t, 3)`` array.
     thresholds: eps_i per goal, in eq. 2.13 units (mean squared point distance).
     initial_paths: paths of absolute gripper waypoints, each a ``(waypoints, m)``
-        array or a list of waypoints, driven in order along straight lines.
-    n_max: samples kept in the window; t_max: refit every t_max samples.
-    sample_increment: the largest norm of one executed increment (one sample).
+        array or a list of waypoints, driven in order along straight lines; may be
+        empty with a prior.
+    n_max: samples kept in the window at most; t_max: refit every t_max samples at
+        most; ``None`` (the default): the planner library's defaults.
+    sample_increment: the largest norm of one executed increment (one sample);
+        required (``ValueError`` if ``None``).
     step_bound: u of eq. 2.12, the largest norm of one control decision (keyword,
         required: a length has no unit-free default; the thesis uses 5 mm with
         sample_increment 0.05 mm).
     estimator, estimator_options: the estimator's name and its configuration's
         fields (e.g. ``{"rcond": 1e-6}``); unknown fields raise ``ValueError``.
     dof: gripper DOF m; inferred from the first waypoint (or dof_scales, limits,
-        excitation) when not given.
+        excitation, the prior's dofs) when not given.
     dof_scales: per-DOF scales of every norm; also given to the estimator unless its
         options set ``scales``.
     min_step: optional minimum decision norm.
@@ -65,15 +147,47 @@ class PlannerConfig:
     excitation, half_cycles: per-DOF dither amplitudes (and half-cycle counts) of
         the initial motions.
     refit_on_zero_step: fit again before failing on a zero step (default True).
-    tracker_std: the tracker's error per coordinate; above 0 the planner works on its
+    tracker_std: the tracker's error per coordinate, shorthand for
+        ``shape_filter={"measurement_std": ...}``; above 0 the planner works on its
         shape estimate (outliers gated, hidden points predicted) instead of the raw
         points (default 0).
+    shape_filter: the shape estimate's settings, each optional: measurement_std (0),
+        model_error (0.3), process_std (None: measurement_std / 20), gate (16),
+        max_rejections (8), goal_confidence (standard errors the goal test allows
+        for: ``EVERY_SAMPLE_GOAL_CONFIDENCE`` with goal_test ``"every-sample"``, else
+        1), samples (``"estimate"`` or ``"observations"``).
     trace: what ``Planner.trace()`` keeps: ``"full"`` (default), ``"off"``, or
         ``(samples, events)``, at least that many of the newest records and at most
-        twice as many, for bounded memory on a long run.
-    goal_test: when the goal is tested: ``"decisions"`` (before each control decision,
-        Algorithm 2's, the default) or ``"every-sample"`` (after every sample too, so a
-        decision stops where the cable enters the goal).
+        twice as many, for bounded memory on a long run; ``goal_rows()`` stays whole.
+    goal_test: when the goal is tested: ``"every-sample"`` (the default: after every
+        sample too, so a decision stops where the cable enters the goal) or
+        ``"decisions"`` (before each control decision only, Algorithm 2's).
+    decision: ``"constrained"`` (the default: the nearest increment to the model's
+        that keeps the step bound, the limits and the obstacle constraints given to
+        ``step``; with none, the thesis's step itself), ``"unconstrained"`` (the
+        thesis's law, then a clamp at the limits), or a dict
+        (``{"kind": "constrained", "tracking_points": True, "max_iterations": 50}``).
+    window: ``"fixed"`` (the default: the newest n_max samples), ``"adaptive"`` (cut
+        when the model stops predicting, grown back up to n_max), or a dict
+        (``{"kind": "adaptive", "min": 200, "max_error": 0.5, "keep": 0.75}``; min
+        left out is 200, or n_max if smaller).
+    prior: the diminishing-rigidity prior (a model from the cable's geometry; with it
+        ``initial_paths`` may be empty): grasps (the arc length at which each gripper
+        holds the cable), dofs (``"x"``, ``"y"``, ``"z"`` translate gripper 0 along a
+        world axis, ``"roll"``, ``"pitch"``, ``"yaw"`` rotate it about one;
+        ``(gripper, name)`` for another gripper; or a ``PriorDof``),
+        point_arc_lengths (default evenly over ``length``), length (default the span
+        of point_arc_lengths), translation and rotation (e-foldings over the cable's
+        length, default 2 each, at most 50), usage (``"regularised"``, the default,
+        ``"start"``, ``"alone"``, or ``{"samples": 200, "half_life": 2000}``).
+    travel: the window and the refit period in gripper travel, n_max and t_max then
+        caps: ``"on"``/``True`` (the default, ``{"window": 50, "refit": 10}`` step
+        bounds), ``"off"``/``False`` (windows in samples alone), or a dict.
+    recovery: the recovery from false fixed points (a probe of every DOF and a local
+        fit when the steps collapse or the MSE stops falling): ``"on"``/``True`` (the
+        default), ``"off"``/``False``, or a dict of its fields.
+    zero_step: a proposal at most this fraction of the step bound is a zero step
+        (default the library's, 0.01).
     """
 
     def __init__(
@@ -81,9 +195,9 @@ class PlannerConfig:
         goals: Sequence[ArrayLike] | ArrayLike,
         thresholds: Sequence[float] | ArrayLike,
         initial_paths: Sequence[Sequence[Sequence[float]] | ArrayLike],
-        n_max: int,
-        t_max: int,
-        sample_increment: float,
+        n_max: int | None = None,
+        t_max: int | None = None,
+        sample_increment: float | None = None,
         *,
         step_bound: float,
         estimator: EstimatorName | str = "inverse-ls",
@@ -103,8 +217,15 @@ class PlannerConfig:
         half_cycles: Sequence[int] | None = None,
         refit_on_zero_step: bool | None = None,
         tracker_std: float | None = None,
+        shape_filter: ShapeFilterOptions | None = None,
         trace: Literal["full", "off"] | tuple[int, int] | None = None,
         goal_test: Literal["decisions", "every-sample"] | None = None,
+        decision: DecisionKind | DecisionOptions | None = None,
+        window: WindowKind | WindowOptions | None = None,
+        prior: PriorOptions | None = None,
+        travel: Literal["on", "off"] | bool | TravelOptions | None = None,
+        recovery: Literal["on", "off"] | bool | RecoveryOptions | None = None,
+        zero_step: float | None = None,
     ) -> None: ...
     @property
     def dof(self) -> int:
@@ -135,7 +256,15 @@ class Command:
         """The goal tracked (``"move"``) or reached (``"goal_reached"``)."""
     @property
     def mse(self) -> float | None:
-        """The observation's MSE to the current goal (for ``"goal_reached"``, the reached MSE)."""
+        """The MSE to the current goal of the shape the planner works on.
+
+        With a tracker's noise set (``tracker_std``, ``shape_filter``), its filtered
+        estimate of the tracking points; noise-free, the observation itself. For
+        ``"goal_reached"``, the MSE the goal was reached with.
+        """
+    @property
+    def observed_mse(self) -> float | None:
+        """The raw observation's MSE (its visible points) to the current goal."""
     @property
     def message(self) -> str | None:
         """The failure's message, for ``"failed"``."""
@@ -154,27 +283,48 @@ class Planner:
         points: ArrayLike,
         r: ArrayLike,
         contacts: Sequence[int] | None = None,
-        visible: Sequence[bool] | None = None,
+        visible: Sequence[bool] | ArrayLike | None = None,
+        *,
+        a: ArrayLike | None = None,
+        b: ArrayLike | None = None,
+        row_ids: Sequence[int] | None = None,
+        gaps: ArrayLike | None = None,
+        normals: ArrayLike | None = None,
+        gap_points: Sequence[int] | None = None,
+        gap_obstacles: Sequence[int] | None = None,
     ) -> Command:
         """Takes in an observation and answers what to do next.
 
         points: the tracking points, ``(N_t, 3)`` (or flat ``(3 N_t,)``); r: the
         gripper configuration, ``(m,)``; contacts: the obstacle ids touched now, or
-        ``None`` if not sensed. A wrong shape raises ``ValueError`` and leaves the
-        planner as it was; a non-finite value fails the run (``kind == "failed"``).
-        visible: one flag per tracking point, ``False`` where the tracker lost it (its
-        coordinates, NaN allowed, are ignored); ``None``: every point was seen.
+        ``None`` if not sensed; visible: one flag per tracking point, ``False`` where
+        the tracker lost it (its coordinates, NaN allowed, are ignored); ``None``:
+        every point was seen.
+
+        The obstacles, for the constrained decision (linearised at this observation):
+        a, b: rows ``a @ dr <= b`` on the gripper increment (``(rows, m)``,
+        ``(rows,)``), row_ids naming them (default 0, 1, ...); gaps, normals: tracking
+        points' gaps to obstacles ``(k,)`` and the obstacles' outward unit normals
+        ``(k, 3)``, kept positive through the model, with gap_points (default
+        ``0..N_t`` when k == N_t) and gap_obstacles (default 0).
+
+        A wrong shape, a non-finite visible point or configuration, or an index out
+        of range raises ``ValueError`` naming the argument and leaves the planner as
+        it was.
         """
     def run(
         self,
-        observe: Callable[[], tuple[ArrayLike, ArrayLike] | tuple[ArrayLike, ArrayLike, Sequence[int]]],
-        apply: Callable[[FloatArray], object],
+        observe: Callable[[], tuple[ArrayLike, ArrayLike] | tuple[ArrayLike, ArrayLike, Sequence[int]] | dict[str, Any]] | Any,
+        apply: Callable[[FloatArray], object] | None = None,
     ) -> dict[str, Any]:
-        """Drives a plant (``observe() -> (points, r[, contacts])``, ``apply(dr)``) to the end.
+        """Drives a plant to the end: ``run(plant)`` or ``run(observe, apply)``.
 
+        ``plant`` has ``observe()`` and ``apply(dr)`` methods. ``observe()`` returns
+        ``(points, r)``, ``(points, r, contacts)`` or a dict of ``step``'s arguments.
         Returns the trace once every goal is reached; raises ``PlannerError`` (with
         ``failure`` and ``trace``) if the run fails. An exception from ``observe`` or
-        ``apply`` fails the run with a plant failure and propagates.
+        ``apply``, or an observation ``step`` refuses, fails the run with a plant
+        failure and propagates; the planner keeps its trace.
         """
     def report_plant_error(
         self, message: str, operation: Literal["observe", "apply"] = "apply"
@@ -183,9 +333,9 @@ class Planner:
     def trace(self) -> dict[str, Any]:
         """The trace so far: ``samples`` (one dict per sample), ``events``, dimensions."""
     def goal_rows(self) -> list[dict[str, Any]]:
-        """One dict per goal started: MSE at start, 1/3, 2/3, refits and end."""
+        """One dict per goal started: MSE at start, 1/3, 2/3, refits and end; whole whatever ``trace=`` keeps."""
     def goal_table(self) -> str:
-        """The goal table in Markdown."""
+        """The goal table in Markdown (from ``goal_rows()``)."""
     @property
     def phase(self) -> Literal["initial_motion", "tracking", "done", "failed"]:
         """Where the planner is."""
@@ -197,7 +347,17 @@ class Planner:
         """The goal being tracked."""
     @property
     def current_mse(self) -> float | None:
-        """The last observation's MSE to the current goal (goal 0 during the initial motions)."""
+        """The MSE to the current goal (goal 0 during the initial motions) of the shape the planner works on.
+
+        With a tracker's noise set, its filtered estimate; noise-free, the last
+        observation itself.
+        """
+    @property
+    def observed_mse(self) -> float | None:
+        """The last raw observation's MSE (its visible points) to the current goal."""
+    @property
+    def wants_constraints(self) -> bool:
+        """Whether the next ``step`` may decide with the obstacle constraints."""
     @property
     def samples(self) -> int:
         """Samples (executed increments) so far."""
