@@ -134,6 +134,10 @@ pub struct Summary {
     /// Cuts of the adaptive window (0 with a fixed one).
     #[serde(default)]
     pub window_cuts: usize,
+    /// Probes of the recovery from false fixed points (`PlannerSpec::recovery`), each
+    /// followed by a local fit.
+    #[serde(default)]
+    pub recoveries: usize,
     /// How the diminishing-rigidity prior was used (`PlannerSpec::prior`): `none`,
     /// `start`, `regularised` or `alone`.
     #[serde(default)]

@@ -562,6 +562,19 @@ pub fn run(
             .iter()
             .filter(|e| matches!(e, dlo_planner::Event::WindowCut { .. }))
             .count(),
+        recoveries: trace
+            .events
+            .iter()
+            .filter(|e| {
+                matches!(
+                    e,
+                    dlo_planner::Event::Recovery {
+                        action: dlo_planner::RecoveryAction::Probe { .. },
+                        ..
+                    }
+                )
+            })
+            .count(),
     };
     Ok(RunRecord {
         summary,
