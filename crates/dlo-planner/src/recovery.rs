@@ -10,8 +10,9 @@
 //! - **a zero step**: the proposal's (scaled) norm is at most
 //!   [`PlannerConfig::zero_step`](crate::PlannerConfig::zero_step) times the step
 //!   bound `u` ([`RecoveryReason::ZeroStep`]);
-//! - **no progress**: [`Recovery::patience`] decisions in a row have not lowered the
-//!   goal's MSE by [`Recovery::min_relative_improvement`] ([`RecoveryReason::NoProgress`]).
+//! - **no progress** (off by default): [`Recovery::patience`] short decisions (below
+//!   [`Recovery::short`] of the step bound) in a row have not lowered the goal's MSE
+//!   by [`Recovery::min_relative_improvement`] ([`RecoveryReason::NoProgress`]).
 //!
 //! It then finds a way down instead of refitting the same window:
 //!
@@ -44,17 +45,26 @@ use serde::{Deserialize, Serialize};
 /// use dlo_planner::Recovery;
 ///
 /// let recovery = Recovery::default();
-/// assert_eq!(recovery.patience, 4);
+/// assert_eq!(recovery.patience, None); // the zero step alone starts a probe
 /// assert_eq!(recovery.probe, 0.2); // step bounds: 1 mm with u = 5 mm
 /// ```
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct Recovery {
-    /// Decisions in a row without progress that trigger a probe (at least 1).
-    /// Default 4.
-    pub patience: usize,
+    /// Short decisions in a row without progress that trigger a probe (at least 1),
+    /// or `None` for no such trigger. Default `None`: on the shipped tasks a
+    /// tracker's noise makes plateaus of short decisions near the goals, where the
+    /// probe's local fit, on a few noisy samples, did worse than the window (Task C
+    /// at 1 mm of noise: 2 of 10 seeds with 4, 10 of 10 without); the zero step alone
+    /// catches the false fixed points of the foreign plants.
+    pub patience: Option<usize>,
     /// The relative MSE decrease that counts as progress, in `[0, 1)`. Default 0.01.
     pub min_relative_improvement: f64,
+    /// A decision counts towards the patience only if it was shorter than this
+    /// fraction of the step bound (finite, in `(0, 1]`): full steps without progress
+    /// are an oscillation (the stall test's), not a collapse, and a tracker's noise
+    /// makes plateaus of them. Default 0.5.
+    pub short: f64,
     /// The probe's amplitude per DOF, in step bounds (scaled norm; finite, in
     /// `(0, 1]`). Default 0.2.
     pub probe: f64,
@@ -68,8 +78,9 @@ pub struct Recovery {
 impl Default for Recovery {
     fn default() -> Self {
         Self {
-            patience: 4,
+            patience: None,
             min_relative_improvement: 0.01,
+            short: 0.5,
             probe: 0.2,
             local_travel: 2.0,
             max_per_goal: 8,
@@ -80,7 +91,7 @@ impl Default for Recovery {
 impl Recovery {
     /// The first rule this breaks, as `(field, value, rule)`.
     pub(crate) fn check(&self) -> Option<(&'static str, String, &'static str)> {
-        if self.patience == 0 {
+        if self.patience == Some(0) {
             return Some(("recovery.patience", "0".into(), "must be at least 1"));
         }
         let r = self.min_relative_improvement;
@@ -89,6 +100,13 @@ impl Recovery {
                 "recovery.min_relative_improvement",
                 r.to_string(),
                 "must lie in [0, 1)",
+            ));
+        }
+        if !(self.short.is_finite() && self.short > 0.0 && self.short <= 1.0) {
+            return Some((
+                "recovery.short",
+                self.short.to_string(),
+                "must lie in (0, 1]",
             ));
         }
         if !(self.probe.is_finite() && self.probe > 0.0 && self.probe <= 1.0) {

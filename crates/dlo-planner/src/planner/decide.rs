@@ -84,6 +84,7 @@ impl Planner {
                 self.bound_constrained(&settings, goal, obs, &dc, &dr, proposed_norm, current)?
             }
         };
+        self.progress.last_norm = norm;
         let increments = ((norm / self.config.sample_increment).ceil() as usize).max(1);
         dr /= increments as f64;
         self.progress.decisions += 1;

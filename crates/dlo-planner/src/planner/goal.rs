@@ -30,6 +30,8 @@ pub(super) struct GoalProgress {
     pub(super) probes: usize,
     /// Refits made for it because of a zero step.
     pub(super) zero_step_refits: usize,
+    /// The (scaled) norm of its last decision; infinite before the first.
+    pub(super) last_norm: f64,
 }
 
 impl Default for GoalProgress {
@@ -46,6 +48,7 @@ impl Default for GoalProgress {
             without_progress: 0,
             probes: 0,
             zero_step_refits: 0,
+            last_norm: f64::INFINITY,
         }
     }
 }

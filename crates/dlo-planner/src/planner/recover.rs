@@ -36,6 +36,9 @@ impl Planner {
         let Some(rule) = self.config.recovery else {
             return false;
         };
+        let Some(patience) = rule.patience else {
+            return false;
+        };
         if current <= self.config.goals[goal].eps {
             // Within the threshold, and held back only by the goal test's margin for
             // the estimate's uncertainty: no fixed point to leave.
@@ -47,8 +50,13 @@ impl Planner {
             p.without_progress = 0;
             return false;
         }
+        if p.last_norm >= rule.short * self.config.step_bound {
+            // A full step without progress: an oscillation or noise, not a collapse.
+            p.without_progress = 0;
+            return false;
+        }
         p.without_progress += 1;
-        if p.without_progress < rule.patience {
+        if p.without_progress < patience {
             return false;
         }
         let reason = RecoveryReason::NoProgress {

@@ -26,6 +26,14 @@ fn without_periodic_refit(recovery: Option<Recovery>) -> (dlo_planner::Outcome, 
     (outcome, plant.r.clone())
 }
 
+/// The default recovery with the no-progress trigger on.
+fn with_patience() -> Recovery {
+    Recovery {
+        patience: Some(4),
+        ..Recovery::default()
+    }
+}
+
 fn recoveries(trace: &dlo_planner::Trace) -> Vec<(RecoveryReason, RecoveryAction)> {
     trace
         .events
@@ -50,8 +58,9 @@ fn the_recovery_finds_a_way_down_from_a_false_fixed_point() {
     );
     assert!(mse(&cable(&r_stuck), &target).unwrap() > 100.0);
 
-    // With it: probes and local fits, each an event with its reason, and the goal.
-    let (outcome, r) = without_periodic_refit(Some(Recovery::default()));
+    // With it, counting decisions without progress too (`patience`): probes and local
+    // fits, each an event with its reason, and the goal.
+    let (outcome, r) = without_periodic_refit(Some(with_patience()));
     assert!(outcome.is_done(), "{:?}", outcome.result);
     assert!(mse(&cable(&r), &target).unwrap() <= 1e-4);
     let events = recoveries(&outcome.trace);
@@ -81,8 +90,48 @@ fn the_recovery_finds_a_way_down_from_a_false_fixed_point() {
 }
 
 #[test]
+fn a_zero_step_alone_starts_a_probe_that_gets_there() {
+    // A periodic refit every 200 samples comes too late: the initial model leads to
+    // its spurious fixed point first, where its step collapses. Without a refit at
+    // the zero step the thesis's rules end there; the default recovery probes.
+    let target = cable(&polar(10.0, 150.0));
+    let run = |recovery: Option<Recovery>| {
+        let mut config = common::complex_square_config(200, false);
+        config.recovery = recovery;
+        config.zero_step = PlannerConfig::DEFAULT_ZERO_STEP;
+        let planner = Planner::new(config, TestLs::boxed(2, 6)).unwrap();
+        let mut plant = MapPlant::new(polar(10.0, 0.0), cable);
+        let outcome = planner.run(&mut plant);
+        (outcome, plant.r.clone())
+    };
+    let (stuck, _) = run(None);
+    assert!(
+        matches!(stuck.result, Err(Failure::ZeroStep { .. })),
+        "{:?}",
+        stuck.result
+    );
+    let (outcome, r) = run(Some(Recovery::default()));
+    assert!(outcome.is_done(), "{:?}", outcome.result);
+    assert!(mse(&cable(&r), &target).unwrap() <= 1e-4);
+    let events = recoveries(&outcome.trace);
+    assert!(
+        events.iter().any(
+            |(reason, action)| matches!(reason, RecoveryReason::ZeroStep { .. })
+                && matches!(action, RecoveryAction::Probe { .. })
+        ),
+        "{events:?}"
+    );
+    assert!(
+        events
+            .iter()
+            .all(|(reason, _)| matches!(reason, RecoveryReason::ZeroStep { .. })),
+        "the no-progress trigger is off by default: {events:?}"
+    );
+}
+
+#[test]
 fn a_local_fit_keeps_the_probe_and_the_recent_travel_only() {
-    let (outcome, _) = without_periodic_refit(Some(Recovery::default()));
+    let (outcome, _) = without_periodic_refit(Some(with_patience()));
     let trace = &outcome.trace;
     let limit = Recovery::default().local_travel * 2.0 * (1.0 + 1e-9);
     let mut seen = 0;
@@ -119,7 +168,7 @@ fn recoveries_are_bounded_by_the_goal_budget_and_then_the_run_fails_typed() {
     // One probe only: not enough here, and the next zero step ends the run.
     let one = Recovery {
         max_per_goal: 1,
-        ..Recovery::default()
+        ..with_patience()
     };
     let (outcome, _) = without_periodic_refit(Some(one));
     let probes = recoveries(&outcome.trace)
@@ -146,7 +195,7 @@ fn recovery_settings_are_checked_naming_the_field() {
     let bad = [
         (
             Recovery {
-                patience: 0,
+                patience: Some(0),
                 ..Recovery::default()
             },
             "recovery.patience",
