@@ -14,6 +14,15 @@
 //!   [`Recovery::short`] of the step bound) in a row have not lowered the goal's MSE
 //!   by [`Recovery::min_relative_improvement`] ([`RecoveryReason::NoProgress`]).
 //!
+//! - **divergence**: two decisions in a row are made at more than
+//!   [`Recovery::diverge`] times the lowest MSE since the goal started or the last
+//!   probe, and the MSE is still rising ([`RecoveryReason::Diverged`]): the model
+//!   drives the cable away.
+//!
+//! Near a goal (an MSE within twice its threshold) none of them fires: what is left
+//! there is the goal test's margin for the estimate's uncertainty or a tracker's
+//! noise floor, not a fixed point.
+//!
 //! It then finds a way down instead of refitting the same window:
 //!
 //! 1. **A probe** ([`RecoveryAction::Probe`]): a small motion of each DOF in turn,
@@ -73,6 +82,12 @@ pub struct Recovery {
     pub local_travel: f64,
     /// Most probes per goal (at least 1). Default 8.
     pub max_per_goal: usize,
+    /// Two decisions in a row made at more than this many times the lowest MSE since
+    /// the goal started (or since the last probe), the second no lower than the first,
+    /// trigger a probe: the model drives the cable away from the goal (finite, > 1),
+    /// or `None` for no such trigger. A single jump (a cable that snaps around a peg
+    /// and then comes down) does not. Default `Some(4.0)`.
+    pub diverge: Option<f64>,
 }
 
 impl Default for Recovery {
@@ -84,6 +99,7 @@ impl Default for Recovery {
             probe: 0.2,
             local_travel: 2.0,
             max_per_goal: 8,
+            diverge: Some(4.0),
         }
     }
 }
@@ -123,6 +139,11 @@ impl Recovery {
                 "must be finite and >= 0 (step bounds)",
             ));
         }
+        if let Some(f) = self.diverge
+            && !(f.is_finite() && f > 1.0)
+        {
+            return Some(("recovery.diverge", f.to_string(), "must be finite and > 1"));
+        }
         if self.max_per_goal == 0 {
             return Some(("recovery.max_per_goal", "0".into(), "must be at least 1"));
         }
@@ -137,6 +158,11 @@ pub enum RecoveryReason {
     ZeroStep {
         /// Its (scaled) norm.
         norm: f64,
+    },
+    /// The MSE rose far above its lowest since the goal started or the last probe.
+    Diverged {
+        /// That lowest MSE.
+        best_mse: f64,
     },
     /// No progress over the last decisions.
     NoProgress {

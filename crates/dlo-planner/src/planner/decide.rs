@@ -15,6 +15,13 @@ use crate::observation::Observation;
 use crate::recovery::RecoveryReason;
 use crate::trace::Event;
 
+/// Within this many times its threshold a goal is near: only a vanishing proposal is
+/// a zero step there, and no recovery starts. Measured: with 1 (the threshold
+/// itself), Task C with 0.5 mm of noise, 2 % outliers and 5 % hidden points failed
+/// 4 of 10 seeds, one at MSE 1.51 against 1.5, where the thesis's tiny steps get
+/// there.
+pub(super) const NEAR_GOAL: f64 = 2.0;
+
 impl Planner {
     /// Computes the next control decision (eq. 2.11 and 2.12) and queues its increments.
     pub(super) fn decide(
@@ -33,9 +40,10 @@ impl Planner {
             .estimator
             .propose(dc.as_slice())
             .map_err(|e| self.estimator_failure(EstimatorStage::Propose, &e))?;
-        // Within the threshold (the goal test held back by the estimate's uncertainty)
-        // a short step is no fixed point: only a vanishing one is a zero step there.
-        let zero = if current > self.config.goals[goal].eps {
+        // Near the threshold (the goal test held back by the estimate's uncertainty,
+        // the last of the error at a tracker's noise floor) a short step is no fixed
+        // point: only a vanishing one is a zero step there.
+        let zero = if current > NEAR_GOAL * self.config.goals[goal].eps {
             self.config.zero_step * self.zero_step_reference(&dc)
         } else {
             PlannerConfig::THESIS_ZERO_STEP * self.config.step_bound

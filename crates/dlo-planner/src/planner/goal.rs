@@ -32,6 +32,11 @@ pub(super) struct GoalProgress {
     pub(super) zero_step_refits: usize,
     /// The (scaled) norm of its last decision; infinite before the first.
     pub(super) last_norm: f64,
+    /// The lowest MSE at a decision since it started or since the last probe.
+    pub(super) recovery_best: f64,
+    /// The MSE at its last decision since it started or the last probe (infinite
+    /// before).
+    pub(super) last_decision_mse: f64,
 }
 
 impl Default for GoalProgress {
@@ -49,6 +54,8 @@ impl Default for GoalProgress {
             probes: 0,
             zero_step_refits: 0,
             last_norm: f64::INFINITY,
+            recovery_best: f64::INFINITY,
+            last_decision_mse: f64::INFINITY,
         }
     }
 }

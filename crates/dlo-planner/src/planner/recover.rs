@@ -5,6 +5,7 @@ use dlo_jacobian::Estimator;
 use nalgebra::DVector;
 use tracing::info;
 
+use super::decide::NEAR_GOAL;
 use super::{Command, Planner};
 use crate::observation::Observation;
 use crate::recovery::{RecoveryAction, RecoveryReason};
@@ -36,14 +37,28 @@ impl Planner {
         let Some(rule) = self.config.recovery else {
             return false;
         };
+        if current <= NEAR_GOAL * self.config.goals[goal].eps {
+            // Near the threshold, held back by the goal test's margin for the
+            // estimate's uncertainty or a tracker's noise floor: no fixed point.
+            return false;
+        }
+        let best = self.progress.recovery_best;
+        let previous = self.progress.last_decision_mse;
+        self.progress.recovery_best = best.min(current);
+        self.progress.last_decision_mse = current;
+        // Diverging: far above the lowest MSE at two decisions in a row and still
+        // rising (a cable that snaps around a peg jumps once, then comes down).
+        if let Some(factor) = rule.diverge
+            && current > factor * best
+            && previous > factor * best
+            && current >= previous
+        {
+            let reason = RecoveryReason::Diverged { best_mse: best };
+            return self.start_probe(goal, obs, current, reason);
+        }
         let Some(patience) = rule.patience else {
             return false;
         };
-        if current <= self.config.goals[goal].eps {
-            // Within the threshold, and held back only by the goal test's margin for
-            // the estimate's uncertainty: no fixed point to leave.
-            return false;
-        }
         let p = &mut self.progress;
         if current < p.recovery_reference * (1.0 - rule.min_relative_improvement) {
             p.recovery_reference = current;
@@ -108,7 +123,9 @@ impl Planner {
         let Some(rule) = self.config.recovery else {
             return false;
         };
-        if self.progress.probes >= rule.max_per_goal || current <= self.config.goals[goal].eps {
+        if self.progress.probes >= rule.max_per_goal
+            || current <= NEAR_GOAL * self.config.goals[goal].eps
+        {
             return false;
         }
         let amplitude = rule.probe * self.config.step_bound;
@@ -258,8 +275,10 @@ impl Planner {
         let fit = self.estimator.refit_afresh(&self.window);
         self.fitted(fit, Some(goal), current).ok();
         self.reset_refit_clock();
-        // The local model is judged afresh: the next decision sets the reference.
+        // The local model is judged afresh: the next decision sets the references.
         self.progress.recovery_reference = f64::INFINITY;
+        self.progress.recovery_best = f64::INFINITY;
+        self.progress.last_decision_mse = f64::INFINITY;
         self.progress.without_progress = 0;
     }
 
