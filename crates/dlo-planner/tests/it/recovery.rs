@@ -124,7 +124,7 @@ fn a_zero_step_alone_starts_a_probe_that_gets_there() {
     assert!(
         events
             .iter()
-            .all(|(reason, _)| matches!(reason, RecoveryReason::ZeroStep { .. })),
+            .all(|(reason, _)| !matches!(reason, RecoveryReason::NoProgress { .. })),
         "the no-progress trigger is off by default: {events:?}"
     );
 }
@@ -187,6 +187,58 @@ fn recoveries_are_bounded_by_the_goal_budget_and_then_the_run_fails_typed() {
             "{failure:?}"
         );
     }
+}
+
+#[test]
+fn a_divergence_starts_a_probe_but_a_single_jump_does_not() {
+    // The complex-square run refitted every 200 samples: between two refits the
+    // stale model drives the cable away, and the divergence trigger fires only after
+    // two decisions far above the lowest MSE.
+    let mut config = common::complex_square_config(200, false);
+    config.recovery = Some(Recovery::default());
+    config.zero_step = PlannerConfig::DEFAULT_ZERO_STEP;
+    let planner = Planner::new(config, TestLs::boxed(2, 6)).unwrap();
+    let outcome = planner.run(&mut MapPlant::new(polar(10.0, 0.0), cable));
+    assert!(outcome.is_done(), "{:?}", outcome.result);
+    let trace = &outcome.trace;
+    let factor = Recovery::default().diverge.unwrap();
+    let mut seen = 0;
+    for event in &trace.events {
+        let Event::Recovery {
+            sample,
+            mse,
+            reason: RecoveryReason::Diverged { best_mse },
+            action: RecoveryAction::Probe { .. },
+            ..
+        } = event
+        else {
+            continue;
+        };
+        assert!(*mse > factor * best_mse, "{mse} vs {best_mse}");
+        // The decision before it was already far above the lowest MSE.
+        let previous = trace
+            .events
+            .iter()
+            .filter_map(|e| match e {
+                Event::Decision { sample: s, mse, .. } if s < sample => Some(*mse),
+                _ => None,
+            })
+            .last()
+            .unwrap();
+        assert!(
+            previous > factor * best_mse && *mse >= previous,
+            "{previous} {mse}"
+        );
+        seen += 1;
+    }
+    assert!(seen >= 1);
+    let mut config = common::complex_square_config(20, true);
+    config.recovery = Some(Recovery {
+        diverge: Some(1.0),
+        ..Recovery::default()
+    });
+    let err = Planner::new(config, TestLs::boxed(2, 6)).unwrap_err();
+    assert!(err.to_string().contains("recovery.diverge"), "{err}");
 }
 
 #[test]
