@@ -293,10 +293,13 @@ pub struct PlannerConfig {
     /// of the model's longest step for the remaining error instead, when that is
     /// shorter than the step bound (`‖S⁻¹ G‖_F ‖c_D - c_C‖`, `S` the DOF scales): a
     /// short step is then the right one, and only a proposal that sees almost none of
-    /// the error is a zero step. While the MSE is within the goal's threshold (the
-    /// goal test held back by the shape estimate's uncertainty) only a vanishing
-    /// proposal is one ([`Self::THESIS_ZERO_STEP`]), and no recovery starts there.
-    /// In `[0, 1)`; default 0.01. The thesis's algorithm
+    /// the error is a zero step. While the MSE is within twice the goal's threshold
+    /// (the goal test held back by the shape estimate's uncertainty, the rest of the
+    /// error at a tracker's noise floor) only a vanishing proposal is one
+    /// ([`Self::THESIS_ZERO_STEP`]); within the threshold itself no recovery starts.
+    /// In `[0, 1)`; default 0.005: with 0.01, proposals of 0.045 mm on the way to Task
+    /// C's third goal under a tracker's noise and outliers started probes that cost 2
+    /// of 10 seeds. The thesis's algorithm
     /// stops only at an exact stationary point ([`Self::THESIS_ZERO_STEP`]).
     #[serde(default = "zero_step_default")]
     pub zero_step: f64,
@@ -503,7 +506,7 @@ impl PlannerConfig {
     /// [`t_max`](Self::t_max)'s default.
     pub const DEFAULT_T_MAX: usize = 10_000;
     /// [`zero_step`](Self::zero_step)'s default.
-    pub const DEFAULT_ZERO_STEP: f64 = 0.01;
+    pub const DEFAULT_ZERO_STEP: f64 = 0.005;
     /// [`zero_step`](Self::zero_step) in [`thesis_rules`](Self::thesis_rules): only a
     /// proposal that vanishes to rounding is a zero step.
     pub const THESIS_ZERO_STEP: f64 = 1e-12;

@@ -19,9 +19,10 @@
 //!   probe, and the MSE is still rising ([`RecoveryReason::Diverged`]): the model
 //!   drives the cable away.
 //!
-//! Near a goal (an MSE within twice its threshold) none of them fires: what is left
-//! there is the goal test's margin for the estimate's uncertainty or a tracker's
-//! noise floor, not a fixed point.
+//! Near a goal (an MSE within twice its threshold) only a vanishing proposal is a zero
+//! step, and neither of the other two fires: what is left there is mostly the goal
+//! test's margin for the estimate's uncertainty or a tracker's noise floor, not a
+//! fixed point. Within the threshold itself nothing starts a probe.
 //!
 //! It then finds a way down instead of refitting the same window:
 //!

@@ -16,7 +16,8 @@ use crate::recovery::RecoveryReason;
 use crate::trace::Event;
 
 /// Within this many times its threshold a goal is near: only a vanishing proposal is
-/// a zero step there, and no recovery starts. Measured: with 1 (the threshold
+/// a zero step there (it still starts a probe above the threshold), and neither the
+/// no-progress nor the divergence trigger fires. Measured: with 1 (the threshold
 /// itself), Task C with 0.5 mm of noise, 2 % outliers and 5 % hidden points failed
 /// 4 of 10 seeds, one at MSE 1.51 against 1.5, where the thesis's tiny steps get
 /// there.

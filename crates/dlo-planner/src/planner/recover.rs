@@ -123,9 +123,8 @@ impl Planner {
         let Some(rule) = self.config.recovery else {
             return false;
         };
-        if self.progress.probes >= rule.max_per_goal
-            || current <= NEAR_GOAL * self.config.goals[goal].eps
-        {
+        // Within the threshold only the goal test's margin holds the goal back.
+        if self.progress.probes >= rule.max_per_goal || current <= self.config.goals[goal].eps {
             return false;
         }
         let amplitude = rule.probe * self.config.step_bound;
