@@ -138,11 +138,44 @@ struct RunArgs {
     rerun: Option<PathBuf>,
 }
 
+/// Writes a line to stdout: a closed pipe (`dlo list | head -c 1`) or a full device
+/// (`> /dev/full`) is an error of the command's, not a panic.
+macro_rules! say {
+    ($($arg:tt)*) => {{
+        use std::io::Write as _;
+        writeln!(std::io::stdout().lock(), $($arg)*).map_err(CliError::Stdout)?;
+    }};
+}
+
+/// What a command can fail with: bad input (the scenario layer's errors) or stdout.
+#[derive(Debug)]
+enum CliError {
+    Scenario(ScenarioError),
+    Stdout(std::io::Error),
+}
+
+impl From<ScenarioError> for CliError {
+    fn from(e: ScenarioError) -> Self {
+        Self::Scenario(e)
+    }
+}
+
+impl std::fmt::Display for CliError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Self::Scenario(e) => e.fmt(f),
+            Self::Stdout(e) => write!(f, "cannot write to stdout: {e}"),
+        }
+    }
+}
+
 fn main() -> ExitCode {
     let cli = Cli::parse();
     init_tracing(&cli.log);
     match dispatch(cli.command) {
         Ok(code) => code,
+        // The reader went away: nothing is left to tell anyone.
+        Err(CliError::Stdout(e)) if e.kind() == std::io::ErrorKind::BrokenPipe => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e}");
             ExitCode::from(2)
@@ -161,20 +194,20 @@ fn init_tracing(default: &str) {
 }
 
 /// Errors here are bad input (exit code 2); a failed task is `Ok(ExitCode(1))`.
-fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
+fn dispatch(command: Command) -> Result<ExitCode, CliError> {
     match command {
         Command::List => {
             for (name, file, text) in dlo_scenario::BUILTIN {
                 let s = dlo_scenario::parse(text, name)?;
-                println!("{name:8} (scenarios/{file}): {}", s.description);
+                say!("{name:8} (scenarios/{file}): {}", s.description);
             }
             Ok(ExitCode::SUCCESS)
         }
         Command::Check { scenario } => {
             let loaded = dlo_scenario::load(&scenario)?;
             let summary = dlo_scenario::check(&loaded)?;
-            println!("{}: ok", loaded.origin);
-            println!("{summary}");
+            say!("{}: ok", loaded.origin);
+            say!("{summary}");
             Ok(ExitCode::SUCCESS)
         }
         Command::Equilibrium { scenario, out } => {
@@ -183,7 +216,7 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
             dlo_scenario::output::prepare_dir(&dir)?;
             let eq = dlo_scenario::equilibrium(&loaded)?;
             eq.write(&dir)?;
-            println!(
+            say!(
                 "equilibrium of {}: {} nodes, {} tracking points, {} Newton iterations, \
                  min gap {:.4}; wrote {}/nodes.csv and tracking.csv",
                 loaded.origin,
@@ -201,7 +234,7 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
             dlo_scenario::output::prepare_dir(&dir)?;
             let taught = dlo_scenario::teach_goals(&loaded)?;
             let files = taught.write(&dir)?;
-            println!(
+            say!(
                 "taught the {} goals of {}: wrote {} in {}; a scenario reads them with\n{}",
                 files.len(),
                 loaded.origin,
@@ -217,7 +250,7 @@ fn dispatch(command: Command) -> Result<ExitCode, ScenarioError> {
 
 /// `dlo run`: the scenario run end to end, its outputs written; exit code 1 if a
 /// goal was not reached.
-fn run(args: RunArgs) -> Result<ExitCode, ScenarioError> {
+fn run(args: RunArgs) -> Result<ExitCode, CliError> {
     let RunArgs {
         scenario,
         out,
@@ -301,13 +334,13 @@ fn run(args: RunArgs) -> Result<ExitCode, ScenarioError> {
     #[cfg(feature = "rerun")]
     if let Some(file) = &rerun {
         record.write_rerun(file)?;
-        println!(
+        say!(
             "recording written to {0} (open it with `rerun {0}`)",
             file.display()
         );
     }
-    println!("{}", record.report());
-    println!("results of {} written to {}", loaded.origin, dir.display());
+    say!("{}", record.report());
+    say!("results of {} written to {}", loaded.origin, dir.display());
     Ok(if record.summary.success {
         ExitCode::SUCCESS
     } else {

@@ -650,3 +650,32 @@ fn the_inverse_model_refuses_thousands_of_tracking_points() {
     assert!(stderr.contains("`d` = 3000 is too large"), "{stderr}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_full_or_closed_stdout_is_an_error_or_a_quiet_end_never_a_panic() {
+    // `dlo check task-a > /dev/full`: the write fails; exit 2 with the reason.
+    let full = std::fs::OpenOptions::new().write(true).open("/dev/full");
+    if let Ok(full) = full {
+        let out = dlo()
+            .args(["check", "task-a"])
+            .stdout(full)
+            .output()
+            .unwrap();
+        assert_eq!(out.status.code(), Some(2));
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(stderr.contains("cannot write to stdout"), "{stderr}");
+        assert!(!stderr.contains("panicked"), "{stderr}");
+    }
+    // `dlo list | head -c 1`: the reader goes away; the command ends quietly.
+    let mut child = dlo()
+        .arg("list")
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(!stderr.contains("panicked"), "{stderr}");
+    assert_eq!(out.status.code(), Some(0), "{stderr}");
+}
