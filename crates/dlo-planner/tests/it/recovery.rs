@@ -219,11 +219,11 @@ fn a_divergence_starts_a_probe_but_a_single_jump_does_not() {
         let previous = trace
             .events
             .iter()
-            .filter_map(|e| match e {
+            .rev()
+            .find_map(|e| match e {
                 Event::Decision { sample: s, mse, .. } if s < sample => Some(*mse),
                 _ => None,
             })
-            .last()
             .unwrap();
         assert!(
             previous > factor * best_mse && *mse >= previous,
