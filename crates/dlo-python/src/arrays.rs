@@ -23,7 +23,8 @@ pub(crate) struct Flat {
 }
 
 /// `obj` as an aligned float64 array: itself if it is one, else
-/// `numpy.require(obj, float64, "A")` (numpy copies only what it must). An unaligned
+/// `numpy.require(obj, float64, "A")` (numpy copies only what it must); complex
+/// values are refused. An unaligned
 /// float64 array, e.g. one viewing a byte buffer at an odd offset, is copied too: Rust
 /// may not read its memory as `f64`s.
 fn as_f64_array<'py>(
@@ -37,6 +38,12 @@ fn as_f64_array<'py>(
     }
     let py = obj.py();
     let np = py.import("numpy")?;
+    // numpy casts complex numbers to their real parts with only a warning.
+    if np.call_method1("iscomplexobj", (obj,))?.is_truthy()? {
+        return Err(value_error(format!(
+            "`{field}` holds complex numbers: points and configurations must be real"
+        )));
+    }
     let converted = np
         .call_method1("require", (obj, np.getattr("float64")?, "A"))
         .map_err(|e| value_error(format!("`{field}` is not an array of numbers: {e}")))?;

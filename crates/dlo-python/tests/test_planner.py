@@ -320,3 +320,12 @@ def test_a_visible_mask_of_the_wrong_length_is_a_value_error():
     planner = dlo.Planner(config(tracker_std=0.05))
     with pytest.raises(ValueError, match="visible"):
         planner.step(toy_points([0.0, 0.0, 0.0]), np.zeros(3), visible=[True] * (N_T - 1))
+
+
+def test_complex_arrays_are_refused_not_cast_to_their_real_parts():
+    planner = dlo.Planner(config())
+    points = toy_points([0.0, 0.0, 0.0]).astype(complex) + 1j
+    with pytest.raises(ValueError, match="complex"):
+        planner.step(points, np.zeros(3))
+    with pytest.raises(ValueError, match="complex"):
+        dlo.fit(np.ones((5, 2), dtype=complex), np.ones((5, 3)))

@@ -55,3 +55,10 @@ def test_bad_scenarios_raise(tmp_path):
         dlo.run("task-a", estimator="nope")
     with pytest.raises(ValueError, match="without `estimator`"):
         dlo.run("task-a", estimator_options={"rcond": 1e-6})
+
+
+def test_run_refuses_sample_counts_past_the_file_formats_limit():
+    with pytest.raises(ValueError, match="n_max"):
+        dlo.run("task-a", n_max=10**12)
+    with pytest.raises(ValueError, match="t_max"):
+        dlo.run("task-a", t_max=0)

@@ -58,6 +58,29 @@ pub struct RunOptions {
     pub recovery: Option<crate::spec::RecoverySpec>,
 }
 
+impl RunOptions {
+    /// The sample counts' rules, as a scenario file's (`docs/scenario-format.md`,
+    /// "Limits"): each at least 1 and at most [`limits::MAX_SAMPLES`].
+    pub fn validate(&self) -> Result<(), ScenarioError> {
+        for (field, value) in [
+            ("n_max", self.n_max),
+            ("t_max", self.t_max),
+            ("max_samples_total", self.max_samples_total),
+        ] {
+            if let Some(v) = value
+                && !(1..=crate::limits::MAX_SAMPLES).contains(&v)
+            {
+                return Err(ScenarioError::Invalid {
+                    field: field.into(),
+                    value: v.to_string(),
+                    rule: format!("must be in 1..={}", crate::limits::MAX_SAMPLES),
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
 /// Where a run is, reported to the caller's progress callback.
 #[derive(Debug, Clone)]
 pub struct Progress {
@@ -498,6 +521,7 @@ pub fn run(
     opts: &RunOptions,
     progress: &mut dyn FnMut(Progress),
 ) -> Result<RunRecord, ScenarioError> {
+    opts.validate()?;
     let s = with_noise(&loaded.scenario, opts.noise)?;
     let s = &*s;
     let seed = opts.seed.unwrap_or(s.seed);
