@@ -283,8 +283,9 @@ fn validate_reach(s: &Scenario) -> Result<(), ScenarioError> {
     Ok(())
 }
 
-/// The initial motions: within their size, present unless a prior replaces them,
-/// and each waypoint of `m` DOF.
+/// The initial motions: within their size, and each waypoint of `m` DOF. That the
+/// planner needs some, or a prior, is its rule (`run::planner_for`, which `check` and
+/// `run` build): `dlo equilibrium` needs none, and `dlo run --prior` supplies the prior.
 fn validate_motions(s: &Scenario, m: usize) -> Result<(), ScenarioError> {
     let waypoints: usize = s.initial_motions.iter().map(|p| p.waypoints.len()).sum();
     at_most(
@@ -293,14 +294,6 @@ fn validate_motions(s: &Scenario, m: usize) -> Result<(), ScenarioError> {
         limits::MAX_WAYPOINTS,
         "waypoints over all paths",
     )?;
-    if s.initial_motions.is_empty() && s.planner.prior.is_none() {
-        return Err(invalid(
-            "initial_motions",
-            "[]",
-            "the first fit needs samples: give an initial motion, or a model that needs \
-             none (planner.prior: DiminishingRigidity())",
-        ));
-    }
     for (p, path) in s.initial_motions.iter().enumerate() {
         if path.waypoints.is_empty() {
             return Err(invalid(

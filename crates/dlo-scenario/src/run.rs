@@ -302,7 +302,9 @@ fn planner_for(
         return Err(ScenarioError::Invalid {
             field: "initial_motions".into(),
             value: "[]".into(),
-            rule: "the first fit needs samples: give an initial motion, or a prior".into(),
+            rule: "the first fit needs samples: give an initial motion, or a model that \
+                   needs none (planner.prior: DiminishingRigidity(), or dlo run --prior)"
+                .into(),
         });
     }
     let paths: Vec<Vec<Vec<f64>>> = motions

@@ -130,7 +130,31 @@ fn no_initial_motion_needs_a_prior() {
     let start = text.find("initial_motions: [").unwrap();
     let end = start + text[start..].find("],").unwrap() + 2;
     let empty = format!("{}initial_motions: [],{}", &text[..start], &text[end..]);
-    assert_eq!(invalid_field(&empty), "initial_motions");
+    // The file is valid (its equilibrium needs no planner); checking it for a run is
+    // not, and a prior given to the run makes it so.
+    let scenario = parse(&empty, "test").unwrap();
+    let no_motions = dlo_scenario::LoadedScenario {
+        scenario,
+        base_dir: None,
+        origin: "test".into(),
+    };
+    assert!(dlo_scenario::equilibrium(&no_motions).is_ok());
+    match dlo_scenario::check(&no_motions) {
+        Err(ScenarioError::Invalid { field, rule, .. }) => {
+            assert_eq!(field, "initial_motions");
+            assert!(rule.contains("prior"), "{rule}");
+        }
+        other => panic!("expected an invalid initial_motions, got {other:?}"),
+    }
+    let with_prior = RunOptions {
+        prior: Some(PriorSpec::DiminishingRigidity(RigiditySpec::default())),
+        max_samples_total: Some(1),
+        ..RunOptions::default()
+    };
+    assert!(!matches!(
+        run(&no_motions, &with_prior, &mut |_| {}),
+        Err(ScenarioError::Invalid { .. })
+    ));
     let loaded = load("task-a").unwrap();
     let opts = RunOptions {
         skip_initial_motions: true,
