@@ -129,6 +129,14 @@ pub fn write_points_csv(path: &Path, points: &[[f64; 3]]) -> Result<(), Scenario
 /// # Errors
 /// [`ScenarioError::GoalFile`] naming the line that is wrong, or the row count.
 pub fn read_points_csv(path: &Path, expected: usize) -> Result<Vec<[f64; 3]>, ScenarioError> {
+    /// At most this many characters of a line go into a message.
+    const EXCERPT: usize = 60;
+    let excerpt = |line: &str| -> String {
+        match line.char_indices().nth(EXCERPT) {
+            Some((cut, _)) => format!("{}... ({} characters)", &line[..cut], line.chars().count()),
+            None => line.to_owned(),
+        }
+    };
     let err = |detail: String| ScenarioError::GoalFile {
         path: path.display().to_string(),
         detail,
@@ -157,11 +165,12 @@ pub fn read_points_csv(path: &Path, expected: usize) -> Result<Vec<[f64; 3]>, Sc
             }
             Err(_) if is_first => {
                 return Err(err(format!(
-                    "line {}: a header must be `x,y,z`, found `{line}`",
-                    k + 1
+                    "line {}: a header must be `x,y,z`, found `{}`",
+                    k + 1,
+                    excerpt(line)
                 )));
             }
-            Err(e) => return Err(err(format!("line {}: {e}: `{line}`", k + 1))),
+            Err(e) => return Err(err(format!("line {}: {e}: `{}`", k + 1, excerpt(line)))),
             Ok(v) if v.len() != 3 => {
                 return Err(err(format!(
                     "line {}: expected 3 values x,y,z, found {}",
@@ -220,6 +229,14 @@ mod tests {
         std::fs::write(&p, "1,2,3\n1,oops,3\n").unwrap();
         let e = read_points_csv(&p, 2).unwrap_err().to_string();
         assert!(e.contains("line 2"), "{e}");
+        // A long line is quoted in part, with its length: a message stays a line.
+        std::fs::write(&p, format!("1,2,3\n{}\n", "9,".repeat(100_000))).unwrap();
+        let e = read_points_csv(&p, 2).unwrap_err().to_string();
+        assert!(
+            e.len() < 400 && e.contains("(200000 characters)"),
+            "{}",
+            e.len()
+        );
         // Comments before the header, a byte-order mark, a header in capitals.
         std::fs::write(&p, "\u{feff}# goal 1\n\n# by hand\nX, Y, Z\n1,2,3\n4,5,6\n").unwrap();
         assert_eq!(read_points_csv(&p, 2).unwrap().len(), 2);
