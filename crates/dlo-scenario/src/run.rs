@@ -60,7 +60,7 @@ pub struct RunOptions {
 
 impl RunOptions {
     /// The sample counts' rules, as a scenario file's (`docs/scenario-format.md`,
-    /// "Limits"): each at least 1 and at most [`limits::MAX_SAMPLES`].
+    /// "Limits"): each at least 1 and at most [`MAX_SAMPLES`](crate::limits::MAX_SAMPLES).
     pub fn validate(&self) -> Result<(), ScenarioError> {
         for (field, value) in [
             ("n_max", self.n_max),
