@@ -434,6 +434,14 @@ fn validate_grippers(grippers: &[GripperSpec]) -> Result<usize, ScenarioError> {
     }
     let mut m = 0;
     for (i, g) in grippers.iter().enumerate() {
+        validate_entity_name(&format!("grippers[{i}].name"), &g.name)?;
+        if grippers[..i].iter().any(|other| other.name == g.name) {
+            return Err(invalid(
+                format!("grippers[{i}].name"),
+                format!("{:?}", g.name),
+                "two grippers must have different names (they name trace.csv's columns)",
+            ));
+        }
         validate_pose(&format!("grippers[{i}].pose"), &g.pose)?;
         let mut seen: Vec<Dof> = Vec::new();
         for d in &g.actuated {
@@ -488,11 +496,29 @@ fn validate_grippers(grippers: &[GripperSpec]) -> Result<usize, ScenarioError> {
     Ok(m)
 }
 
+/// A gripper's or an obstacle's name: it names columns of `trace.csv` and entities of
+/// the rerun recording, so it is not empty and holds no whitespace, `/` or `\`.
+fn validate_entity_name(field: &str, name: &str) -> Result<(), ScenarioError> {
+    if name.trim().is_empty() {
+        return Err(invalid(field, "\"\"", "must not be empty"));
+    }
+    if name
+        .chars()
+        .any(|c| c.is_whitespace() || matches!(c, '/' | '\\' | ',' | '"'))
+    {
+        return Err(invalid(
+            field,
+            format!("{name:?}"),
+            "must hold no whitespace, '/', '\\', ',' or '\"' (it names CSV columns and \
+             recording entities)",
+        ));
+    }
+    Ok(())
+}
+
 fn validate_obstacle(i: usize, o: &ObstacleSpec) -> Result<(), ScenarioError> {
     let f = format!("obstacles[{i}]");
-    if o.name.trim().is_empty() {
-        return Err(invalid(format!("{f}.name"), "\"\"", "must not be empty"));
-    }
+    validate_entity_name(&format!("{f}.name"), &o.name)?;
     validate_pose(&format!("{f}.pose"), &o.pose)?;
     match &o.shape {
         ShapeSpec::Cylinder { radius, height } | ShapeSpec::Capsule { radius, height } => {

@@ -5,6 +5,7 @@ mod common;
 
 mod auto_goals;
 mod mutations;
+mod names;
 mod noise;
 mod obstacles;
 mod outputs;
