@@ -431,6 +431,32 @@ pub(crate) fn dof_limits(s: &Scenario) -> Vec<Option<DofLimit>> {
         .collect()
 }
 
+/// The name the scenario gives obstacle `id` of the simulator's contact set (the
+/// table first): `the table`, or the obstacle's `name` in backquotes.
+fn obstacle_name(s: &Scenario, id: ObstacleId) -> Option<String> {
+    let offset = usize::from(s.table.is_some());
+    match id.0.checked_sub(offset) {
+        None => Some("the table".to_owned()),
+        Some(k) => s.obstacles.get(k).map(|o| format!("`{}`", o.name)),
+    }
+}
+
+/// A planner failure as `summary.json` says it: the planner's message, with an
+/// obstacle named as the scenario names it instead of by the planner's number.
+fn failure_message(s: &Scenario, failure: &dlo_planner::Failure) -> String {
+    let message = failure.to_string();
+    match failure {
+        dlo_planner::Failure::ForbiddenContact { obstacle, .. } => {
+            match obstacle_name(s, *obstacle) {
+                // The planner writes `obstacle #k`; the user wrote a name.
+                Some(name) => message.replacen(&format!("obstacle {obstacle}"), &name, 1),
+                None => message,
+            }
+        }
+        _ => message,
+    }
+}
+
 /// The obstacles the cable must not touch, by their ids: indices in the simulator's
 /// contact set, the table first.
 fn forbidden_obstacles(s: &Scenario) -> Vec<ObstacleId> {
@@ -548,7 +574,7 @@ pub fn run(
     let n_goals = goals.shapes.len();
     let mut seen = ClosedLoop::new(&goals.shapes, n_goals).drive(&mut planner, &mut sim, progress);
     let wall_seconds = start.elapsed().as_secs_f64();
-    let failure = planner.failure().map(|f| f.to_string());
+    let failure = planner.failure().map(|f| failure_message(s, f));
     let trace = planner.into_trace();
     seen.finish(&trace, &sim);
     let goal_summaries = RunRecord::goal_summaries(&trace, &seen.achieved_true_mse);
@@ -684,5 +710,35 @@ impl Settings {
             },
             refit_on_zero_step: config.refit_on_zero_step,
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_forbidden_contact_names_the_obstacle_as_the_scenario_does() {
+        let text = include_str!("../../../scenarios/task_b.ron");
+        let s = crate::parse(text, "task-b").unwrap();
+        assert!(s.table.is_some());
+        let touched = |id| dlo_planner::Failure::ForbiddenContact {
+            obstacle: ObstacleId(id),
+            goal: Some(1),
+            samples: 7,
+            mse: 1.0,
+        };
+        let peg = failure_message(&s, &touched(1));
+        assert!(
+            peg.starts_with("forbidden contact with `peg` (goal 2"),
+            "{peg}"
+        );
+        let table = failure_message(&s, &touched(0));
+        assert!(
+            table.starts_with("forbidden contact with the table ("),
+            "{table}"
+        );
+        // An id the scenario does not know keeps the planner's number.
+        assert!(failure_message(&s, &touched(9)).contains("obstacle #9"));
     }
 }
