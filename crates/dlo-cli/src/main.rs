@@ -305,8 +305,13 @@ fn run(args: RunArgs) -> Result<ExitCode, CliError> {
     let mut loaded = dlo_scenario::load(&scenario)?;
     loaded.scenario.simulator.slide_along_obstacles |= slide;
     let dir = out_dir(&loaded, out);
-    // Before the run, not after it: the folder must be writable.
+    // Before the run, not after it: the folder must be writable, and so must the
+    // recording's.
     dlo_scenario::output::prepare_dir(&dir)?;
+    #[cfg(feature = "rerun")]
+    if let Some(file) = &rerun {
+        dlo_scenario::output::check_file_writable(file)?;
+    }
     let show = !quiet && std::io::stderr().is_terminal();
     let bar = progress_bar(show);
     let mut on_progress = |p: Progress| {

@@ -52,6 +52,35 @@ pub fn prepare_dir(dir: &Path) -> Result<(), ScenarioError> {
     std::fs::remove_file(&probe).map_err(|e| out_err(e.to_string()))
 }
 
+/// Checks, before a run, that a file can be written at `file` after it: its folder
+/// exists and is writable, and `file` is not a folder. Creates nothing but a probe,
+/// removed at once.
+///
+/// # Errors
+/// [`ScenarioError::Output`] naming the file and why.
+pub fn check_file_writable(file: &Path) -> Result<(), ScenarioError> {
+    let out_err = |detail: String| ScenarioError::Output {
+        path: file.display().to_string(),
+        detail,
+    };
+    if file.is_dir() {
+        return Err(out_err("it is a folder, not a file".into()));
+    }
+    let parent = match file.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p,
+        _ => Path::new("."),
+    };
+    if !parent.is_dir() {
+        return Err(out_err(format!(
+            "its folder `{}` does not exist",
+            parent.display()
+        )));
+    }
+    let probe = parent.join(format!(".dlo-probe-{}", std::process::id()));
+    std::fs::write(&probe, b"").map_err(|e| out_err(format!("its folder is not writable: {e}")))?;
+    std::fs::remove_file(&probe).map_err(|e| out_err(e.to_string()))
+}
+
 /// A CSV table built in memory: a header and rows of already formatted fields.
 #[derive(Debug, Clone, Default)]
 pub struct CsvTable {
@@ -211,6 +240,20 @@ pub fn read_points_csv(path: &Path, expected: usize) -> Result<Vec<[f64; 3]>, Sc
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn a_file_to_write_after_the_run_is_checked_before_it() {
+        let dir = std::env::temp_dir().join(format!("dlo-writable-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        assert!(check_file_writable(&dir.join("x.rrd")).is_ok());
+        let missing = check_file_writable(&dir.join("no-such").join("x.rrd")).unwrap_err();
+        assert!(missing.to_string().contains("does not exist"), "{missing}");
+        let folder = check_file_writable(&dir).unwrap_err();
+        assert!(folder.to_string().contains("is a folder"), "{folder}");
+        // Nothing is left behind.
+        assert_eq!(std::fs::read_dir(&dir).unwrap().count(), 0);
+        std::fs::remove_dir_all(&dir).ok();
+    }
 
     #[test]
     fn points_round_trip_and_errors() {

@@ -76,6 +76,19 @@ fn rerun_flag_writes_a_recording() {
     std::fs::remove_dir_all(&dir).ok();
 }
 
+#[cfg(feature = "rerun")]
+#[test]
+fn rerun_file_in_a_missing_folder_is_refused_before_the_run() {
+    let dir = scratch("rerun-missing");
+    let file = dir.join("no-such-folder").join("x.rrd");
+    let out = run_task_a(&dir, &["--no-animation", "--rerun", file.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(2));
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(stderr.contains("does not exist"), "{stderr}");
+    // Refused before the run: no summary was written.
+    assert!(!dir.join("summary.json").exists());
+}
+
 #[cfg(not(feature = "rerun"))]
 #[test]
 fn rerun_flag_needs_the_feature() {
