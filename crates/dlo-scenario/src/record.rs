@@ -489,6 +489,24 @@ impl RunRecord {
     /// generated).
     fn write_goals(&self, dir: &Path) -> Result<(), ScenarioError> {
         crate::output::prepare_dir(dir)?;
+        // A longer earlier run into the same folder left goal files beyond this run's:
+        // they would mix two runs.
+        let stale = |name: &str| {
+            name.strip_prefix("goal_")
+                .and_then(|rest| rest.strip_suffix(".csv"))
+                .and_then(|k| k.parse::<usize>().ok())
+                .is_some_and(|k| k > self.goals.len())
+        };
+        if let Ok(entries) = std::fs::read_dir(dir) {
+            for entry in entries.flatten() {
+                if entry.file_name().to_str().is_some_and(stale) {
+                    std::fs::remove_file(entry.path()).map_err(|e| ScenarioError::Output {
+                        path: entry.path().display().to_string(),
+                        detail: format!("a stale goal file of an earlier run: {e}"),
+                    })?;
+                }
+            }
+        }
         crate::taught::TaughtGoals {
             goals: self.goals.clone(),
             thresholds: self.trace.eps.clone(),
@@ -531,8 +549,15 @@ impl RunRecord {
             &self.shape_panels(),
             &outlines,
         )?;
+        let animation = dir.join("animation.gif");
         if opts.animation {
-            self.write_animation(&dir.join("animation.gif"))?;
+            self.write_animation(&animation)?;
+        } else if animation.is_file() {
+            // An earlier run's: it would show another run than the folder's.
+            std::fs::remove_file(&animation).map_err(|e| ScenarioError::Output {
+                path: animation.display().to_string(),
+                detail: format!("the animation of an earlier run: {e}"),
+            })?;
         }
         Ok(())
     }

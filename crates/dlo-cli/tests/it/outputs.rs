@@ -132,3 +132,36 @@ fn teach_writes_each_goal_as_a_csv_file_and_prints_the_goals_entry() {
     assert!(!missing.exists());
     std::fs::remove_dir_all(&dir).ok();
 }
+
+#[test]
+fn a_second_run_into_the_same_folder_leaves_nothing_of_the_first() {
+    // Task D (5 goals, the animation) and then Task A (1 goal, no animation) into one
+    // folder: only Task A's goal file is left, and no animation.
+    let dir = scratch("second-run");
+    let first = dlo()
+        .args(["run", "task-d", "--quiet", "--out"])
+        .arg(&dir)
+        .output()
+        .expect("dlo runs");
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    assert!(dir.join("goals").join("goal_5.csv").is_file());
+    assert!(dir.join("animation.gif").is_file());
+    let second = run_task_a(&dir, &["--no-animation"]);
+    assert!(
+        second.status.success(),
+        "{}",
+        String::from_utf8_lossy(&second.stderr)
+    );
+    let mut goals: Vec<String> = std::fs::read_dir(dir.join("goals"))
+        .unwrap()
+        .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+        .collect();
+    goals.sort();
+    assert_eq!(goals, ["goal_1.csv"]);
+    assert!(!dir.join("animation.gif").exists());
+    std::fs::remove_dir_all(&dir).ok();
+}
