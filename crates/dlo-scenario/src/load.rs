@@ -147,6 +147,25 @@ fn syntax_message(text: &str, line: usize, column: usize, code: &ron::error::Err
                 with a fraction or an exponent"
             .into();
     }
+    if matches!(code, ron::error::Error::IntegerOutOfBounds) {
+        // RON names no field: the one this line sets, if it sets one.
+        let field = text
+            .lines()
+            .nth(line.saturating_sub(1))
+            .and_then(|l| l.split_once(':'))
+            .map(|(name, _)| name.trim())
+            .filter(|name| {
+                !name.is_empty() && name.chars().all(|c| c.is_alphanumeric() || c == '_')
+            });
+        return match field {
+            Some(name) => format!(
+                "`{name}`: the number is out of the range of its type (a count: a whole \
+                 number from 0 to {})",
+                usize::MAX
+            ),
+            None => format!("{code}"),
+        };
+    }
     code.to_string()
 }
 

@@ -279,6 +279,12 @@ const CASES: &[Case] = &[
         expect: "expected a whole number",
     },
     Case {
+        name: "a count beyond its type's range",
+        from: "nodes: 48,",
+        to: "nodes: 18446744073709551616,",
+        expect: "`nodes`: the number is out of the range of its type",
+    },
+    Case {
         name: "tracking points beyond the limit",
         from: "tracking_points: 48,",
         to: "tracking_points: 100000,",
