@@ -701,7 +701,7 @@ impl PlannerConfig {
             ));
         }
         if let WindowRule::Adaptive(w) = &self.window
-            && let Some((field, value, rule)) = w.check(self.n_max)
+            && let Some((field, value, rule)) = w.check()
         {
             return Err(invalid(field, value, rule));
         }

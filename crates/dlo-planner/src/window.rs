@@ -99,7 +99,9 @@ pub enum WindowRule {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default, deny_unknown_fields)]
 pub struct AdaptiveWindow {
-    /// Fewest samples a cut leaves (at least 1, at most `n_max`). Default 200.
+    /// Fewest samples a cut leaves (at least 1). Default 200. A `min` above half of
+    /// `n_max` acts as half of it, so that a short window (`n_max: 100`) can still be
+    /// cut.
     pub min: usize,
     /// The prediction error, relative to the predicted displacement, above which the
     /// window is cut (finite, > 0). Default 0.5: the model's prediction is off by
@@ -120,15 +122,10 @@ impl Default for AdaptiveWindow {
 }
 
 impl AdaptiveWindow {
-    /// The first rule this breaks, as `(field, value, rule)`, for a window of at most
-    /// `n_max` samples.
-    pub(crate) fn check(&self, n_max: usize) -> Option<(&'static str, String, &'static str)> {
-        if self.min == 0 || self.min > n_max {
-            return Some((
-                "window.min",
-                self.min.to_string(),
-                "must be at least 1 and at most n_max",
-            ));
+    /// The first rule this breaks, as `(field, value, rule)`.
+    pub(crate) fn check(&self) -> Option<(&'static str, String, &'static str)> {
+        if self.min == 0 {
+            return Some(("window.min", "0".into(), "must be at least 1"));
         }
         if !(self.max_error.is_finite() && self.max_error > 0.0) {
             return Some((
@@ -143,11 +140,10 @@ impl AdaptiveWindow {
         None
     }
 
-    /// How many samples a cut of a window of `len` keeps.
-    pub(crate) fn kept(&self, len: usize) -> usize {
-        ((len as f64 * self.keep).ceil() as usize)
-            .max(self.min)
-            .min(len)
+    /// How many samples a cut of a window of `len` (of at most `n_max`) keeps.
+    pub(crate) fn kept(&self, len: usize, n_max: usize) -> usize {
+        let min = self.min.min((n_max / 2).max(1));
+        ((len as f64 * self.keep).ceil() as usize).max(min).min(len)
     }
 }
 
@@ -218,17 +214,22 @@ mod tests {
     #[test]
     fn a_cut_keeps_the_newest_fraction_but_never_fewer_than_min() {
         let w = AdaptiveWindow::default();
-        assert_eq!(w.kept(5000), 3750);
-        assert_eq!(w.kept(240), 200);
-        assert_eq!(w.kept(150), 150);
-        assert!(w.check(5000).is_none());
-        assert_eq!(w.check(100).map(|c| c.0), Some("window.min"));
+        assert_eq!(w.kept(5000, 5000), 3750);
+        assert_eq!(w.kept(240, 5000), 200);
+        assert_eq!(w.kept(150, 5000), 150);
+        assert!(w.check().is_none());
+        // A default min above a short window's half acts as that half: `n_max: 100`
+        // is accepted and its window can still be cut.
+        assert_eq!(w.kept(100, 100), 75);
+        assert_eq!(w.kept(60, 100), 50);
+        let zero = AdaptiveWindow { min: 0, ..w };
+        assert_eq!(zero.check().map(|c| c.0), Some("window.min"));
         let bad = AdaptiveWindow { keep: 1.0, ..w };
-        assert_eq!(bad.check(5000).map(|c| c.0), Some("window.keep"));
+        assert_eq!(bad.check().map(|c| c.0), Some("window.keep"));
         let bad = AdaptiveWindow {
             max_error: f64::NAN,
             ..w
         };
-        assert_eq!(bad.check(5000).map(|c| c.0), Some("window.max_error"));
+        assert_eq!(bad.check().map(|c| c.0), Some("window.max_error"));
     }
 }

@@ -68,7 +68,7 @@ use crate::options;
 /// window: the sample window: "fixed" (the default, the newest n_max samples),
 ///     "adaptive" (cut when the model stops predicting, grown back up to n_max), or
 ///     `{"kind": "adaptive", "min": 200, "max_error": 0.5, "keep": 0.75}` (fewest
-///     samples a cut leaves, default 200 or n_max if smaller; the relative
+///     samples a cut leaves, default 200, at most half of n_max in effect; the relative
 ///     prediction error that cuts; the fraction a cut keeps).
 /// prior: the diminishing-rigidity prior, a model from the cable's geometry that
 ///     needs no samples (with it `initial_paths` may be empty): a dict with
@@ -363,7 +363,7 @@ impl PyPlannerConfig {
         };
         config.shape_filter = options::shape_filter(shape_filter, tracker_std, config.goal_test)?;
         config.decision = options::decision(decision)?;
-        config.window = options::window(window, config.n_max)?;
+        config.window = options::window(window)?;
         config.prior = prior;
         // Left out: the library's (on, with its defaults).
         if let Some(t) = travel {

@@ -170,10 +170,9 @@ pub(crate) fn decision(obj: Option<&Bound<'_, PyAny>>) -> PyResult<DecisionRule>
 }
 
 /// `window=`: `"fixed"` (the default), `"adaptive"`, or `{"kind": "adaptive",
-/// "min": int, "max_error": float, "keep": float}`. A `min` left out is the
-/// library's default (200) lowered to `n_max`, so that a short window takes the
-/// adaptive rule without writing `min`.
-pub(crate) fn window(obj: Option<&Bound<'_, PyAny>>, n_max: usize) -> PyResult<WindowRule> {
+/// "min": int, "max_error": float, "keep": float}`. A `min` above half of `n_max`
+/// (the default 200 with a short window) acts as that half, as in the library.
+pub(crate) fn window(obj: Option<&Bound<'_, PyAny>>) -> PyResult<WindowRule> {
     let Some(obj) = obj else {
         return Ok(WindowRule::Fixed);
     };
@@ -185,11 +184,8 @@ pub(crate) fn window(obj: Option<&Bound<'_, PyAny>>, n_max: usize) -> PyResult<W
         return Ok(WindowRule::Fixed);
     }
     let mut w = AdaptiveWindow::default();
-    w.min = w.min.min(n_max);
     if let Some(mut fields) = fields {
-        if let Some(min) =
-            fields.take::<usize>("min", "must be an int, at least 1 and at most n_max")?
-        {
+        if let Some(min) = fields.take::<usize>("min", "must be an int, at least 1")? {
             w.min = min;
         }
         if let Some(e) = fields.take::<f64>("max_error", "must be a number, finite and > 0")? {

@@ -163,7 +163,7 @@ impl Planner {
             return;
         };
         let from = self.window.len();
-        let to = rule.kept(from);
+        let to = rule.kept(from, self.config.n_max);
         if error <= rule.max_error || to >= from {
             return;
         }

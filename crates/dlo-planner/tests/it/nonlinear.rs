@@ -153,11 +153,16 @@ fn an_adaptive_window_leaves_a_model_that_predicts_alone() {
 fn adaptive_window_settings_are_checked() {
     let mut c = config(100, true);
     c.window = WindowRule::Adaptive(AdaptiveWindow {
-        min: c.n_max + 1,
+        min: 0,
         ..AdaptiveWindow::default()
     });
-    let err = Planner::new(c, TestLs::boxed(2, 6)).unwrap_err();
+    let err = Planner::new(c.clone(), TestLs::boxed(2, 6)).unwrap_err();
     assert!(err.to_string().contains("window.min"), "{err}");
+    // A min above the window's half (the default 200 with n_max = 60) is accepted: it
+    // acts as that half.
+    c.window = WindowRule::Adaptive(AdaptiveWindow::default());
+    assert!(c.n_max < AdaptiveWindow::default().min);
+    assert!(Planner::new(c, TestLs::boxed(2, 6)).is_ok());
 }
 
 #[test]

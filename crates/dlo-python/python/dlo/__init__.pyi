@@ -170,7 +170,7 @@ class PlannerConfig:
     window: ``"fixed"`` (the default: the newest n_max samples), ``"adaptive"`` (cut
         when the model stops predicting, grown back up to n_max), or a dict
         (``{"kind": "adaptive", "min": 200, "max_error": 0.5, "keep": 0.75}``; min
-        left out is 200, or n_max if smaller).
+        default 200; one above half of n_max acts as that half).
     prior: the diminishing-rigidity prior (a model from the cable's geometry; with it
         ``initial_paths`` may be empty): grasps (the arc length at which each gripper
         holds the cable), dofs (``"x"``, ``"y"``, ``"z"`` translate gripper 0 along a
