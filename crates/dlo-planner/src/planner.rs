@@ -574,6 +574,11 @@ impl Planner {
     }
 
     fn scaled_norm(&self, v: &DVector<f64>) -> f64 {
+        self.scaled_norm_of(v.as_slice())
+    }
+
+    /// [`Self::scaled_norm`] of a slice (a recorded command), without a vector.
+    fn scaled_norm_of(&self, v: &[f64]) -> f64 {
         v.iter()
             .zip(&self.scales)
             .map(|(x, s)| (x / s) * (x / s))

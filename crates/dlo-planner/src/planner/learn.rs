@@ -29,7 +29,7 @@ impl Planner {
             return Ok(());
         };
         let dr = &obs.gripper - last_r;
-        let commanded = self.scaled_norm(&DVector::from_column_slice(&issued.commanded));
+        let commanded = self.scaled_norm_of(&issued.commanded);
         let observed = self.scaled_norm(&dr);
         let limit = self.config.jump_limit * self.config.sample_increment + commanded;
         if !(observed <= limit) {
@@ -61,8 +61,7 @@ impl Planner {
             dc.as_slice(),
         )
         .map_err(|e| self.estimator_failure(EstimatorStage::Observe, &e))?;
-        let travelled = commanded;
-        self.travel.push_back(travelled);
+        self.travel.push_back(commanded);
         self.sync_travel();
         let tracking = matches!(self.phase, Phase::Tracking { .. });
         let index = self.samples_total;
@@ -101,7 +100,7 @@ impl Planner {
                 .map_or(0.0, |s| s.min_relative_improvement);
             self.progress.sample(current, rel);
             self.since_refit += 1;
-            self.travel_since_refit += travelled;
+            self.travel_since_refit += commanded;
             if self.refit_due() {
                 self.reset_refit_clock();
                 // A failed periodic fit keeps the previous model (recorded in the
@@ -136,22 +135,30 @@ impl Planner {
         }
     }
 
+    /// How many of the window's samples, newest first after the newest `skip`, add
+    /// up to at most `step_bounds` step bounds of commanded travel (up to rounding).
+    pub(super) fn newest_within(&mut self, skip: usize, step_bounds: f64) -> usize {
+        self.sync_travel();
+        let limit = step_bounds * self.config.step_bound * (1.0 + TravelWindow::ROUNDING);
+        let mut sum = 0.0;
+        self.travel
+            .iter()
+            .rev()
+            .skip(skip)
+            .take_while(|&&norm| {
+                sum += norm;
+                sum <= limit
+            })
+            .count()
+    }
+
     /// Cuts the window to the travel rule's length ([`TravelWindow::window`] step
     /// bounds of the newest samples), before a fit: the window is read only then.
     fn apply_travel_window(&mut self) {
         let Some(rule) = self.config.travel else {
             return;
         };
-        self.sync_travel();
-        let limit = rule.window * self.config.step_bound * (1.0 + TravelWindow::ROUNDING);
-        let (mut sum, mut kept) = (0.0, 0usize);
-        for &norm in self.travel.iter().rev() {
-            if sum + norm > limit {
-                break;
-            }
-            sum += norm;
-            kept += 1;
-        }
+        let kept = self.newest_within(0, rule.window);
         let len = self.window.len();
         let kept = kept.max(1).min(len);
         if kept < len {

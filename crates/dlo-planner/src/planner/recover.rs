@@ -10,7 +10,6 @@ use super::{Command, Planner};
 use crate::observation::Observation;
 use crate::recovery::{RecoveryAction, RecoveryReason};
 use crate::trace::Event;
-use crate::window::TravelWindow;
 
 /// A probe under way: out along one DOF and back, DOF after DOF.
 #[derive(Debug, Clone)]
@@ -247,18 +246,8 @@ impl Planner {
         probe_samples: usize,
     ) {
         let local = self.config.recovery.map_or(0.0, |r| r.local_travel);
-        let limit = local * self.config.step_bound * (1.0 + TravelWindow::ROUNDING);
-        self.sync_travel();
+        let kept = self.newest_within(probe_samples, local);
         let from = self.window.len();
-        let before = self.travel.iter().rev().skip(probe_samples);
-        let (mut sum, mut kept) = (0.0, 0usize);
-        for &norm in before {
-            if sum + norm > limit {
-                break;
-            }
-            sum += norm;
-            kept += 1;
-        }
         let to = (probe_samples + kept).min(from);
         self.window.drop_oldest(from - to);
         self.sync_travel();
