@@ -32,6 +32,8 @@ import time
 import elastica as ea
 import numpy as np
 
+from delayed import DelayedView
+
 #: The mount is at (0, 0, MOUNT_Z_MM) and the cable starts along +x from it.
 MOUNT_Z_MM = 100.0
 
@@ -140,6 +142,7 @@ class ElasticaCable:
         self.settle_steps = settle_steps
         self.move_steps = move_steps
         self.delay = delay
+        self._view = DelayedView(delay)
         self.dt = np.float64(dt)
         self.teach_speed = teach_speed
         self.teach_settle_steps = teach_settle_steps
@@ -192,7 +195,7 @@ class ElasticaCable:
         self.teach_seconds = 0.0
         self._settle(teach_settle_steps)
         self._drive(np.asarray(self.START if start is None else start, dtype=float))
-        self._history = [(self.points(), self.r.copy())]
+        self._view.reset(self.points(), self.r)
         self.teach_seconds += time.perf_counter() - started
 
     @property
@@ -207,7 +210,7 @@ class ElasticaCable:
     def observe(self) -> np.ndarray:
         """The tracked points as the tracker reports them: ``delay`` samples old, in mm."""
         started = time.perf_counter()
-        points = self._history[max(0, len(self._history) - 1 - self.delay)][0].copy()
+        points = self._view.points()
         self.seconds += time.perf_counter() - started
         return points
 
@@ -215,7 +218,7 @@ class ElasticaCable:
         """The gripper pose when the cable of ``observe`` was captured (``delay`` samples
         ago), as a tracker's timestamp gives it: what the planner must be given with the
         points, so that each sample pairs a cable motion with the motion that caused it."""
-        return self._history[max(0, len(self._history) - 1 - self.delay)][1].copy()
+        return self._view.pose()
 
     def apply(self, dr) -> None:
         """Executes one sample: the gripper moved by ``dr`` over move_steps, then settle_steps.
@@ -228,8 +231,7 @@ class ElasticaCable:
         points = self.points()
         if not np.isfinite(points).all():
             raise FloatingPointError("the PyElastica rod's state is not finite")
-        self._history.append((points, self.r.copy()))
-        del self._history[: -(self.delay + 1)]
+        self._view.record(points, self.r)
         self.samples += 1
         self.seconds += time.perf_counter() - started
 
@@ -237,9 +239,9 @@ class ElasticaCable:
         """Drives the gripper slowly to ``r``, lets the cable come to rest, returns its points."""
         started = time.perf_counter()
         self._drive(np.asarray(r, dtype=float))
-        self._history = [(self.points(), self.r.copy())]
+        self._view.reset(self.points(), self.r)
         self.teach_seconds += time.perf_counter() - started
-        return self._history[0][0].copy()
+        return self._view.points()
 
     def _drive(self, target: np.ndarray) -> None:
         """Moves the gripper to ``target`` at teach_speed, then settles teach_settle_steps."""

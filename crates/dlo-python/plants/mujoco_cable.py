@@ -25,6 +25,8 @@ import time
 import mujoco
 import numpy as np
 
+from delayed import DelayedView
+
 #: The mount is at (0, 0, MOUNT_Z_MM) and the cable starts along +x from it.
 MOUNT_Z_MM = 100.0
 
@@ -104,6 +106,7 @@ class MujocoCable:
         self.settle_steps = settle_steps
         self.move_steps = move_steps
         self.delay = delay
+        self._view = DelayedView(delay)
         self.teach_speed = teach_speed
         self.teach_settle_steps = teach_settle_steps
         self.model = mujoco.MjModel.from_xml_string(_cable_xml(vertices, length, timestep))
@@ -121,7 +124,7 @@ class MujocoCable:
         started = time.perf_counter()
         self._settle(teach_settle_steps)
         self._drive(np.asarray(self.START if start is None else start, dtype=float))
-        self._history = [(self.points(), self.r.copy())]
+        self._view.reset(self.points(), self.r)
         self.teach_seconds += time.perf_counter() - started
 
     @property
@@ -138,7 +141,7 @@ class MujocoCable:
     def observe(self) -> np.ndarray:
         """The tracked points as the tracker reports them: ``delay`` samples old, in mm."""
         started = time.perf_counter()
-        points = self._history[max(0, len(self._history) - 1 - self.delay)][0].copy()
+        points = self._view.points()
         self.seconds += time.perf_counter() - started
         return points
 
@@ -146,7 +149,7 @@ class MujocoCable:
         """The gripper pose when the cable of ``observe`` was captured (``delay`` samples
         ago), as a tracker's timestamp gives it: what the planner must be given with the
         points, so that each sample pairs a cable motion with the motion that caused it."""
-        return self._history[max(0, len(self._history) - 1 - self.delay)][1].copy()
+        return self._view.pose()
 
     def apply(self, dr) -> None:
         """Executes one sample: the gripper moved by ``dr`` over move_steps, then settle_steps."""
@@ -154,8 +157,7 @@ class MujocoCable:
         target = self.r + np.asarray(dr, dtype=float)
         self._move(target, self.move_steps)
         self._settle(self.settle_steps)
-        self._history.append((self.points(), self.r.copy()))
-        del self._history[: -(self.delay + 1)]
+        self._view.record(self.points(), self.r)
         self.samples += 1
         self.seconds += time.perf_counter() - started
 
@@ -163,9 +165,9 @@ class MujocoCable:
         """Drives the gripper slowly to ``r``, lets the cable come to rest, returns its points."""
         started = time.perf_counter()
         self._drive(np.asarray(r, dtype=float))
-        self._history = [(self.points(), self.r.copy())]
+        self._view.reset(self.points(), self.r)
         self.teach_seconds += time.perf_counter() - started
-        return self._history[0][0].copy()
+        return self._view.points()
 
     def _drive(self, target: np.ndarray) -> None:
         """Moves the gripper to ``target`` at teach_speed, then settles teach_settle_steps."""
