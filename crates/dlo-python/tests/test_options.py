@@ -8,24 +8,7 @@ import pytest
 
 import dlo
 
-N_T = 6
-
-
-def toy_points(r):
-    """A nonlinear toy "cable" of length 20: N_T points that bend with a 3-DOF gripper
-    (x, y, yaw) holding its start."""
-    x, y, yaw = r
-    s = np.linspace(0.0, 1.0, N_T)
-    bend = 20.0 * s
-    return np.stack(
-        [
-            x + bend * np.cos(yaw) + 0.002 * x * y * s,
-            y + bend * np.sin(yaw) + 0.01 * x * s**2,
-            0.5 * s * np.sin(0.05 * x),
-        ],
-        axis=1,
-    )
-
+from test_planner import N_T, toy_points  # the same nonlinear toy plant
 
 GOALS = [toy_points([12.0, -6.0, 0.4]), toy_points([4.0, 8.0, -0.2])]
 
