@@ -44,8 +44,8 @@ pub mod view;
 pub use error::ScenarioError;
 pub use load::{BUILTIN, LoadedScenario, load, load_file, parse, validate};
 pub use record::{
-    GoalSummary, INACCURATE_ACTION_RISE, INITIAL_SNAPSHOT_EVERY, Moment, RunRecord, SimSample,
-    Snapshot, Summary, WriteOptions,
+    GoalSummary, INACCURATE_ACTION_RISE, INITIAL_SNAPSHOT_EVERY, MAX_PERIODIC_SNAPSHOTS, Moment,
+    RunRecord, SimSample, Snapshot, Summary, WriteOptions,
 };
 #[cfg(feature = "rerun")]
 pub use record::{RERUN_APPLICATION_ID, RERUN_TIMELINE};

@@ -11,6 +11,18 @@ use crate::error::ScenarioError;
 /// # Errors
 /// [`ScenarioError::Output`] naming the path.
 pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ScenarioError> {
+    write_atomic_with(path, |f| f.write_all(bytes))
+}
+
+/// Writes a file atomically as [`write_atomic`] does, its bytes streamed by `fill`
+/// (buffered), so a large file is never held in memory whole.
+///
+/// # Errors
+/// [`ScenarioError::Output`] naming the path.
+pub fn write_atomic_with(
+    path: &Path,
+    fill: impl FnOnce(&mut dyn Write) -> std::io::Result<()>,
+) -> Result<(), ScenarioError> {
     let out_err = |e: std::io::Error| ScenarioError::Output {
         path: path.display().to_string(),
         detail: e.to_string(),
@@ -23,10 +35,14 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), ScenarioError> {
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| "out".into());
     let tmp = path.with_file_name(format!(".{file_name}.tmp-{}", std::process::id()));
-    {
-        let mut f = std::fs::File::create(&tmp).map_err(out_err)?;
-        f.write_all(bytes).map_err(out_err)?;
-        f.sync_all().map_err(out_err)?;
+    let written = (|| {
+        let mut f = std::io::BufWriter::new(std::fs::File::create(&tmp)?);
+        fill(&mut f)?;
+        f.into_inner().map_err(|e| e.into_error())?.sync_all()
+    })();
+    if let Err(e) = written {
+        let _ = std::fs::remove_file(&tmp);
+        return Err(out_err(e));
     }
     std::fs::rename(&tmp, path).map_err(out_err)
 }
@@ -81,54 +97,83 @@ pub fn check_file_writable(file: &Path) -> Result<(), ScenarioError> {
     std::fs::remove_file(&probe).map_err(|e| out_err(e.to_string()))
 }
 
-/// A CSV table built in memory: a header and rows of already formatted fields.
+/// A CSV table built in memory: a header and rows of already formatted fields,
+/// written into the table's text as they come (one string for the whole table, not
+/// one per field: a row of `trace.csv` costs its text alone).
 #[derive(Debug, Clone, Default)]
 pub struct CsvTable {
-    header: Vec<String>,
-    rows: Vec<Vec<String>>,
+    text: String,
+    rows: usize,
 }
 
 impl CsvTable {
     /// A table with these column names.
-    pub fn new<S: Into<String>>(header: impl IntoIterator<Item = S>) -> Self {
-        Self {
-            header: header.into_iter().map(Into::into).collect(),
-            rows: Vec::new(),
-        }
+    pub fn new<S: AsRef<str>>(header: impl IntoIterator<Item = S>) -> Self {
+        let mut table = Self::default();
+        table.line(header);
+        table
     }
 
     /// Appends a row (fields are quoted if they hold a comma, quote or newline).
-    pub fn push<S: Into<String>>(&mut self, row: impl IntoIterator<Item = S>) {
-        self.rows.push(row.into_iter().map(Into::into).collect());
+    pub fn push<S: AsRef<str>>(&mut self, row: impl IntoIterator<Item = S>) {
+        self.line(row);
+        self.rows += 1;
+    }
+
+    fn line<S: AsRef<str>>(&mut self, fields: impl IntoIterator<Item = S>) {
+        for (k, f) in fields.into_iter().enumerate() {
+            if k > 0 {
+                self.text.push(',');
+            }
+            push_quoted(&mut self.text, f.as_ref());
+        }
+        self.text.push('\n');
     }
 
     /// Number of rows.
     pub fn len(&self) -> usize {
-        self.rows.len()
+        self.rows
     }
 
     /// Whether the table has no rows.
     pub fn is_empty(&self) -> bool {
-        self.rows.is_empty()
+        self.rows == 0
     }
 
     /// The CSV text.
     pub fn to_csv(&self) -> String {
-        let mut s = String::new();
-        for line in std::iter::once(&self.header).chain(&self.rows) {
-            let fields: Vec<String> = line.iter().map(|f| quote(f)).collect();
-            s.push_str(&fields.join(","));
-            s.push('\n');
-        }
-        s
+        self.text.clone()
+    }
+
+    /// The CSV text, without a copy.
+    pub fn into_csv(self) -> String {
+        self.text
+    }
+
+    /// Bytes of text held (written by [`drain_to`](Self::drain_to) or not yet).
+    pub fn buffered(&self) -> usize {
+        self.text.len()
+    }
+
+    /// Writes the text held so far to `w` and forgets it: a table streamed to a
+    /// file holds at most one chunk of text.
+    ///
+    /// # Errors
+    /// The writer's.
+    pub fn drain_to(&mut self, w: &mut dyn Write) -> std::io::Result<()> {
+        w.write_all(self.text.as_bytes())?;
+        self.text.clear();
+        Ok(())
     }
 }
 
-fn quote(f: &str) -> String {
+fn push_quoted(out: &mut String, f: &str) {
     if f.contains([',', '"', '\n']) {
-        format!("\"{}\"", f.replace('"', "\"\""))
+        out.push('"');
+        out.push_str(&f.replace('"', "\"\""));
+        out.push('"');
     } else {
-        f.to_string()
+        out.push_str(f);
     }
 }
 

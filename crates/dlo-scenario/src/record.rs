@@ -9,7 +9,7 @@ use dlo_planner::{Event, Stage, Trace};
 use serde::{Deserialize, Serialize};
 
 use crate::error::ScenarioError;
-use crate::output::{CsvTable, num, write_atomic};
+use crate::output::{CsvTable, num, write_atomic, write_atomic_with};
 use crate::plot::{self, AnimationInput, Marker, MseSeries, ShapePanel};
 use crate::view::SceneView;
 
@@ -20,7 +20,7 @@ mod snapshot;
 #[cfg(feature = "rerun")]
 pub use recording::{RERUN_APPLICATION_ID, RERUN_TIMELINE};
 pub(crate) use snapshot::SnapshotTaker;
-pub use snapshot::{INITIAL_SNAPSHOT_EVERY, Moment, Snapshot};
+pub use snapshot::{INITIAL_SNAPSHOT_EVERY, MAX_PERIODIC_SNAPSHOTS, Moment, Snapshot};
 
 /// A control decision counts as an *inaccurate gripper action* when the MSE to its
 /// goal at the next decision (or at the goal's end) exceeds the MSE when it was made
@@ -28,6 +28,10 @@ pub use snapshot::{INITIAL_SNAPSHOT_EVERY, Moment, Snapshot};
 /// This is how we read the thesis's mark "*Inaccurate gripper action observed"
 /// (Table 3.7).
 pub const INACCURATE_ACTION_RISE: f64 = 0.25;
+
+/// `trace.csv` is written in chunks of this many bytes of text (1 MiB), not built
+/// whole in memory.
+pub(crate) const TRACE_CHUNK: usize = 1 << 20;
 
 /// What the simulator saw after one sample.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -250,7 +254,27 @@ impl RunRecord {
 
     /// `trace.csv`: one row per sample.
     pub fn trace_csv(&self) -> String {
-        let m = self.trace.m;
+        let mut t = CsvTable::new(self.trace_header());
+        let Ok(()) = self.trace_rows(&mut t, |_| Ok::<(), std::convert::Infallible>(()));
+        t.into_csv()
+    }
+
+    /// Writes `trace.csv` to `path`, streamed: at most [`TRACE_CHUNK`] bytes of its
+    /// text are held at once.
+    fn write_trace_csv(&self, path: &Path) -> Result<(), ScenarioError> {
+        write_atomic_with(path, |f| {
+            let mut t = CsvTable::new(self.trace_header());
+            self.trace_rows(&mut t, |t| {
+                if t.buffered() >= TRACE_CHUNK {
+                    t.drain_to(f)?;
+                }
+                Ok::<(), std::io::Error>(())
+            })?;
+            t.drain_to(f)
+        })
+    }
+
+    fn trace_header(&self) -> Vec<String> {
         let mut header: Vec<String> = [
             "sample",
             "stage",
@@ -279,9 +303,18 @@ impl RunRecord {
             .iter()
             .map(|s| s.to_string()),
         );
+        header
+    }
+
+    /// Pushes `trace.csv`'s rows into `t`, calling `after_row` after each.
+    fn trace_rows<E>(
+        &self,
+        t: &mut CsvTable,
+        mut after_row: impl FnMut(&mut CsvTable) -> Result<(), E>,
+    ) -> Result<(), E> {
+        let m = self.trace.m;
         let mut refit_at: Vec<usize> = self.trace.refits().map(|(s, _, _)| s).collect();
         refit_at.sort_unstable();
-        let mut t = CsvTable::new(header);
         for (k, s) in self.trace.samples.iter().enumerate() {
             let (stage, path, waypoint) = match s.stage {
                 Stage::InitialMotion { path, waypoint } => {
@@ -318,8 +351,9 @@ impl RunRecord {
             }));
             row.push(sim.map_or_else(String::new, |x| x.contacts.join(";")));
             t.push(row);
+            after_row(t)?;
         }
-        t.to_csv()
+        Ok(())
     }
 
     /// `cable.csv`: the tracking points of every snapshot in long form, one row per
@@ -520,7 +554,7 @@ impl RunRecord {
     /// # Errors
     /// [`ScenarioError::Output`] naming the file.
     pub fn write_with(&self, dir: &Path, opts: &WriteOptions) -> Result<(), ScenarioError> {
-        write_atomic(&dir.join("trace.csv"), self.trace_csv().as_bytes())?;
+        self.write_trace_csv(&dir.join("trace.csv"))?;
         let json =
             serde_json::to_string_pretty(&self.summary).map_err(|e| ScenarioError::Output {
                 path: dir.join("summary.json").display().to_string(),

@@ -156,8 +156,17 @@ pub(crate) fn plan(
             "way found"
         );
         let from = twin.tracking();
-        let samples = replay(&mut twin, &way, &space)?;
-        for (r, shape) in pick(samples, &from, &target, opts.spacing) {
+        // Room for this way's goals, the goals still to come kept.
+        let room =
+            crate::limits::MAX_GOALS.saturating_sub(goals.shapes.len() + thresholds.len() - k);
+        let picked = replay_picking(
+            &mut twin,
+            &way,
+            &space,
+            &from,
+            (&target, opts.spacing, room),
+        )?;
+        for (r, shape) in picked {
             planning.generated.push(GeneratedGoal {
                 goal: goals.shapes.len() + 1,
                 leads_to: k + 1,
@@ -182,7 +191,12 @@ pub(crate) fn plan(
 }
 
 /// The twin after the scenario's initial motions, walked without the planner's
-/// dither (which vanishes at every waypoint).
+/// dither (which vanishes at every waypoint), in the search's increments.
+///
+/// # Errors
+/// [`ScenarioError::Invalid`] naming `planner.intermediate_goals.increment` (or
+/// `increment_deg`) when a waypoint is more increments away than a walk may take;
+/// [`ScenarioError::Scene`] if the twin refuses a waypoint.
 fn after_initial_motions(
     s: &Scenario,
     opts: &AutoGoals,
@@ -200,9 +214,10 @@ fn after_initial_motions(
             }
         })
         .collect();
-    for path in &s.initial_motions {
-        for wp in &path.waypoints {
+    for (p, path) in s.initial_motions.iter().enumerate() {
+        for (w, wp) in path.waypoints.iter().enumerate() {
             let r = crate::run::to_internal(wp, &rotations);
+            within_walk_limit(opts, &twin.r(), &r, &steps, &rotations, (p, w))?;
             twin.walk_to(&r, &steps).map_err(|e| {
                 ScenarioError::Scene(format!(
                     "the twin refused initial-motion waypoint {wp:?}: {e}"
@@ -213,38 +228,90 @@ fn after_initial_motions(
     Ok(twin)
 }
 
-/// Walks `twin` along `way` as the search did and returns the configuration and the
-/// tracking points after every increment.
+/// Checks that walking from `from` to `to` in `steps` takes at most
+/// [`MAX_TEACH_INCREMENTS`](crate::limits::MAX_TEACH_INCREMENTS) increments; the
+/// error names the search's increment that is too small for the waypoint `at`
+/// (path, waypoint).
+fn within_walk_limit(
+    opts: &AutoGoals,
+    from: &[f64],
+    to: &[f64],
+    steps: &[f64],
+    rotations: &[bool],
+    at: (usize, usize),
+) -> Result<(), ScenarioError> {
+    let limit = crate::limits::MAX_TEACH_INCREMENTS;
+    let count = crate::limits::increments(from, to, steps);
+    if count <= limit {
+        return Ok(());
+    }
+    // The DOF that asks for the most increments names the field.
+    let worst = (0..from.len())
+        .max_by(|&a, &b| {
+            let n = |k: usize| (to[k] - from[k]).abs() / steps[k];
+            n(a).total_cmp(&n(b))
+        })
+        .unwrap_or(0);
+    let (name, value) = if rotations.get(worst).copied().unwrap_or(false) {
+        ("increment_deg", opts.increment_deg)
+    } else {
+        ("increment", opts.increment)
+    };
+    Err(ScenarioError::Invalid {
+        field: format!("planner.intermediate_goals.{name}"),
+        value: value.to_string(),
+        rule: format!(
+            "the search's twin walks the initial motions in these increments, and \
+             initial_motions[{}].waypoints[{}] is {count:e} of them away; a walk may \
+             take at most {limit:e}: make the increment larger",
+            at.0, at.1
+        ),
+    })
+}
+
+/// Walks `twin` along `way` as the search did and returns the samples whose shapes
+/// become goals: walking from `from`, each shape at least `spacing` (MSE) from the
+/// last goal taken and from the `target`. Only those are kept, not every increment,
+/// and at most `room` of them.
 ///
 /// # Errors
-/// [`ScenarioError::Scene`] if the twin refuses a waypoint the search reached (it
-/// cannot: the same solves run in the same order).
-fn replay(
+/// [`ScenarioError::Invalid`] naming `planner.intermediate_goals.spacing` if the way
+/// would give more than `room` goals; [`ScenarioError::Scene`] if the twin refuses a
+/// waypoint the search reached (it cannot: the same solves run in the same order).
+fn replay_picking(
     twin: &mut Simulation,
     way: &Way,
     space: &SearchSpace,
+    from: &[[f64; 3]],
+    (target, spacing, room): (&[[f64; 3]], f64, usize),
 ) -> Result<Vec<Sample>, ScenarioError> {
-    let mut samples = Vec::new();
+    let mut picked: Vec<Sample> = Vec::new();
+    let mut overflow = false;
     for wp in &way.waypoints {
         twin.walk_to_with(wp, &space.increments, &mut |sim| {
-            samples.push((sim.r(), sim.tracking()));
+            let shape = sim.tracking();
+            let last = picked.last().map_or(from, |(_, s)| s.as_slice());
+            if shape_mse(&shape, last) >= spacing && shape_mse(&shape, target) >= spacing {
+                overflow |= picked.len() == room;
+                if !overflow {
+                    picked.push((sim.r(), shape));
+                }
+            }
         })
         .map_err(|e| ScenarioError::Scene(format!("the twin refused a way it found: {e}")))?;
     }
-    Ok(samples)
-}
-
-/// The samples of a way whose shapes become goals: walking from `from`, each shape
-/// at least `spacing` (MSE) from the last goal taken and from the `target`.
-fn pick(samples: Vec<Sample>, from: &[[f64; 3]], target: &[[f64; 3]], spacing: f64) -> Vec<Sample> {
-    let mut picked: Vec<Sample> = Vec::new();
-    for (r, shape) in samples {
-        let last = picked.last().map_or(from, |(_, s)| s.as_slice());
-        if shape_mse(&shape, last) >= spacing && shape_mse(&shape, target) >= spacing {
-            picked.push((r, shape));
-        }
+    if overflow {
+        return Err(ScenarioError::Invalid {
+            field: "planner.intermediate_goals.spacing".into(),
+            value: spacing.to_string(),
+            rule: format!(
+                "the ways found would give more than {} goals in all (the limit); make \
+                 the spacing larger",
+                crate::limits::MAX_GOALS
+            ),
+        });
     }
-    picked
+    Ok(picked)
 }
 
 /// The MSE (eq. 2.13) between two shapes of the same tracking points.

@@ -10,6 +10,14 @@ use crate::output::{CsvTable, num};
 /// During the initial motions (no decisions), a snapshot every this many samples.
 pub const INITIAL_SNAPSHOT_EVERY: usize = 50;
 
+/// Most *periodic* snapshots a run keeps (the initial motions' every
+/// [`INITIAL_SNAPSHOT_EVERY`] samples, the waypoints and the control decisions). When
+/// a run would keep more, every other one is dropped and from then on only every
+/// other one is taken (the stride doubles), so a run keeps between half of this and
+/// this many, evenly spread over the run, however long it is. The landmarks (the
+/// start, each goal reached, the end) are always kept: at most two plus one per goal.
+pub const MAX_PERIODIC_SNAPSHOTS: usize = 2_000;
+
 /// The moment of the run a snapshot was taken at (`event` in `cable.csv`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -39,6 +47,12 @@ impl Moment {
             Self::GoalReached => "goal_reached",
             Self::End => "end",
         }
+    }
+
+    /// Whether snapshots of this moment are periodic (thinned on long runs, see
+    /// [`MAX_PERIODIC_SNAPSHOTS`]) rather than landmarks (always kept).
+    pub fn is_periodic(self) -> bool {
+        matches!(self, Self::Initial | Self::Waypoint | Self::Decision)
     }
 
     /// The moment an event of the planner's trace marks, if any.
@@ -101,7 +115,7 @@ pub(crate) fn cable_csv(snapshots: &[Snapshot]) -> String {
             ]);
         }
     }
-    t.to_csv()
+    t.into_csv()
 }
 
 /// `grippers.csv`: one row per gripper per snapshot, in long form
@@ -126,27 +140,96 @@ pub(crate) fn grippers_csv(snapshots: &[Snapshot], names: &[String]) -> String {
             t.push(row);
         }
     }
-    t.to_csv()
+    t.into_csv()
 }
 
 /// Takes the snapshots of a run as it goes: after each planner step, one per event of
-/// a moment (and one every [`INITIAL_SNAPSHOT_EVERY`] samples of the initial motions).
-/// It only reads the simulator and the planner, so the run is the same with or without
-/// it.
+/// a moment (and one every [`INITIAL_SNAPSHOT_EVERY`] samples of the initial motions),
+/// the periodic ones thinned to at most [`MAX_PERIODIC_SNAPSHOTS`]. It only reads the
+/// simulator and the planner, so the run is the same with or without it.
 pub(crate) struct SnapshotTaker {
     events_seen: usize,
     last_initial: usize,
     /// The snapshots so far.
     pub(crate) snapshots: Vec<Snapshot>,
+    thinning: Thinning,
+}
+
+/// The periodic snapshots' thinning: the `k`-th periodic candidate of the run is kept
+/// while `k` is a multiple of `stride`; the stride doubles whenever more than `cap` are
+/// kept, and the kept ones that are no longer multiples are dropped.
+struct Thinning {
+    cap: usize,
+    stride: usize,
+    candidates: usize,
+    /// The candidate rank of each kept snapshot (`None` for a landmark), parallel to
+    /// the taker's snapshots.
+    ranks: Vec<Option<usize>>,
+    kept: usize,
+}
+
+impl Thinning {
+    fn new(cap: usize) -> Self {
+        Self {
+            cap: cap.max(1),
+            stride: 1,
+            candidates: 0,
+            ranks: Vec::new(),
+            kept: 0,
+        }
+    }
+
+    /// Whether the next snapshot of `moment` is to be taken; records its rank if so.
+    fn admit(&mut self, moment: Moment) -> bool {
+        if !moment.is_periodic() {
+            self.ranks.push(None);
+            return true;
+        }
+        let rank = self.candidates;
+        self.candidates += 1;
+        if !rank.is_multiple_of(self.stride) {
+            return false;
+        }
+        self.ranks.push(Some(rank));
+        self.kept += 1;
+        true
+    }
+
+    /// Doubles the stride while more than `cap` periodic snapshots are kept, dropping
+    /// those of `snapshots` whose rank is no longer a multiple of it.
+    fn thin(&mut self, snapshots: &mut Vec<Snapshot>) {
+        while self.kept > self.cap {
+            self.stride *= 2;
+            let stride = self.stride;
+            let mut ranks = self.ranks.iter();
+            snapshots.retain(|_| {
+                ranks
+                    .next()
+                    .is_some_and(|r| r.is_none_or(|r| r % stride == 0))
+            });
+            self.ranks.retain(|r| r.is_none_or(|r| r % stride == 0));
+            self.kept = self.ranks.iter().filter(|r| r.is_some()).count();
+        }
+    }
 }
 
 impl SnapshotTaker {
     /// A taker with the start's snapshot.
     pub(crate) fn start(sim: &crate::Simulation, true_mse: impl Fn(usize) -> f64) -> Self {
+        Self::with_cap(sim, true_mse, MAX_PERIODIC_SNAPSHOTS)
+    }
+
+    /// A taker keeping at most `cap` periodic snapshots.
+    pub(crate) fn with_cap(
+        sim: &crate::Simulation,
+        true_mse: impl Fn(usize) -> f64,
+        cap: usize,
+    ) -> Self {
         let mut taker = Self {
             events_seen: 0,
             last_initial: 0,
             snapshots: Vec::new(),
+            thinning: Thinning::new(cap),
         };
         taker.push(sim, Moment::Start, 0, None, None, true_mse(0));
         taker
@@ -161,6 +244,9 @@ impl SnapshotTaker {
         mse: Option<f64>,
         true_mse: f64,
     ) {
+        if !self.thinning.admit(moment) {
+            return;
+        }
         self.snapshots.push(Snapshot {
             sample,
             moment,
@@ -171,6 +257,7 @@ impl SnapshotTaker {
             nodes: sim.nodes(),
             grippers: sim.gripper_poses(),
         });
+        self.thinning.thin(&mut self.snapshots);
     }
 
     /// Snapshots of the events the planner recorded since the last call, on the
@@ -222,5 +309,70 @@ impl SnapshotTaker {
                 true_mse(0),
             );
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn snapshot(sample: usize, moment: Moment) -> Snapshot {
+        Snapshot {
+            sample,
+            moment,
+            goal: None,
+            mse: None,
+            true_mse: 0.0,
+            tracking: Vec::new(),
+            nodes: Vec::new(),
+            grippers: Vec::new(),
+        }
+    }
+
+    /// Pushes `n` decisions (a goal reached every 1 000) through a thinning of `cap`.
+    fn thinned(n: usize, cap: usize) -> Vec<Snapshot> {
+        let mut thinning = Thinning::new(cap);
+        let mut kept = Vec::new();
+        for k in 0..n {
+            let moment = if k % 1000 == 999 {
+                Moment::GoalReached
+            } else {
+                Moment::Decision
+            };
+            if thinning.admit(moment) {
+                kept.push(snapshot(k, moment));
+                thinning.thin(&mut kept);
+            }
+        }
+        kept
+    }
+
+    #[test]
+    fn a_long_run_keeps_between_half_the_cap_and_the_cap_evenly_spread() {
+        let kept = thinned(100_000, 64);
+        let periodic: Vec<usize> = kept
+            .iter()
+            .filter(|s| s.moment.is_periodic())
+            .map(|s| s.sample)
+            .collect();
+        assert!((32..=64).contains(&periodic.len()), "{}", periodic.len());
+        // Evenly spread from the first: one stride apart (the goal-reached landmarks
+        // take ranks too, so a step is one or two strides of samples).
+        assert_eq!(periodic[0], 0);
+        let gaps: Vec<usize> = periodic.windows(2).map(|w| w[1] - w[0]).collect();
+        let (lo, hi) = (gaps.iter().min().unwrap(), gaps.iter().max().unwrap());
+        assert!(*hi <= lo + 1, "gaps from {lo} to {hi}");
+        assert!(
+            *periodic.last().unwrap() > 100_000 - 2 * hi,
+            "covers the run"
+        );
+        // Every landmark kept, and the order is the run's.
+        assert_eq!(kept.iter().filter(|s| !s.moment.is_periodic()).count(), 100);
+        assert!(kept.windows(2).all(|w| w[0].sample < w[1].sample));
+    }
+
+    #[test]
+    fn a_short_run_keeps_every_snapshot() {
+        assert_eq!(thinned(60, 64).len(), 60);
     }
 }

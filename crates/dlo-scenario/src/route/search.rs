@@ -215,8 +215,10 @@ pub(super) fn search(
                 budget_spent: true,
             });
         }
-        let children = expand(&scorer, &beam);
-        *spent += beam.len() * space.moves.len();
+        // The last depth the budget allows expands only as many segments as are left.
+        let jobs = (beam.len() * space.moves.len()).min(opts.max_expansions - *spent);
+        let children = expand(&scorer, &beam, jobs);
+        *spent += jobs;
         let mut children = keep_best(children, &mut visited, opts.beam_width);
         if children.is_empty() {
             break;
@@ -260,13 +262,14 @@ fn keep_best(mut children: Vec<Node>, visited: &mut HashSet<Vec<i64>>, width: us
     kept
 }
 
-/// Every move from every configuration of the beam, simulated in parallel; the
-/// children come back in the order (parent, move), whatever the thread count. A
+/// The first `jobs` moves of the beam in the order (parent, move), simulated in
+/// parallel; the children come back in that order, whatever the thread count. A
 /// child's `at` is its parent's segment until it is kept.
-fn expand(scorer: &Scorer<'_>, beam: &[Node]) -> Vec<Node> {
+fn expand(scorer: &Scorer<'_>, beam: &[Node], jobs: usize) -> Vec<Node> {
     let space = scorer.space;
     let jobs: Vec<(usize, usize)> = (0..beam.len())
         .flat_map(|b| (0..space.moves.len()).map(move |m| (b, m)))
+        .take(jobs)
         .collect();
     jobs.par_iter()
         .filter_map(|&(b, m)| {

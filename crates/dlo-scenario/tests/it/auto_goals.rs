@@ -99,8 +99,16 @@ fn the_search_gives_the_same_goals_with_one_thread_or_two() {
 
 #[test]
 fn no_way_within_the_budget_is_a_typed_error_with_the_best_mse() {
+    // 17 is no multiple of a depth's segments (6 moves times the beam): the budget is
+    // spent exactly, not overshot by the last depth.
+    for budget in [17, 20] {
+        spends_exactly(budget);
+    }
+}
+
+fn spends_exactly(budget: usize) {
     let mut loaded = shipped("task_c_auto.ron");
-    auto(&mut loaded).max_expansions = 20;
+    auto(&mut loaded).max_expansions = budget;
     match quiet_run(&loaded) {
         Err(ScenarioError::NoWay {
             goal,
@@ -110,7 +118,7 @@ fn no_way_within_the_budget_is_a_typed_error_with_the_best_mse() {
         }) => {
             assert_eq!(goal, 1);
             assert!(best_mse.is_finite() && best_mse > 15.0, "{best_mse}");
-            assert!(expansions >= 20, "{expansions}");
+            assert_eq!(expansions, budget);
             assert!(reason.contains("budget"), "{reason}");
         }
         other => panic!(
@@ -137,6 +145,25 @@ fn the_shipped_last_goals_are_the_taught_ones() {
                 assert!((a[i] - b[i]).abs() < 1e-6, "{task}: {a:?} against {b:?}");
             }
         }
+    }
+}
+
+#[test]
+fn an_increment_too_small_for_the_initial_motions_is_blamed_on_the_increment() {
+    let mut loaded = shipped("task_c_auto.ron");
+    let a = auto(&mut loaded);
+    a.increment = 1e-4;
+    a.max_expansions = 20;
+    dlo_scenario::validate(&loaded.scenario).unwrap();
+    match quiet_run(&loaded) {
+        Err(ScenarioError::Invalid { field, rule, .. }) => {
+            assert_eq!(field, "planner.intermediate_goals.increment");
+            assert!(rule.contains("initial_motions[0].waypoints[0]"), "{rule}");
+        }
+        other => panic!(
+            "expected Invalid, got {other:?}",
+            other = other.map(|r| r.summary)
+        ),
     }
 }
 
