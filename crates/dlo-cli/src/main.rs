@@ -306,8 +306,12 @@ fn run(args: RunArgs) -> Result<ExitCode, CliError> {
     loaded.scenario.simulator.slide_along_obstacles |= slide;
     let dir = out_dir(&loaded, out);
     // Before the run, not after it: the folder must be writable, and so must the
-    // recording's.
-    dlo_scenario::output::prepare_dir(&dir)?;
+    // recording's, and neither may write over a file the scenario reads.
+    #[cfg(feature = "rerun")]
+    let also: Vec<&std::path::Path> = rerun.iter().map(|f| f.as_path()).collect();
+    #[cfg(not(feature = "rerun"))]
+    let also: Vec<&std::path::Path> = Vec::new();
+    dlo_scenario::prepare_out_dir(&loaded, &dir, &also)?;
     #[cfg(feature = "rerun")]
     if let Some(file) = &rerun {
         dlo_scenario::output::check_file_writable(file)?;

@@ -238,5 +238,5 @@ pub use prior::{
 };
 pub use recovery::{Recovery, RecoveryAction, RecoveryReason};
 pub use shape::{SampleSource, ShapeEstimate, ShapeFilterConfig, UpdateStats};
-pub use trace::{Event, GoalRow, SampleRecord, Stage, Trace, TraceRetention};
+pub use trace::{Event, EventCounts, GoalRow, SampleRecord, Stage, Trace, TraceRetention};
 pub use window::{AdaptiveWindow, TravelWindow, WindowRule};

@@ -516,6 +516,41 @@ pub struct Trace {
     /// retention (absent in older traces, whose rows come from their records).
     #[serde(default, skip_serializing_if = "GoalTally::is_empty")]
     pub(crate) goal_tally: GoalTally,
+    /// The run's events counted by kind, whatever the retention (zero in traces
+    /// written before the counts existed).
+    #[serde(default)]
+    pub counts: EventCounts,
+}
+
+/// The run's events counted by kind ([`Trace::counts`]): counted as they are
+/// recorded, before the [`TraceRetention`] drops any, so they are whole on a run of
+/// any length.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+pub struct EventCounts {
+    /// Successful fits ([`Event::Refit`]), the initial one included.
+    pub refits: usize,
+    /// Control decisions ([`Event::Decision`]).
+    pub decisions: usize,
+    /// Cuts of the adaptive window ([`Event::WindowCut`]).
+    pub window_cuts: usize,
+    /// Recoveries that probed the plant ([`Event::Recovery`] with
+    /// [`RecoveryAction::Probe`](crate::RecoveryAction::Probe)).
+    pub probes: usize,
+}
+
+impl EventCounts {
+    fn count(&mut self, event: &Event) {
+        match event {
+            Event::Refit { .. } => self.refits += 1,
+            Event::Decision { .. } => self.decisions += 1,
+            Event::WindowCut { .. } => self.window_cuts += 1,
+            Event::Recovery {
+                action: crate::RecoveryAction::Probe { .. },
+                ..
+            } => self.probes += 1,
+            _ => {}
+        }
+    }
 }
 
 impl Trace {
@@ -546,6 +581,7 @@ impl Trace {
     /// keeps it.
     pub(crate) fn push_event(&mut self, event: Event) {
         self.goal_tally.event(&event);
+        self.counts.count(&event);
         let keep = self.retention.keep(RecordKind::Event);
         self.dropped_events += push_bounded(&mut self.events, keep, || event);
     }
@@ -765,7 +801,19 @@ mod tests {
             assert_ne!(bounded.goal_rows_from_records(), rows);
             assert_eq!(bounded.goal_rows(), rows, "{retention:?}");
             assert_eq!(bounded.goal_table_markdown(), full.goal_table_markdown());
+            assert_eq!(bounded.counts, full.counts, "{retention:?}");
         }
+        // The counts are the events', and the toy run has fits and decisions.
+        let kind = |f: fn(&Event) -> bool| full.events.iter().filter(|e| f(e)).count();
+        assert_eq!(
+            full.counts.refits,
+            kind(|e| matches!(e, Event::Refit { .. }))
+        );
+        assert_eq!(
+            full.counts.decisions,
+            kind(|e| matches!(e, Event::Decision { .. }))
+        );
+        assert!(full.counts.refits > 0 && full.counts.decisions > 0);
     }
 
     fn sample(index: usize, goal: usize, mse: f64) -> SampleRecord {

@@ -75,6 +75,9 @@ pub(crate) fn run<'py>(
     let summary = py
         .detach(|| {
             let loaded = dlo_scenario::load(&spec)?;
+            if let Some(dir) = &out {
+                dlo_scenario::prepare_out_dir(&loaded, dir, &[])?;
+            }
             let record = dlo_scenario::run(&loaded, &options, &mut |_| {})?;
             if let Some(dir) = &out {
                 record.write(dir)?;

@@ -205,6 +205,78 @@ fn goal_count(s: &Scenario) -> usize {
     }
 }
 
+/// The files a run writes into its output folder, besides `goals/goal_K.csv`.
+pub const OUTPUT_FILES: [&str; 7] = [
+    "trace.csv",
+    "summary.json",
+    "cable.csv",
+    "grippers.csv",
+    "mse.svg",
+    "shapes.svg",
+    "animation.gif",
+];
+
+/// Makes `dir` ready for the results of `loaded`'s run, before the run: creates it
+/// and checks it is writable ([`prepare_dir`](crate::output::prepare_dir)), and
+/// checks that no file the run writes there, nor any of `also` (a recording's
+/// path, say), is a file the scenario reads (the scenario file, its goal CSVs). An
+/// input file is never overwritten.
+///
+/// # Errors
+/// [`ScenarioError::Output`] naming the folder or the input file.
+pub fn prepare_out_dir(
+    loaded: &LoadedScenario,
+    dir: &Path,
+    also: &[&Path],
+) -> Result<(), ScenarioError> {
+    crate::output::prepare_dir(dir)?;
+    let canonical = |p: &Path| std::fs::canonicalize(p).ok();
+    let inputs: Vec<(std::path::PathBuf, std::path::PathBuf)> = input_files(loaded)
+        .into_iter()
+        .filter_map(|p| canonical(&p).map(|c| (p, c)))
+        .collect();
+    let goals_dir = canonical(&dir.join("goals"));
+    let dir = canonical(dir);
+    for (given, input) in &inputs {
+        let written = OUTPUT_FILES
+            .iter()
+            .any(|f| dir.as_ref().is_some_and(|d| *input == d.join(f)))
+            || also.iter().any(|p| canonical(p).as_ref() == Some(input))
+            || (input.parent() == goals_dir.as_deref() && is_goal_file_name(input));
+        if written {
+            return Err(ScenarioError::Output {
+                path: given.display().to_string(),
+                detail: "the scenario reads this file and the run would write over it: \
+                         choose another output folder (--out)"
+                    .into(),
+            });
+        }
+    }
+    Ok(())
+}
+
+/// Whether `path` is named `goal_K.csv` (a file the run writes or removes in
+/// `goals/`).
+fn is_goal_file_name(path: &Path) -> bool {
+    path.file_name()
+        .and_then(|n| n.to_str())
+        .and_then(|n| n.strip_prefix("goal_"))
+        .and_then(|rest| rest.strip_suffix(".csv"))
+        .is_some_and(|k| k.parse::<usize>().is_ok())
+}
+
+/// The files `loaded` reads: the scenario file (unless built in) and its goal CSVs.
+fn input_files(loaded: &LoadedScenario) -> Vec<std::path::PathBuf> {
+    let mut files = Vec::new();
+    if !loaded.origin.starts_with("builtin:") {
+        files.push(std::path::PathBuf::from(&loaded.origin));
+    }
+    if let GoalsSpec::Csv { files: goals, .. } = &loaded.scenario.goals {
+        files.extend(goals.iter().map(|f| resolve(loaded, f)));
+    }
+    files
+}
+
 fn resolve(loaded: &LoadedScenario, file: &str) -> std::path::PathBuf {
     match &loaded.base_dir {
         Some(dir) => dir.join(file),
@@ -593,7 +665,7 @@ pub fn run(
             .filter(|x| matches!(x.stage, dlo_planner::Stage::InitialMotion { .. }))
             .count(),
         mse_after_initial_motions: trace.mse_after_initial_motion(),
-        refits: trace.refits().count(),
+        refits: trace.counts.refits,
         failure,
         wall_seconds,
         teach_seconds,
@@ -609,24 +681,8 @@ pub fn run(
         window: settings.window.into(),
         prior: settings.prior.into(),
         planning: goals.planning,
-        window_cuts: trace
-            .events
-            .iter()
-            .filter(|e| matches!(e, dlo_planner::Event::WindowCut { .. }))
-            .count(),
-        recoveries: trace
-            .events
-            .iter()
-            .filter(|e| {
-                matches!(
-                    e,
-                    dlo_planner::Event::Recovery {
-                        action: dlo_planner::RecoveryAction::Probe { .. },
-                        ..
-                    }
-                )
-            })
-            .count(),
+        window_cuts: trace.counts.window_cuts,
+        recoveries: trace.counts.probes,
     };
     Ok(RunRecord {
         summary,

@@ -110,6 +110,7 @@ pub fn isometry(p: &[f64; 6]) -> Isometry3<f64> {
 }
 
 fn obstacle_from_spec(
+    index: usize,
     name: &str,
     shape: &ShapeSpec,
     pose: &PoseSpec,
@@ -147,8 +148,24 @@ fn obstacle_from_spec(
             world,
         ),
     };
-    Obstacle::new(name, pose, shape, forbidden)
-        .map_err(|e| ScenarioError::Scene(format!("obstacle `{name}`: {e}")))
+    Obstacle::new(name, pose, shape, forbidden).map_err(|e| obstacle_error(index, name, e))
+}
+
+/// The scenario's error for obstacle `obstacles[index]` (named `name`) that the
+/// contact model refused: a degenerate mesh names its field, and a message that
+/// already names the obstacle is not prefixed with its name again.
+fn obstacle_error(index: usize, name: &str, e: dlo_rod::contact::ContactError) -> ScenarioError {
+    match e {
+        dlo_rod::contact::ContactError::DegenerateMesh { reason, .. } => ScenarioError::Invalid {
+            field: format!("obstacles[{index}].shape.points"),
+            value: format!("the mesh of `{name}`"),
+            rule: format!("its convex hull must have a volume ({reason})"),
+        },
+        e @ dlo_rod::contact::ContactError::NonFinitePose { .. } => {
+            ScenarioError::Scene(e.to_string())
+        }
+        e => ScenarioError::Scene(format!("obstacle `{name}`: {e}")),
+    }
 }
 
 /// The rod parameters of a scenario: `cable.length` is the free length, the ends the
@@ -189,8 +206,14 @@ fn contact_set(s: &Scenario) -> Result<Option<Arc<ContactSet>>, ScenarioError> {
             table
         });
     }
-    for o in &s.obstacles {
-        obstacles.push(obstacle_from_spec(&o.name, &o.shape, &o.pose, o.forbidden)?);
+    for (i, o) in s.obstacles.iter().enumerate() {
+        obstacles.push(obstacle_from_spec(
+            i,
+            &o.name,
+            &o.shape,
+            &o.pose,
+            o.forbidden,
+        )?);
     }
     if obstacles.is_empty() {
         return Ok(None);

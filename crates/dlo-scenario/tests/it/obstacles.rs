@@ -1,6 +1,7 @@
 //! Obstacles as a robot sees them: a move into a peg is refused (or slid along, if
 //! asked), the constraints the simulator hands the planner keep the gripper clear,
-//! and the two-gripper Task D runs end to end with the constrained decision.
+//! the two-gripper Task D runs end to end with the constrained decision, and a
+//! degenerate mesh is refused by its field.
 
 use dlo_planner::{ConstraintKind, Event, ObstacleId, Plant};
 use dlo_scenario::{RunOptions, SimError, Simulation, load, run};
@@ -125,4 +126,23 @@ fn task_d_two_grippers_reach_every_goal_clear_of_the_pegs_and_each_other() {
         .filter(|e| matches!(e, Event::Decision { .. }))
         .count();
     assert_eq!(constrained, decisions);
+}
+
+#[test]
+fn a_flat_mesh_is_refused_naming_its_field_and_its_name_once() {
+    let mut loaded = dlo_scenario::load("task-b").unwrap();
+    loaded.scenario.obstacles[0].shape = dlo_scenario::spec::ShapeSpec::ConvexMesh {
+        points: vec![
+            [0.0, 0.0, 0.0],
+            [1.0, 0.0, 0.0],
+            [0.0, 1.0, 0.0],
+            [1.0, 1.0, 0.0],
+        ],
+    };
+    let message = match Simulation::new(&loaded.scenario, 1) {
+        Err(e @ dlo_scenario::ScenarioError::Invalid { .. }) => e.to_string(),
+        other => panic!("expected Invalid, got {:?}", other.map(|_| ())),
+    };
+    assert!(message.contains("`obstacles[0].shape.points`"), "{message}");
+    assert_eq!(message.matches("`peg`").count(), 1, "{message}");
 }

@@ -1,6 +1,7 @@
 //! What a run leaves to look at: `cable.csv` and `grippers.csv` (one block per
 //! snapshot, one per decision), `animation.gif` (decodes, one frame per snapshot up
-//! to the cap, small), `shapes.svg` (every obstacle's outline in every panel).
+//! to the cap, small), `shapes.svg` (every obstacle's outline in every panel), and
+//! never over a file the scenario reads.
 
 use crate::common;
 
@@ -213,4 +214,33 @@ fn shapes_svg_draws_every_obstacle_kind_in_every_panel() {
     assert_eq!(outlines[obstacles - 4], 4);
     assert_eq!(outlines[obstacles - 1], 3);
     std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn a_run_never_writes_over_a_goal_file_its_scenario_reads() {
+    let out = tmp("inputs");
+    let goal = out.join("goals").join("goal_1.csv");
+    let other = tmp("inputs-other");
+    let mut loaded = first_goals("task-a", 1);
+    let taught = dlo_scenario::teach_goals(&loaded).unwrap();
+    dlo_scenario::output::write_points_csv(&goal, &taught.goals[0]).unwrap();
+    loaded.scenario.goals = dlo_scenario::spec::GoalsSpec::Csv {
+        files: vec![goal.display().to_string()],
+        thresholds: vec![3.0],
+    };
+    match dlo_scenario::prepare_out_dir(&loaded, &out, &[]) {
+        Err(dlo_scenario::ScenarioError::Output { path, detail }) => {
+            assert!(path.ends_with("goal_1.csv"), "{path}");
+            assert!(detail.contains("reads this file"), "{detail}");
+        }
+        other => panic!("expected Output, got {other:?}"),
+    }
+    // Another folder is fine, unless a further output (a recording) is the input.
+    dlo_scenario::prepare_out_dir(&loaded, &other, &[]).unwrap();
+    assert!(dlo_scenario::prepare_out_dir(&loaded, &other, &[goal.as_path()]).is_err());
+    // The input is untouched.
+    let back = dlo_scenario::output::read_points_csv(&goal, taught.goals[0].len()).unwrap();
+    assert_eq!(back, taught.goals[0]);
+    std::fs::remove_dir_all(&out).ok();
+    std::fs::remove_dir_all(&other).ok();
 }
