@@ -44,6 +44,17 @@ const RULES: &[Rule] = &[
         why: "the estimators see numbers only",
     },
     Rule {
+        krate: "dlo-track",
+        banned: &[
+            "dlo-rod",
+            "dlo-planner",
+            "dlo-scenario",
+            "parry3d",
+            "parry3d-f64",
+        ],
+        why: "the tracker sees clouds only",
+    },
+    Rule {
         krate: "dlo-rod",
         banned: &["dlo-jacobian", "dlo-planner", "dlo-scenario", "faer"],
         why: "the simulator knows nothing of the controller",
