@@ -125,6 +125,11 @@ struct RunArgs {
     /// `off` (a zero step ends the run, a plateau the stall test).
     #[arg(long)]
     recovery: Option<Switch>,
+    /// Observe the cable through a simulated depth camera and the point-cloud
+    /// tracker, in place of the scenario's `camera`: `top` (straight down onto the
+    /// working area) or `off` (no camera).
+    #[arg(long)]
+    camera: Option<CameraArg>,
     /// Let the simulated gripper slide along an obstacle it is driven into,
     /// instead of refusing the move (`simulator.slide_along_obstacles`).
     #[arg(long)]
@@ -267,6 +272,7 @@ fn run(args: RunArgs) -> Result<ExitCode, CliError> {
         goal_test,
         travel,
         recovery,
+        camera,
         slide,
         no_animation,
         #[cfg(feature = "rerun")]
@@ -299,6 +305,10 @@ fn run(args: RunArgs) -> Result<ExitCode, CliError> {
         recovery: recovery.map(|on| match on {
             Switch::On => RecoverySpec::On(dlo_planner::Recovery::default()),
             Switch::Off => RecoverySpec::Off,
+        }),
+        camera: camera.map(|c| match c {
+            CameraArg::Top => dlo_scenario::CameraChoice::Top,
+            CameraArg::Off => dlo_scenario::CameraChoice::Off,
         }),
         ..RunOptions::default()
     };
@@ -425,6 +435,13 @@ impl WindowArg {
 #[derive(Clone, Copy, clap::ValueEnum)]
 enum Switch {
     On,
+    Off,
+}
+
+/// `--camera`.
+#[derive(Clone, Copy, clap::ValueEnum)]
+enum CameraArg {
+    Top,
     Off,
 }
 

@@ -51,11 +51,11 @@ pub use record::{
 pub use record::{RERUN_APPLICATION_ID, RERUN_TIMELINE};
 pub use route::{GeneratedGoal, PlannedWay, Planning};
 pub use run::{
-    EVERY_SAMPLE_GOAL_CONFIDENCE, Equilibrium, OUTPUT_FILES, Progress, RunOptions, check,
-    equilibrium, prepare_out_dir, run, teach,
+    CameraChoice, EVERY_SAMPLE_GOAL_CONFIDENCE, Equilibrium, OUTPUT_FILES, Progress, RunOptions,
+    check, equilibrium, prepare_out_dir, run, teach,
 };
 pub use sim::{
-    DEFAULT_CLEARANCE_FRACTION, DEFAULT_CONSTRAINT_RADII, DEFAULT_SEPARATION_RADII, MAX_BISECTIONS,
-    SimError, Simulation, isometry, rod_params,
+    CLOUD_KEPT, DEFAULT_CLEARANCE_FRACTION, DEFAULT_CONSTRAINT_RADII, DEFAULT_SEPARATION_RADII,
+    MAX_BISECTIONS, SimError, Simulation, TrackingSummary, isometry, rod_params,
 };
 pub use taught::{TaughtGoals, teach_goals};

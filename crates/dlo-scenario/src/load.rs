@@ -2,6 +2,9 @@
 //! field, the value and the rule.
 
 mod auto_goals;
+mod camera;
+
+pub(crate) use camera::validate_camera;
 
 use std::path::{Path, PathBuf};
 
@@ -243,6 +246,7 @@ pub fn validate(s: &Scenario) -> Result<(), ScenarioError> {
     if let Some(n) = &s.noise {
         validate_noise(n)?;
     }
+    validate_camera(s)?;
     validate_simulator(s)?;
     Ok(())
 }

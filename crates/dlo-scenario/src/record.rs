@@ -142,6 +142,10 @@ pub struct Summary {
     /// followed by a local fit.
     #[serde(default)]
     pub recoveries: usize,
+    /// With a camera (`camera`, `dlo run --camera`): how well the point-cloud
+    /// tracker followed the cable.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tracking: Option<crate::sim::TrackingSummary>,
     /// How the diminishing-rigidity prior was used (`PlannerSpec::prior`): `none`,
     /// `start`, `regularised` or `alone`.
     #[serde(default)]

@@ -56,6 +56,19 @@ pub struct RunOptions {
     pub travel: Option<crate::spec::TravelSpec>,
     /// The recovery from false fixed points (`PlannerSpec::recovery`).
     pub recovery: Option<crate::spec::RecoverySpec>,
+    /// The depth camera, in place of the scenario's `camera`.
+    pub camera: Option<CameraChoice>,
+}
+
+/// A run's depth camera, in place of the scenario's ([`RunOptions::camera`]).
+#[derive(Debug, Clone, PartialEq)]
+pub enum CameraChoice {
+    /// [`CameraSpec::top_of`](crate::spec::CameraSpec::top_of) the scenario.
+    Top,
+    /// No camera: the scenario's `noise` model, or the truth.
+    Off,
+    /// This camera.
+    Spec(crate::spec::CameraSpec),
 }
 
 impl RunOptions {
@@ -623,6 +636,7 @@ pub fn run(
 ) -> Result<RunRecord, ScenarioError> {
     opts.validate()?;
     let s = with_noise(&loaded.scenario, opts.noise)?;
+    let s = with_camera(&s, opts.camera.as_ref())?;
     let s = &*s;
     let seed = opts.seed.unwrap_or(s.seed);
     let initial = Simulation::new(s, seed)?;
@@ -683,6 +697,7 @@ pub fn run(
         planning: goals.planning,
         window_cuts: trace.counts.window_cuts,
         recoveries: trace.counts.probes,
+        tracking: sim.tracking_summary(),
     };
     Ok(RunRecord {
         summary,
@@ -737,6 +752,25 @@ fn with_noise(
         noise: Some(noise),
         ..scenario.clone()
     }))
+}
+
+/// `scenario` with the camera `choice` in place of its own, checked.
+fn with_camera<'a>(
+    scenario: &'a Scenario,
+    choice: Option<&CameraChoice>,
+) -> Result<std::borrow::Cow<'a, Scenario>, ScenarioError> {
+    let camera = match choice {
+        None => return Ok(std::borrow::Cow::Borrowed(scenario)),
+        Some(CameraChoice::Off) => None,
+        Some(CameraChoice::Top) => Some(crate::spec::CameraSpec::top_of(scenario)),
+        Some(CameraChoice::Spec(c)) => Some(c.clone()),
+    };
+    let s = Scenario {
+        camera,
+        ..scenario.clone()
+    };
+    crate::load::validate_camera(&s)?;
+    Ok(std::borrow::Cow::Owned(s))
 }
 
 /// The planner settings `summary.json` names.

@@ -12,7 +12,11 @@ use dlo_rod::contact::{BarrierParams, ContactReport, ContactSet, Obstacle, Obsta
 use dlo_rod::{End, HeldEnds, Rod, RodParams};
 use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion, Vector3};
 
+mod camera;
 mod constraints;
+mod vision;
+
+pub use vision::{CLOUD_KEPT, TrackingSummary};
 
 /// Default clearance between a gripper's clamp points and an obstacle surface below
 /// which a gripper pose is refused, as a fraction of the cable radius.
@@ -72,6 +76,9 @@ pub struct Simulation {
     clearance: f64,
     /// The simulated tracker, if the scenario has sensor noise.
     tracker: Option<Tracker>,
+    /// The depth camera and the point-cloud tracker, if the scenario has a camera:
+    /// then the planner observes the tracked chain.
+    vision: Option<Box<vision::Vision>>,
     /// Newton iterations of the last solve.
     last_iterations: usize,
     /// The contact report of the current state (kept in step with the rod).
@@ -301,6 +308,7 @@ impl Simulation {
             radius: s.cable.radius,
             clearance,
             tracker,
+            vision: None,
             last_iterations: 0,
             report: None,
             slide: s.simulator.slide_along_obstacles,
@@ -320,7 +328,66 @@ impl Simulation {
         }
         sim.check_separation(&sim.grippers).map_err(|e| scene(&e))?;
         sim.initial_equilibrium(s, first_end, iso)?;
+        if let Some(camera) = &s.camera {
+            let start = sim.tracking();
+            sim.vision = Some(Box::new(vision::Vision::new(
+                camera, &start, sim.radius, seed,
+            )?));
+        }
         Ok(sim)
+    }
+
+    /// The tracking statistics of the camera's tracker, if the scenario has a camera.
+    pub fn tracking_summary(&self) -> Option<TrackingSummary> {
+        self.vision.as_ref().map(|v| v.summary())
+    }
+
+    /// The camera's last frame, if the scenario has a camera: its cloud (at most
+    /// [`CLOUD_KEPT`] points, strided) and the tracked tracking points.
+    pub fn camera_frame(&self) -> Option<(Vec<[f64; 3]>, Vec<[f64; 3]>)> {
+        self.vision.as_ref().map(|v| {
+            let (cloud, tracked) = v.last_frame();
+            (cloud.to_vec(), tracked.to_vec())
+        })
+    }
+
+    /// The tracked tracking points of a new camera frame (or the last one between
+    /// frames); `truth` is the simulator's, for the statistics.
+    fn observe_camera(&mut self, truth: &[[f64; 3]]) -> Option<Vec<f64>> {
+        let nodes = self.nodes();
+        let grippers: Vec<[f64; 3]> = self
+            .grippers
+            .iter()
+            .map(|g| [g.pose[0], g.pose[1], g.pose[2]])
+            .collect();
+        let held = self.held_tracking_points(truth);
+        let obstacles = self.contacts.as_ref().map_or(&[][..], |c| c.obstacles());
+        let scene = camera::CameraScene {
+            nodes: &nodes,
+            radius: self.radius,
+            obstacles,
+            grippers: &grippers,
+            gripper_radius: camera::GRIPPER_RADII * self.radius,
+        };
+        let tracked = self.vision.as_mut()?.observe(&scene, truth, &held);
+        Some(tracked.into_iter().flatten().collect())
+    }
+
+    /// The tracking points the grippers hold (the clamp points at the held ends),
+    /// with their positions: a robot knows them from its grippers' poses.
+    fn held_tracking_points(&self, truth: &[[f64; 3]]) -> Vec<(usize, [f64; 3])> {
+        let last = truth.len().saturating_sub(1);
+        let mut held = Vec::new();
+        for g in &self.grippers {
+            let i = match g.end {
+                End::Start => 0,
+                End::End => last,
+            };
+            if let Some(p) = truth.get(i).filter(|_| !held.iter().any(|(j, _)| *j == i)) {
+                held.push((i, *p));
+            }
+        }
+        held
     }
 
     /// Clamps the first gripper where the cable is and the others where the straight
@@ -671,12 +738,14 @@ impl Simulation {
         let truth = self.tracking();
         let r = self.r();
         let rotation = self.rotation_dofs();
-        let (points, visible, gripper) = match &mut self.tracker {
-            Some(tracker) => {
+        let camera = self.observe_camera(&truth);
+        let (points, visible, gripper) = match (&mut self.tracker, camera) {
+            (_, Some(points)) => (points, None, r),
+            (Some(tracker), None) => {
                 let t = tracker.observe(&truth, &r, &rotation);
                 (t.points, Some(t.visible), t.gripper)
             }
-            None => (truth.into_iter().flatten().collect(), None, r),
+            (None, None) => (truth.into_iter().flatten().collect(), None, r),
         };
         let touching: Vec<ObstacleId> = self
             .report

@@ -42,6 +42,10 @@ pub struct Scenario {
     /// Optional sensor noise on the observed tracking points.
     #[serde(default)]
     pub noise: Option<NoiseSpec>,
+    /// Optional depth camera: the planner then sees the cable only through the
+    /// camera's clouds and the point-cloud tracker (in place of `noise`).
+    #[serde(default)]
+    pub camera: Option<CameraSpec>,
     /// Solver settings of the simulator (advanced; defaults are sane).
     #[serde(default)]
     pub simulator: SimulatorSpec,
@@ -668,6 +672,132 @@ pub struct NoiseSpec {
     /// units for translations, degrees for rotations).
     #[serde(default)]
     pub gripper_std_dev: f64,
+}
+
+/// A simulated depth camera ([`Scenario::camera`]): a pinhole camera whose rays are
+/// cast against the cable's tube, the grippers, the obstacles and the table, and
+/// whose segmented cloud of the cable's visible surface goes to the point-cloud
+/// tracker. Lengths in scene units.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CameraSpec {
+    /// The camera's optical centre.
+    pub eye: [f64; 3],
+    /// The point it looks at (the image centre).
+    pub target: [f64; 3],
+    /// Image width, pixels.
+    #[serde(default = "CameraSpec::default_width")]
+    pub width: u32,
+    /// Image height, pixels.
+    #[serde(default = "CameraSpec::default_height")]
+    pub height: u32,
+    /// Horizontal focal length, pixels (default: a 60° horizontal field of view at
+    /// the default width).
+    #[serde(default = "CameraSpec::default_focal")]
+    pub fx: f64,
+    /// Vertical focal length, pixels.
+    #[serde(default = "CameraSpec::default_focal")]
+    pub fy: f64,
+    /// A frame every this many samples; between frames the planner is given the
+    /// last frame's tracked shape again, as a slower camera would.
+    #[serde(default = "CameraSpec::default_every")]
+    pub every: usize,
+    /// Stray points (a segmentation that leaks: the table or a peg near the cable),
+    /// as a fraction of the cable's points. In `[0, 1]`.
+    #[serde(default)]
+    pub stray_fraction: f64,
+    /// Depth noise along each ray, `σ = depth_noise[0] + depth_noise[1] · depth²`.
+    /// The default, `[0, 1.5e-6]`, is a structured-light sensor's 1.5 mm at 1 m in
+    /// millimetres.
+    #[serde(default = "CameraSpec::default_depth_noise")]
+    pub depth_noise: [f64; 2],
+    /// Probability that a cable pixel gives no point. In `[0, 1)`.
+    #[serde(default)]
+    pub dropout: f64,
+    /// Scene units per metre (the tracker works in metres). Default 1000: the
+    /// shipped scenes are in millimetres.
+    #[serde(default = "CameraSpec::default_units_per_metre")]
+    pub units_per_metre: f64,
+}
+
+impl CameraSpec {
+    /// 640 pixels.
+    pub const DEFAULT_WIDTH: u32 = 640;
+    /// 480 pixels.
+    pub const DEFAULT_HEIGHT: u32 = 480;
+    /// Largest width or height, pixels.
+    pub const MAX_PIXELS_SIDE: u32 = 4096;
+
+    fn default_width() -> u32 {
+        Self::DEFAULT_WIDTH
+    }
+    fn default_height() -> u32 {
+        Self::DEFAULT_HEIGHT
+    }
+    fn default_focal() -> f64 {
+        Self::DEFAULT_WIDTH as f64 / 2.0 / 30f64.to_radians().tan()
+    }
+    fn default_every() -> usize {
+        1
+    }
+    fn default_depth_noise() -> [f64; 2] {
+        [0.0, 1.5e-6]
+    }
+    fn default_units_per_metre() -> f64 {
+        1000.0
+    }
+
+    /// The camera `dlo run --camera top` puts over a scenario: straight down onto
+    /// the middle of the working area, high enough that the area fits the image
+    /// with a tenth to spare, every other setting its default. The working area is
+    /// the box of the grippers' and the obstacles' positions, widened by half the
+    /// cable's length on every side (where a held cable can reach).
+    pub fn top_of(s: &Scenario) -> Self {
+        let reach = 0.5 * s.cable.length;
+        let xy = s
+            .grippers
+            .iter()
+            .map(|g| (g.pose.x, g.pose.y))
+            .chain(s.obstacles.iter().map(|o| (o.pose.x, o.pose.y)));
+        let mut b = [
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        for (x, y) in xy {
+            b = [b[0].min(x), b[1].max(x), b[2].min(y), b[3].max(y)];
+        }
+        let (cx, cy) = ((b[0] + b[1]) / 2.0, (b[2] + b[3]) / 2.0);
+        let half_x = (b[1] - b[0]) / 2.0 + reach;
+        let half_y = (b[3] - b[2]) / 2.0 + reach;
+        let mut spec = Self::looking([cx, cy, 0.0], [cx, cy, 0.0]);
+        // The distance at which each half-extent fills its half of the image.
+        let fit_x = half_x * spec.fx / (spec.width as f64 / 2.0);
+        let fit_y = half_y * spec.fy / (spec.height as f64 / 2.0);
+        let floor = s.table.as_ref().map_or(0.0, |t| t.height);
+        let top = s.grippers.iter().map(|g| g.pose.z).fold(floor, f64::max);
+        spec.eye[2] = top + 1.1 * fit_x.max(fit_y);
+        spec.target[2] = floor;
+        spec
+    }
+
+    /// A camera at `eye` looking at `target` with every other setting its default.
+    pub fn looking(eye: [f64; 3], target: [f64; 3]) -> Self {
+        Self {
+            eye,
+            target,
+            width: Self::DEFAULT_WIDTH,
+            height: Self::DEFAULT_HEIGHT,
+            fx: Self::default_focal(),
+            fy: Self::default_focal(),
+            every: 1,
+            stray_fraction: 0.0,
+            depth_noise: Self::default_depth_noise(),
+            dropout: 0.0,
+            units_per_metre: Self::default_units_per_metre(),
+        }
+    }
 }
 
 /// Mean number of observations an occlusion stays in place
