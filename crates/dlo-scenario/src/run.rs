@@ -453,7 +453,7 @@ fn planner_for(
     }
     config.shape_filter = p
         .shape_filter
-        .unwrap_or_else(|| default_shape_filter(opts.noise.or(s.noise), config.goal_test));
+        .unwrap_or_else(|| default_shape_filter(observation_std(s, opts), config.goal_test));
     if let Some(w) = p.stall_window {
         config.stall = Some(StallConfig {
             window: w,
@@ -484,11 +484,20 @@ fn planner_error(e: dlo_planner::ConfigError) -> ScenarioError {
     }
 }
 
-/// The shape estimate of a scenario that gives none: the tracker's `noise` as its
-/// measurement error, and two standard errors in the goal test when it runs after
-/// every sample ([`EVERY_SAMPLE_GOAL_CONFIDENCE`]).
-fn default_shape_filter(noise: Option<NoiseSpec>, goal_test: GoalTest) -> ShapeFilterConfig {
-    let filter = ShapeFilterConfig::for_tracker(noise.map_or(0.0, |n| n.std_dev));
+/// The per-coordinate error of the planner's observations: the tracker model's
+/// `noise`, or none. With a camera it is none as well: the point-cloud tracker's
+/// errors are smooth along the chain, not the independent errors the shape filter
+/// models (measured: a filter tuned to them held Tasks B and C above their
+/// thresholds, docs/tracking.md).
+fn observation_std(s: &Scenario, opts: &RunOptions) -> f64 {
+    opts.noise.or(s.noise).map_or(0.0, |n| n.std_dev)
+}
+
+/// The shape estimate of a scenario that gives none: the observations' error
+/// ([`observation_std`]) as its measurement error, and two standard errors in the
+/// goal test when it runs after every sample ([`EVERY_SAMPLE_GOAL_CONFIDENCE`]).
+fn default_shape_filter(std: f64, goal_test: GoalTest) -> ShapeFilterConfig {
+    let filter = ShapeFilterConfig::for_tracker(std);
     match goal_test {
         GoalTest::EverySample => ShapeFilterConfig {
             goal_confidence: EVERY_SAMPLE_GOAL_CONFIDENCE,

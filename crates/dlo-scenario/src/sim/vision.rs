@@ -76,6 +76,7 @@ impl Vision {
         let config = TrackerConfig {
             camera_position: Some(spec.eye.map(|v| v / scale)),
             surface_offset: std::f64::consts::FRAC_PI_4 * radius / scale,
+            reinit_on_lost: true,
             ..TrackerConfig::default()
         };
         let chain: Vec<Point3<f64>> = initial.iter().map(|p| to_metres(p, scale)).collect();
@@ -153,6 +154,12 @@ impl Vision {
     /// The frame's statistics.
     fn count(&mut self, cloud: &Cloud, truth: &[[f64; 3]]) {
         let rms = rms_error(&self.last, truth);
+        tracing::trace!(
+            frame = self.summary.frames,
+            rms,
+            points = cloud.points.len(),
+            "tracked"
+        );
         let s = &mut self.summary;
         s.frames += 1;
         s.rms_error_max = s.rms_error_max.max(rms);
