@@ -4,6 +4,7 @@
 mod common;
 
 mod auto_goals;
+mod camera;
 mod mutations;
 mod names;
 mod noise;
