@@ -567,6 +567,7 @@ impl RunRecord {
         write_atomic(&dir.join("summary.json"), json.as_bytes())?;
         write_atomic(&dir.join("cable.csv"), self.cable_csv().as_bytes())?;
         write_atomic(&dir.join("grippers.csv"), self.grippers_csv().as_bytes())?;
+        self.write_camera_csvs(dir)?;
         self.write_goals(&dir.join("goals"))?;
         let (series, markers) = self.mse_series();
         plot::run_mse_plot(
@@ -596,6 +597,25 @@ impl RunRecord {
                 path: animation.display().to_string(),
                 detail: format!("the animation of an earlier run: {e}"),
             })?;
+        }
+        Ok(())
+    }
+
+    /// With a camera, `tracked.csv` and `cloud.csv`; without, an earlier run's are
+    /// removed (they would show another run than the folder's).
+    fn write_camera_csvs(&self, dir: &Path) -> Result<(), ScenarioError> {
+        for (name, cloud) in [("tracked.csv", false), ("cloud.csv", true)] {
+            let path = dir.join(name);
+            match snapshot::camera_csv(&self.snapshots, cloud) {
+                Some(csv) => write_atomic(&path, csv.as_bytes())?,
+                None if path.is_file() => {
+                    std::fs::remove_file(&path).map_err(|e| ScenarioError::Output {
+                        path: path.display().to_string(),
+                        detail: format!("a camera file of an earlier run: {e}"),
+                    })?;
+                }
+                None => {}
+            }
         }
         Ok(())
     }

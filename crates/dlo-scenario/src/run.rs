@@ -219,11 +219,13 @@ fn goal_count(s: &Scenario) -> usize {
 }
 
 /// The files a run writes into its output folder, besides `goals/goal_K.csv`.
-pub const OUTPUT_FILES: [&str; 7] = [
+pub const OUTPUT_FILES: [&str; 9] = [
     "trace.csv",
     "summary.json",
     "cable.csv",
     "grippers.csv",
+    "tracked.csv",
+    "cloud.csv",
     "mse.svg",
     "shapes.svg",
     "animation.gif",

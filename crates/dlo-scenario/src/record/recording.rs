@@ -1,6 +1,7 @@
 //! The run as a recording for the rerun viewer (the `rerun` feature): on a `sample`
 //! timeline, the cable as a 3D line strip (`world/cable`), its tracking points
-//! (`world/cable/tracking`), the current goal (`world/goal`), the grippers as
+//! (`world/cable/tracking`), with a camera the tracked chain and the cloud
+//! (`world/cable/tracked`, `world/camera/cloud`), the current goal (`world/goal`), the grippers as
 //! transforms with a box each (`world/grippers/<name>`), the obstacles and the table
 //! as primitives or meshes (`world/obstacles/<name>`, `world/table`), the MSE, the true
 //! MSE and the threshold as scalars (`mse/*`), and the events (fits, goal changes,
@@ -126,6 +127,33 @@ impl RunRecord {
         )
     }
 
+    /// With a camera: the tracker's chain (`world/cable/tracked`) and the camera's
+    /// strided cloud (`world/camera/cloud`) of the snapshot.
+    fn log_camera(
+        &self,
+        rec: &rerun::RecordingStream,
+        s: &crate::Snapshot,
+        radius: f32,
+    ) -> rerun::RecordingStreamResult<()> {
+        if let Some(tracked) = &s.tracked {
+            let points: Vec<[f32; 3]> = tracked.iter().map(f32s).collect();
+            rec.log(
+                "world/cable/tracked",
+                &rerun::LineStrips3D::new([points])
+                    .with_radii([0.3 * radius])
+                    .with_colors([rerun::Color::from_rgb(230, 160, 30)]),
+            )?;
+        }
+        if let Some(cloud) = &s.cloud {
+            let points: Vec<[f32; 3]> = cloud.iter().map(f32s).collect();
+            rec.log(
+                "world/camera/cloud",
+                &rerun::Points3D::new(points).with_radii([0.15 * radius]),
+            )?;
+        }
+        Ok(())
+    }
+
     fn log_snapshots(&self, rec: &rerun::RecordingStream) -> rerun::RecordingStreamResult<()> {
         let cable = rerun::Color::from_rgb(CABLE[0], CABLE[1], CABLE[2]);
         let goal_color = rerun::Color::from_rgb(GOAL[0], GOAL[1], GOAL[2]);
@@ -145,6 +173,7 @@ impl RunRecord {
                 "world/cable/tracking",
                 &rerun::Points3D::new(tracking).with_radii([0.3 * radius]),
             )?;
+            self.log_camera(rec, s, radius)?;
             let goal = s.mse_goal();
             if goal_shown != Some(goal)
                 && let Some(g) = self.goals.get(goal)
@@ -407,6 +436,30 @@ mod tests {
                 paths.contains(&format!("/world/obstacles/{}", o.name)),
                 "{paths:?}"
             );
+        }
+        assert!(
+            !paths.contains("/world/camera/cloud"),
+            "no camera, no cloud"
+        );
+    }
+
+    #[test]
+    fn a_camera_run_records_the_tracked_chain_and_the_cloud() {
+        // A short run: the first 200 samples of Task A's initial motions.
+        let opts = crate::RunOptions {
+            camera: Some(crate::CameraChoice::Top),
+            max_samples_total: Some(200),
+            ..crate::RunOptions::default()
+        };
+        let record = crate::run(
+            &crate::load("task-a").expect("built in"),
+            &opts,
+            &mut |_| {},
+        )
+        .expect("runs");
+        let paths = entity_paths(&record);
+        for p in ["/world/cable/tracked", "/world/camera/cloud"] {
+            assert!(paths.contains(p), "{p} missing from {paths:?}");
         }
     }
 }

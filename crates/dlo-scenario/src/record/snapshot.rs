@@ -87,6 +87,14 @@ pub struct Snapshot {
     pub nodes: Vec<[f64; 3]>,
     /// Each gripper's pose `[x, y, z, roll, pitch, yaw]` (radians).
     pub grippers: Vec<[f64; 6]>,
+    /// With a camera: the tracking points as the point-cloud tracker saw them at
+    /// its last frame (what the planner was given).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub tracked: Option<Vec<[f64; 3]>>,
+    /// With a camera: its last frame's cloud, strided to at most
+    /// [`CLOUD_KEPT`](crate::CLOUD_KEPT) points.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cloud: Option<Vec<[f64; 3]>>,
 }
 
 impl Snapshot {
@@ -100,10 +108,32 @@ impl Snapshot {
 /// (`sample,event,goal,point,x,y,z`; `goal` 1-based and empty during the initial
 /// motions, `point` 0-based).
 pub(crate) fn cable_csv(snapshots: &[Snapshot]) -> String {
+    points_csv(snapshots, |s| Some(&s.tracking))
+}
+
+/// `tracked.csv` (the tracker's tracking points) or `cloud.csv` (the camera's
+/// strided cloud, `point` its index) in `cable.csv`'s form; `None` without a
+/// camera.
+pub(crate) fn camera_csv(snapshots: &[Snapshot], cloud: bool) -> Option<String> {
+    fn tracked(s: &Snapshot) -> Option<&Vec<[f64; 3]>> {
+        s.tracked.as_ref()
+    }
+    fn cloud_of(s: &Snapshot) -> Option<&Vec<[f64; 3]>> {
+        s.cloud.as_ref()
+    }
+    let pick = if cloud { cloud_of } else { tracked };
+    snapshots
+        .iter()
+        .any(|s| pick(s).is_some())
+        .then(|| points_csv(snapshots, pick))
+}
+
+/// One row per point of `points(snapshot)` per snapshot, long form.
+fn points_csv(snapshots: &[Snapshot], points: fn(&Snapshot) -> Option<&Vec<[f64; 3]>>) -> String {
     let mut t = CsvTable::new(["sample", "event", "goal", "point", "x", "y", "z"]);
     for s in snapshots {
         let goal = s.goal.map_or_else(String::new, |g| (g + 1).to_string());
-        for (k, p) in s.tracking.iter().enumerate() {
+        for (k, p) in points(s).into_iter().flatten().enumerate() {
             t.push([
                 s.sample.to_string(),
                 s.moment.name().to_string(),
@@ -247,6 +277,7 @@ impl SnapshotTaker {
         if !self.thinning.admit(moment) {
             return;
         }
+        let (cloud, tracked) = sim.camera_frame().unzip();
         self.snapshots.push(Snapshot {
             sample,
             moment,
@@ -256,6 +287,8 @@ impl SnapshotTaker {
             tracking: sim.tracking(),
             nodes: sim.nodes(),
             grippers: sim.gripper_poses(),
+            tracked,
+            cloud,
         });
         self.thinning.thin(&mut self.snapshots);
     }
@@ -326,6 +359,8 @@ mod tests {
             tracking: Vec::new(),
             nodes: Vec::new(),
             grippers: Vec::new(),
+            tracked: None,
+            cloud: None,
         }
     }
 

@@ -18,7 +18,10 @@ fn task_a_through_the_top_camera_reaches_its_goal_tracked_within_a_millimetre() 
     let record = through_the_camera("task-a");
     let s = &record.summary;
     assert!(s.success, "{:?}", s.failure);
-    let t = s.tracking.as_ref().expect("a camera run reports its tracking");
+    let t = s
+        .tracking
+        .as_ref()
+        .expect("a camera run reports its tracking");
     assert_eq!(t.frames, s.observations);
     assert!(t.rms_error_mean <= 1.0, "{t:?}");
     assert!(t.rms_error_max <= 1.5, "{t:?}");
@@ -31,7 +34,12 @@ fn task_a_through_the_top_camera_reaches_its_goal_tracked_within_a_millimetre() 
 
 #[test]
 fn a_run_without_a_camera_reports_no_tracking() {
-    let record = run(&load("task-a").unwrap(), &RunOptions::default(), &mut |_| {}).unwrap();
+    let record = run(
+        &load("task-a").unwrap(),
+        &RunOptions::default(),
+        &mut |_| {},
+    )
+    .unwrap();
     assert!(record.summary.tracking.is_none());
 }
 
@@ -48,7 +56,10 @@ fn bad_cameras_are_refused_naming_the_field() {
         (|c| c.fx = -1.0, "camera.fx"),
         (|c| c.every = 0, "camera.every"),
         (|c| c.dropout = 1.0, "camera.dropout"),
-        (|c| c.depth_noise[1] = f64::INFINITY, "camera.depth_noise[1]"),
+        (
+            |c| c.depth_noise[1] = f64::INFINITY,
+            "camera.depth_noise[1]",
+        ),
     ];
     let base = load("task-a").unwrap().scenario;
     for (change, field) in cases {
@@ -64,13 +75,17 @@ fn bad_cameras_are_refused_naming_the_field() {
     // A camera and the tracker model are two ways to observe: one at a time.
     let mut s = base.clone();
     s.camera = Some(CameraSpec::top_of(&s));
-    s.noise = load("task-a").unwrap().scenario.noise.or(Some(dlo_scenario::spec::NoiseSpec {
-        std_dev: 0.1,
-        outlier_fraction: 0.0,
-        outlier_magnitude: 0.0,
-        missing_fraction: 0.0,
-        gripper_std_dev: 0.0,
-    }));
+    s.noise = load("task-a")
+        .unwrap()
+        .scenario
+        .noise
+        .or(Some(dlo_scenario::spec::NoiseSpec {
+            std_dev: 0.1,
+            outlier_fraction: 0.0,
+            outlier_magnitude: 0.0,
+            missing_fraction: 0.0,
+            gripper_std_dev: 0.0,
+        }));
     match validate(&s) {
         Err(ScenarioError::Invalid { field, .. }) => assert_eq!(field, "camera"),
         other => panic!("expected Invalid, got {other:?}"),
