@@ -3,7 +3,7 @@
 //!
 //! This crate does one job: bind the libraries to Python with PyO3. It adds no
 //! algorithm of its own; every number comes from `dlo-planner`, `dlo-jacobian` or
-//! `dlo-scenario`. maturin builds it (see `pyproject.toml`) into the extension module
+//! `dlo-scenario` or `dlo-track`. maturin builds it (see `pyproject.toml`) into the extension module
 //! `dlo._native`, which `python/dlo/__init__.py` re-exports as `dlo`; the type stubs
 //! are `python/dlo/__init__.pyi`.
 //!
@@ -15,6 +15,7 @@
 //!   visibility, obstacle constraints) from Python values, checked;
 //! - `fit`: `dlo.fit`, one estimator fitted on a batch of samples;
 //! - `scenario`: `dlo.run`, `dlo.check`, `dlo.tasks`;
+//! - `tracker`: `dlo.Tracker`, dlo-track's point-cloud tracker for a user's camera;
 //! - `errors`: the exceptions (`ValueError` for bad input, `dlo.PlannerError`,
 //!   `dlo.FitError`) and the mapping of every library error to one of them;
 //! - `arrays`, `convert`: numpy arrays and JSON-like values in and out.
@@ -34,6 +35,7 @@ mod observe;
 mod options;
 mod planner;
 mod scenario;
+mod tracker;
 
 /// The extension module `dlo._native`; `dlo` re-exports everything in it.
 #[pymodule]
@@ -46,6 +48,7 @@ fn dlo_native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<planner::PyPlanner>()?;
     m.add_class::<planner::PyCommand>()?;
     m.add_class::<fit::PyFit>()?;
+    m.add_class::<tracker::PyTracker>()?;
     m.add_function(wrap_pyfunction!(fit::fit, m)?)?;
     m.add_function(wrap_pyfunction!(fit::mse, m)?)?;
     m.add_function(wrap_pyfunction!(scenario::run, m)?)?;

@@ -15,6 +15,9 @@ simulated tasks, from Rust, with numpy arrays in and out.
 - ``run(task_or_path, out=None)``: a scenario (``"task-a"``, ``"task-b"``,
   ``"task-c"`` or a RON file) run in the simulator; returns ``summary.json``'s
   content. ``check(path)`` validates one, ``tasks()`` lists the built-in ones.
+- ``Tracker(initial, **options)``: the point-cloud tracker for a user's own camera and
+  segmentation; ``tracker.update(cloud, held=None)`` takes a ``(P, 3)`` cloud (metres)
+  and returns the ``(N, 3)`` chain, with ``visibility``, ``variance`` and ``lost``.
 
 Bad input raises ``ValueError`` (or ``TypeError``) with the library's message, which
 names the field, the value and the rule; ``FitError`` (a ``ValueError``) when the
@@ -32,6 +35,7 @@ from ._native import (
     Planner,
     PlannerConfig,
     PlannerError,
+    Tracker,
     check,
     fit,
     mse,
@@ -53,6 +57,7 @@ __all__ = [
     "Planner",
     "PlannerConfig",
     "PlannerError",
+    "Tracker",
     "check",
     "fit",
     "mse",

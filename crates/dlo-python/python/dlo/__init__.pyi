@@ -393,6 +393,58 @@ class Fit:
     def estimator(self) -> str:
         """The estimator's name."""
 
+class Tracker:
+    """dlo-track's point-cloud tracker: an ordered chain of nodes (metres) fitted to
+    each cloud of a depth camera (a Gaussian mixture with an outlier weight, motion
+    coherence, kept edge lengths and held nodes; see ``docs/tracking.md``).
+
+    ``options`` are ``TrackerConfig``'s fields (``outlier_weight``, ``beta``,
+    ``lambda``, ``max_iterations``, ``surface_offset``, ``camera_position``,
+    ``reinit_on_lost``, ``max_points``, ``max_input_points``, ...); an unknown name
+    or a value out of range raises ``ValueError``.
+    """
+
+    def __init__(self, initial: ArrayLike, **options: Any) -> None:
+        """Starts from ``initial``, an ``(N, 3)`` array of the chain's nodes in order."""
+    @staticmethod
+    def from_cloud(
+        cloud: ArrayLike, n_nodes: int, expected_length: float | None = None, **options: Any
+    ) -> Tracker:
+        """Finds a first chain of ``n_nodes`` in ``cloud`` (its skeleton); the
+        direction along the cable is not defined."""
+    def update(
+        self, cloud: ArrayLike, held: dict[int, ArrayLike] | None = None
+    ) -> FloatArray:
+        """Fits the chain to ``cloud``, a ``(P, 3)`` float64 array (any order; stray
+        points allowed; non-finite rows dropped; above ``max_points`` subsampled,
+        above ``max_input_points`` refused), with the ``held`` nodes fixed at the
+        given positions. Returns the ``(N, 3)`` chain; an empty cloud or a cloud far
+        from the chain reports ``lost``."""
+    @property
+    def nodes(self) -> FloatArray:
+        """The chain now, ``(N, 3)``."""
+    @property
+    def visibility(self) -> FloatArray:
+        """Per node, in [0, 1]: how much of the last cloud it explained."""
+    @property
+    def variance(self) -> FloatArray:
+        """Per node: its positional uncertainty, m² (finite, positive)."""
+    @property
+    def sigma2(self) -> float:
+        """The mixture's variance at the last update, m²."""
+    @property
+    def iterations(self) -> int:
+        """EM iterations of the last update."""
+    @property
+    def lost(self) -> bool:
+        """Whether the last update lost the cable."""
+    @property
+    def events(self) -> list[Any]:
+        """The last update's events (lost, re-initialised, subsampled, ...)."""
+    @property
+    def config(self) -> dict[str, Any]:
+        """The settings, as ``TrackerConfig``'s fields."""
+
 def fit(
     dR: ArrayLike,
     dC: ArrayLike,
