@@ -55,7 +55,8 @@ pub use run::{
     check, equilibrium, prepare_out_dir, run, teach,
 };
 pub use sim::{
-    CLOUD_KEPT, DEFAULT_CLEARANCE_FRACTION, DEFAULT_CONSTRAINT_RADII, DEFAULT_SEPARATION_RADII,
-    MAX_BISECTIONS, SimError, Simulation, TrackingSummary, isometry, rod_params,
+    CLOUD_KEPT, CameraFrame, DEFAULT_CLEARANCE_FRACTION, DEFAULT_CONSTRAINT_RADII,
+    DEFAULT_SEPARATION_RADII, MAX_BISECTIONS, SimError, Simulation, TrackingSummary, isometry,
+    rod_params,
 };
 pub use taught::{TaughtGoals, teach_goals};

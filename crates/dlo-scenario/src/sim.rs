@@ -96,6 +96,15 @@ pub struct Simulation {
     row_cutoff: f64,
 }
 
+/// The camera's last frame ([`Simulation::camera_frame`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct CameraFrame {
+    /// Its cloud, strided to at most [`CLOUD_KEPT`] points.
+    pub cloud: Vec<[f64; 3]>,
+    /// The tracking points as the tracker gave them to the planner.
+    pub tracked: Vec<[f64; 3]>,
+}
+
 /// A pose spec (degrees) as `[x, y, z, roll, pitch, yaw]` in radians.
 pub(crate) fn pose_rad(p: &PoseSpec) -> [f64; 6] {
     [
@@ -342,12 +351,14 @@ impl Simulation {
         self.vision.as_ref().map(|v| v.summary())
     }
 
-    /// The camera's last frame, if the scenario has a camera: its cloud (at most
-    /// [`CLOUD_KEPT`] points, strided) and the tracked tracking points.
-    pub fn camera_frame(&self) -> Option<(Vec<[f64; 3]>, Vec<[f64; 3]>)> {
+    /// The camera's last frame, if the scenario has a camera.
+    pub fn camera_frame(&self) -> Option<CameraFrame> {
         self.vision.as_ref().map(|v| {
             let (cloud, tracked) = v.last_frame();
-            (cloud.to_vec(), tracked.to_vec())
+            CameraFrame {
+                cloud: cloud.to_vec(),
+                tracked: tracked.to_vec(),
+            }
         })
     }
 

@@ -277,7 +277,7 @@ impl SnapshotTaker {
         if !self.thinning.admit(moment) {
             return;
         }
-        let (cloud, tracked) = sim.camera_frame().unzip();
+        let (cloud, tracked) = sim.camera_frame().map(|f| (f.cloud, f.tracked)).unzip();
         self.snapshots.push(Snapshot {
             sample,
             moment,
