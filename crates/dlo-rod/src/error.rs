@@ -170,4 +170,29 @@ pub enum SolveError {
         /// The moment tolerance.
         moment_tolerance: f64,
     },
+    /// The lagged iterations of an increment (friction: normal forces and contact normals
+    /// taken from the last solution, solved again) did not settle.
+    #[error(
+        "quasi-static solve with friction did not converge in increment {increment} of {increments}: \
+         after {iterations} lagged iterations the normal force at `{source_name}` (index {source_index}), \
+         element {element} still changed by {change:.3e} (rule: at most {tolerance:.3e})"
+    )]
+    LagNotConverged {
+        /// 1-based index of the failing increment.
+        increment: usize,
+        /// Number of increments the move was split into.
+        increments: usize,
+        /// Lagged iterations done.
+        iterations: usize,
+        /// Name of the contact's source (the obstacle).
+        source_name: String,
+        /// Index of the source (the obstacle's index in its contact set).
+        source_index: usize,
+        /// The cable element (node index against a half-space, else segment index).
+        element: usize,
+        /// The change of its lagged value (normal force) in the last iteration.
+        change: f64,
+        /// The tolerance it broke.
+        tolerance: f64,
+    },
 }

@@ -172,6 +172,6 @@ pub use error::{FailureReason, ParamError, RodError, SolveError};
 pub use params::{CrossSection, HeldEnds, Mass, RodParams, Shear, SolverSettings, Stiffness};
 pub use rod::{End, EnergyBreakdown, Rod, SolveReport, Wrench};
 pub use term::{
-    Compliance, HessianSink, NodeVector, NullSink, PointLoad, PositionTerm, SolverHooks,
-    Stiffening, Term,
+    Compliance, HessianSink, Lagged, LaggedValue, NodeVector, NullSink, PointLoad, PositionTerm,
+    SolverHooks, Stiffening, Term,
 };

@@ -55,6 +55,8 @@
 //! # }
 //! ```
 
+use std::sync::Arc;
+
 use nalgebra::{Matrix3, Point3, Vector3};
 
 /// A sink for 3x3 Hessian blocks between node positions (node indices, not DOF indices).
@@ -184,6 +186,20 @@ pub trait SolverHooks: PositionTerm {
         Vec::new()
     }
 
+    /// A term that holds for one increment only, built from the increment's start `start`
+    /// (the last converged state) and the lagged state `at`: lagged friction, whose
+    /// dissipation potential measures the motion from `start` with normal forces and
+    /// contact normals taken at `at`. The rod asks at the start of every increment (with
+    /// `at = start`) and again after each converged Newton solve of it (with `at` the
+    /// solution), solving again until the lagged values change by less than the term's
+    /// tolerance ([`Lagged::tolerance`]). `None`: the term lags nothing (the default, and
+    /// [`ContactSet`](crate::contact::ContactSet) without friction), so the solve is as
+    /// without this hook.
+    fn lagged_term(&self, start: &[Point3<f64>], at: &[Point3<f64>]) -> Option<Lagged> {
+        let _ = (start, at);
+        None
+    }
+
     /// Checks a gripper target: `nodes` are the two cable nodes the clamp would hold at
     /// `end` (the end node and the next one). A term that cannot accept them (an obstacle
     /// around them) returns the reason; [`Rod::clamp`](crate::Rod::clamp) and
@@ -197,6 +213,35 @@ pub trait SolverHooks: PositionTerm {
         let _ = (end, nodes);
         Ok(())
     }
+}
+
+/// One lagged value of a [`Lagged`] term (e.g. a contact's normal force), keyed by its
+/// source (e.g. an obstacle's index) and element (e.g. a node or segment index).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LaggedValue {
+    /// Index of the source, into [`Lagged::sources`].
+    pub source: usize,
+    /// The element of the cable (a node or segment index).
+    pub element: usize,
+    /// The value (finite).
+    pub value: f64,
+}
+
+/// What [`SolverHooks::lagged_term`] gives: the term of one increment and the lagged values
+/// it was built from, which the rod compares between its lagged iterations.
+#[derive(Debug, Clone)]
+pub struct Lagged {
+    /// The energy term (its own hooks are not asked: it constrains nothing).
+    pub term: Arc<dyn Term>,
+    /// The lagged values, ordered by `(source, element)`.
+    pub values: Vec<LaggedValue>,
+    /// Names of the sources (e.g. obstacle names), indexed by [`LaggedValue::source`].
+    pub sources: Vec<String>,
+    /// The lagged iterations stop when no value changes by more than this fraction of the
+    /// largest value.
+    pub tolerance: f64,
+    /// Most Newton solves after the first one per increment; `0` never checks the values.
+    pub max_iterations: usize,
 }
 
 /// A term of the rod's energy with its solver hooks: what [`Rod::add_term`](crate::Rod::add_term)

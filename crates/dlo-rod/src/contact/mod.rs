@@ -111,6 +111,7 @@ mod barrier;
 mod convert;
 mod error;
 mod feature;
+mod friction;
 mod obstacle;
 mod pairs;
 mod report;
@@ -121,7 +122,7 @@ mod tests;
 
 pub use barrier::{BarrierParams, DEFAULT_ACTIVATION_FRACTION, DEFAULT_REST_GAP_FRACTION};
 pub use error::ContactError;
-pub use obstacle::{Obstacle, ObstacleShape, ObstacleSpec};
+pub use obstacle::{MAX_FRICTION, Obstacle, ObstacleShape, ObstacleSpec};
 pub use report::{Contact, ContactElement, ContactReport, ObstacleReport};
 
 use nalgebra::{Point3, Vector3};
@@ -174,6 +175,17 @@ pub const MAX_SECANT_PAIRS: usize = 128;
 /// plus the cable diameter ([`SolverHooks::max_jump`]).
 pub const JUMP_FRACTION: f64 = 0.25;
 
+/// Default friction displacement scale `ε_d` as a fraction of the activation distance
+/// (`ε_d = 0.1 ĝ`, the barrier's rest gap: 0.0125 mm for the shipped cable).
+pub const DEFAULT_FRICTION_SCALE_FRACTION: f64 = 0.1;
+
+/// Default relative tolerance of the lagged normal forces ([`ContactSet::with_lag_iterations`]).
+pub const DEFAULT_LAG_TOLERANCE: f64 = 1e-2;
+
+/// Default most lagged solves per increment after the first
+/// ([`ContactSet::with_lag_iterations`]).
+pub const DEFAULT_LAG_ITERATIONS: usize = 8;
+
 /// Maximum conservative-advancement iterations per segment in [`SolverHooks::max_step`].
 const MAX_ADVANCE_ITER: usize = 64;
 
@@ -187,6 +199,12 @@ pub struct ContactSet {
     /// Largest node move of one step ([`SolverHooks::max_jump`]); infinite with
     /// half-spaces only. Fixed at construction (the obstacles never change).
     jump_limit: f64,
+    /// The friction's displacement scale `ε_d` (length units).
+    friction_scale: f64,
+    /// The lagged iterations' relative tolerance on the normal forces, and their most
+    /// solves per increment after the first.
+    lag_tolerance: f64,
+    max_lag_iterations: usize,
     /// The pairs of the last evaluation over all obstacles.
     last: PairCache,
 }
@@ -252,8 +270,46 @@ impl ContactSet {
             touch_tolerance: params.activation_distance,
             params,
             jump_limit: JUMP_FRACTION * (width + 2.0 * radius),
+            friction_scale: DEFAULT_FRICTION_SCALE_FRACTION * params.activation_distance,
+            lag_tolerance: DEFAULT_LAG_TOLERANCE,
+            max_lag_iterations: DEFAULT_LAG_ITERATIONS,
             last: PairCache::default(),
         })
+    }
+
+    /// Sets the friction's displacement scale `ε_d` (length units, the scene's: mm for the
+    /// shipped scenes): below it a contact point's tangential motion in an increment meets
+    /// a friction force growing from 0 to `μ λ` (static friction regularised); beyond it the
+    /// full `μ λ` (sliding). Default [`DEFAULT_FRICTION_SCALE_FRACTION`] `ĝ`.
+    ///
+    /// # Errors
+    /// [`ContactError::InvalidParameter`] if `eps_d` is not finite and positive.
+    pub fn with_friction_scale(mut self, eps_d: f64) -> Result<Self, ContactError> {
+        self.friction_scale = positive("friction_scale", eps_d)?;
+        Ok(self)
+    }
+
+    /// Sets the lagged iterations of friction: after an increment's Newton solve the normal
+    /// forces and normals are taken at its solution and the increment is solved again, at
+    /// most `max_iterations` times, until no normal force changes by more than `tolerance`
+    /// times the largest one. `max_iterations = 0` keeps the forces of the increment's start
+    /// (IPC's single lag). Defaults [`DEFAULT_LAG_ITERATIONS`], [`DEFAULT_LAG_TOLERANCE`].
+    ///
+    /// # Errors
+    /// [`ContactError::InvalidParameter`] if `tolerance` is not finite and positive.
+    pub fn with_lag_iterations(
+        mut self,
+        max_iterations: usize,
+        tolerance: f64,
+    ) -> Result<Self, ContactError> {
+        self.lag_tolerance = positive("lag_tolerance", tolerance)?;
+        self.max_lag_iterations = max_iterations;
+        Ok(self)
+    }
+
+    /// The friction's displacement scale `ε_d`.
+    pub fn friction_scale(&self) -> f64 {
+        self.friction_scale
     }
 
     /// Sets the touch tolerance: an element touches an obstacle when its gap is below it.

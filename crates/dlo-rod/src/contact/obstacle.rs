@@ -10,6 +10,9 @@ use super::convert::{
 use super::error::{ContactError, finite, positive};
 use super::feature::Feature;
 
+/// Largest friction coefficient [`Obstacle::with_friction`] accepts.
+pub const MAX_FRICTION: f64 = 10.0;
+
 /// Shape of an obstacle in its local frame (the pose places it in the world).
 ///
 /// Cylinders and capsules follow parry's convention: **their axis is the local y axis**
@@ -128,6 +131,8 @@ enum Geometry {
 pub struct Obstacle {
     name: String,
     forbidden: bool,
+    /// Coulomb friction coefficient μ against the cable (`0`: frictionless).
+    friction: f64,
     pose: Isometry3<f64>,
     shape: ObstacleShape,
     geometry: Geometry,
@@ -216,6 +221,7 @@ impl Obstacle {
         let mut obstacle = Self {
             name,
             forbidden,
+            friction: 0.0,
             pose,
             shape,
             geometry,
@@ -291,6 +297,37 @@ impl Obstacle {
             ObstacleShape::Cylinder { radius, height },
             forbidden,
         )
+    }
+
+    /// Sets the Coulomb friction coefficient `mu` between the cable and this obstacle
+    /// (default `0`, frictionless; see the [module documentation](super) for the model).
+    /// The [`ObstacleSpec`] does not carry it: set it again after [`Obstacle::from_spec`].
+    ///
+    /// # Errors
+    /// [`ContactError::InvalidParameter`] naming `obstacle `name` friction` if `mu` is
+    /// negative, NaN or above [`MAX_FRICTION`].
+    ///
+    /// ```
+    /// # use dlo_rod::contact::Obstacle;
+    /// let board = Obstacle::table("board", 0.0).unwrap().with_friction(0.3).unwrap();
+    /// assert_eq!(board.friction(), 0.3);
+    /// assert!(Obstacle::table("board", 0.0).unwrap().with_friction(-0.1).is_err());
+    /// ```
+    pub fn with_friction(mut self, mu: f64) -> Result<Self, ContactError> {
+        if !(0.0..=MAX_FRICTION).contains(&mu) {
+            return Err(ContactError::InvalidParameter {
+                field: format!("obstacle `{}` friction", self.name),
+                value: mu,
+                rule: "finite, >= 0 and <= 10",
+            });
+        }
+        self.friction = mu;
+        Ok(self)
+    }
+
+    /// The Coulomb friction coefficient against the cable (`0`: frictionless).
+    pub fn friction(&self) -> f64 {
+        self.friction
     }
 
     /// Name of the obstacle.

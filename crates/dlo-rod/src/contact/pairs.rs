@@ -127,7 +127,7 @@ impl ContactSet {
     }
 
     /// Pairs inside the activation band; `Err(())` if some gap is `<= 0` (infinite energy).
-    fn active_pairs(
+    pub(super) fn active_pairs(
         &self,
         x: &[Point3<f64>],
         with_hessian: bool,

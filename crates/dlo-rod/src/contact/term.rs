@@ -13,7 +13,9 @@ use super::{
     ContactSet, MAX_ADVANCE_ITER, MAX_SECANT_PAIRS, PREDICTION_GAP_FACTOR, PREDICTION_PASSES,
     SECANT_TRIGGER, STEP_FRACTION, bounding_box, check_finite,
 };
-use crate::term::{Compliance, HessianSink, NodeVector, PositionTerm, SolverHooks, Stiffening};
+use crate::term::{
+    Compliance, HessianSink, Lagged, NodeVector, PositionTerm, SolverHooks, Stiffening,
+};
 
 /// Conservative advancement of one pair along `x + t dx`: the largest `t <= cap` found such
 /// that the gap provably stays above `(1 - STEP_FRACTION) g0` on `[0, t]`.
@@ -69,6 +71,12 @@ impl PositionTerm for ContactSet {
 }
 
 impl SolverHooks for ContactSet {
+    /// The lagged friction of the increment from `start` (see the module documentation):
+    /// `None` when no obstacle has friction, so a frictionless set solves as without it.
+    fn lagged_term(&self, start: &[Point3<f64>], at: &[Point3<f64>]) -> Option<Lagged> {
+        self.lagged_friction(start, at)
+    }
+
     /// Refuses a clamped edge (the capsule between the two held nodes) that touches or
     /// enters an obstacle: its gap must be > 0 for every obstacle.
     fn check_clamp(&self, end: crate::End, nodes: [Point3<f64>; 2]) -> Result<(), String> {

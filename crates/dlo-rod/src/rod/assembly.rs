@@ -4,7 +4,7 @@
 
 use tracing::trace;
 
-use super::Rod;
+use super::{Rod, with_lagged};
 use crate::band::BandMatrix;
 use crate::energy::{Frame, Parts, V3, assemble, base_frames_hinted, energy_trial};
 #[cfg(doc)]
@@ -121,7 +121,7 @@ impl Rod {
         if !self.terms.is_empty() {
             ws.node_grad.iter_mut().for_each(|g| *g = V3::zeros());
             let mut null = crate::term::NullSink;
-            for term in &self.terms {
+            for term in with_lagged(&self.terms, &self.lagged) {
                 if want_hess {
                     let mut sink = BandSink { band: &mut ws.hess };
                     term.accumulate(&self.state.x, &mut ws.node_grad, &mut sink);
@@ -157,7 +157,7 @@ impl Rod {
     pub(super) fn trial_energy(&mut self) -> Option<f64> {
         let ws = &mut self.ws;
         let mut et = 0.0;
-        for term in &self.terms {
+        for term in with_lagged(&self.terms, &self.lagged) {
             et += term.admissible_energy(&ws.trial.x)?;
         }
         let e = energy_trial(
@@ -195,7 +195,7 @@ impl Rod {
             let ng = &mut ws.node_grad;
             ng.iter_mut().for_each(|v| *v = V3::zeros());
             let mut null = crate::term::NullSink;
-            for term in &self.terms {
+            for term in with_lagged(&self.terms, &self.lagged) {
                 term.accumulate(&st.x, ng, &mut null);
             }
             for (i, v) in ng.iter().enumerate() {

@@ -165,6 +165,8 @@ impl Rod {
             state,
             clamps: [None, None],
             terms: Vec::new(),
+            lagged: Vec::new(),
+            lag_start: Vec::new(),
             ws,
         })
     }

@@ -10,6 +10,8 @@ use crate::energy::{base_frames, gravity_energy_abs};
 use crate::error::{FailureReason, SolveError};
 #[cfg(doc)]
 use crate::params::SolverSettings;
+#[cfg(doc)]
+use crate::term::SolverHooks;
 
 /// Interpolates between two poses: linear in translation, along the shortest arc in rotation.
 fn interpolate(a: &Isometry3<f64>, b: &Isometry3<f64>, s: f64) -> Isometry3<f64> {
@@ -58,12 +60,18 @@ impl Rod {
     /// increments, up to [`SolverSettings::max_refinements`] times; the report's
     /// `increments` tells how many the successful attempt used.
     ///
+    /// With lagged terms ([`SolverHooks::lagged_term`]: friction) each increment is solved
+    /// again with the terms rebuilt at its solution until their lagged values settle; an
+    /// increment whose values do not is refined as one that does not converge.
+    ///
     /// # Errors
-    /// [`SolveError::NotConverged`] (that of the last attempt); the rod is then exactly as
-    /// before the call.
+    /// [`SolveError::NotConverged`] or [`SolveError::LagNotConverged`] (that of the last
+    /// attempt); the rod is then exactly as before the call.
     pub fn equilibrate(&mut self) -> Result<SolveReport, SolveError> {
         self.ws.budget = self.settings.max_total_iterations;
         self.ws.backup.copy_from(&self.state);
+        // The lagged terms (friction) of the last increment are part of the state's energy.
+        let lagged = self.lagged.clone();
         let quad_c = self.ws.quad_c;
         let (mut min_increments, mut refinements, mut failed_with) = (1, 0, 0);
         loop {
@@ -78,6 +86,7 @@ impl Rod {
             match e {
                 // (No gripper moves, or no finer increments: trying again would repeat it.)
                 SolveError::NotConverged { increments, .. }
+                | SolveError::LagNotConverged { increments, .. }
                     if refinements < self.settings.max_refinements
                         && increments > failed_with
                         && self.ws.budget > 0 =>
@@ -87,7 +96,10 @@ impl Rod {
                     min_increments = increments.saturating_mul(4);
                     debug!(%e, increments = min_increments, "solve failed: again with finer increments");
                 }
-                e => return Err(e),
+                e => {
+                    self.lagged = lagged;
+                    return Err(e);
+                }
             }
         }
     }
@@ -127,6 +139,7 @@ impl Rod {
                     next[c] = Some(if k == n_inc { *b } else { interpolate(a, b, s) });
                 }
             }
+            self.begin_lag();
             let e_pred = self
                 .apply_increment(&prev, &next)
                 .map_err(|reason| self.not_converged(k, n_inc, 0, reason, (f64::NAN, f64::NAN)))?;
@@ -136,6 +149,7 @@ impl Rod {
                 }
             })?;
             self.ws.budget = self.ws.budget.saturating_sub(it);
+            let (it, res) = self.lag_iterations(k, n_inc, it, res)?;
             total_iter += it;
             max_iter = max_iter.max(it);
             last = res;

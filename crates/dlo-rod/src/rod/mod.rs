@@ -17,7 +17,9 @@ use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vecto
 use crate::energy::{Frame, Model, Parts, State, assemble, base_frames, gravity_energy_abs};
 use crate::error::RodError;
 use crate::params::{RodParams, SolverSettings};
-use crate::term::Term;
+#[cfg(doc)]
+use crate::term::SolverHooks;
+use crate::term::{Lagged, Term};
 use workspace::Workspace;
 
 mod assembly;
@@ -26,6 +28,7 @@ mod chord;
 mod clamp;
 mod factor;
 mod increment;
+mod lag;
 mod newton;
 mod predict;
 mod stiffen;
@@ -37,6 +40,15 @@ mod workspace;
 /// Half-bandwidth of the interleaved DOF layout `[x0, θ0, x1, θ1, ..., x_{N-1}]`: a bending /
 /// twisting stencil spans 11 consecutive DOFs.
 pub(crate) const HALF_BANDWIDTH: usize = 10;
+
+/// The terms `terms` and the terms of `lagged` (for the assemblies, which borrow the
+/// workspace besides).
+fn with_lagged<'a>(
+    terms: &'a [Arc<dyn Term>],
+    lagged: &'a [Lagged],
+) -> impl Iterator<Item = &'a Arc<dyn Term>> {
+    terms.iter().chain(lagged.iter().map(|l| &l.term))
+}
 
 /// One end of the rod.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -125,6 +137,11 @@ pub struct Rod {
     state: State,
     clamps: [Option<Isometry3<f64>>; 2],
     terms: Vec<Arc<dyn Term>>,
+    /// The terms' lagged terms of the last increment ([`SolverHooks::lagged_term`]), part
+    /// of the energy until the next increment starts.
+    lagged: Vec<Lagged>,
+    /// Where the last increment with lagged terms started.
+    lag_start: Vec<Point3<f64>>,
     ws: Workspace,
 }
 
@@ -214,12 +231,19 @@ impl Rod {
         self.ws.tangent_valid = false;
         self.ws.factor_ok = false;
         self.terms.clear();
+        self.lagged.clear();
     }
 
     /// Removes and returns the extra term at `index`, if any.
     pub fn remove_term(&mut self, index: usize) -> Option<Arc<dyn Term>> {
         self.ws.tangent_valid = false;
+        self.lagged.clear();
         (index < self.terms.len()).then(|| self.terms.remove(index))
+    }
+
+    /// The extra terms and the lagged terms of the last increment.
+    fn all_terms(&self) -> impl Iterator<Item = &Arc<dyn Term>> {
+        with_lagged(&self.terms, &self.lagged)
     }
 
     /// The pose the gripper at `end` is set to, if that end is clamped.
@@ -283,7 +307,7 @@ impl Rod {
                 &mut grad,
             ),
             gravity: gravity_energy_abs(&self.model, &self.state.x),
-            terms: self.terms.iter().map(|t| t.energy(&self.state.x)).sum(),
+            terms: self.all_terms().map(|t| t.energy(&self.state.x)).sum(),
         }
     }
 

@@ -406,7 +406,7 @@ fn random_walk_of_the_gripper_among_the_task_c_pegs_never_penetrates_or_crosses_
                 );
                 match e {
                     SolveError::Pose(_) => unreachable += 1,
-                    SolveError::NotConverged { .. } => {
+                    SolveError::NotConverged { .. } | SolveError::LagNotConverged { .. } => {
                         failed += 1;
                         let r = set.report(rod.nodes()).unwrap();
                         let f = r.node_forces.iter().map(|f| f.norm()).fold(0.0, f64::max);

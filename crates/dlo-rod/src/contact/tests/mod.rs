@@ -11,10 +11,11 @@ use super::convert::{point_to_parry, pose_from_parry};
 use super::feature::Feature;
 use super::segment::segment_distance;
 use super::*;
-use crate::term::{HessianSink, PositionTerm, SolverHooks};
+use crate::term::{HessianSink, PositionTerm, SolverHooks, Term};
 
 mod bitwise;
 mod derivatives;
+mod friction;
 mod report;
 mod shapes;
 mod solve;
