@@ -4,6 +4,7 @@
 
 mod common;
 mod contact;
+mod friction;
 mod gripper_refused;
 mod mechanics;
 mod pressed_on_board;
