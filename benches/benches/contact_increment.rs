@@ -6,7 +6,8 @@
 //! (4, 70, 19) to the working pose (60, 65, 30, yaw 0), where about 25 nodes rest on the board
 //! and the cable touches the peg at (90, 50). Each iteration moves the left gripper by +1 mm or
 //! -1 mm in x (alternating), so every measured solve is a real 1 mm re-solve from a converged
-//! state. `board_only` is the same without the pegs, `no_contact` the same cable hanging
+//! state. `task_c_pegs_friction` is the same with friction μ = 0.3 on the board, `board_only`
+//! the same without the pegs, `no_contact` the same cable hanging
 //! without any contact term (for comparison with `quasi_static_increment`).
 
 use std::hint::black_box;
@@ -15,9 +16,9 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::time::Instant;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use dlo_benches::{Shuttle, TASK_C_PEGS, WORK, contact_scene};
+use dlo_benches::{Shuttle, TASK_C_PEGS, WORK, contact_scene_with_friction};
 use dlo_rod::contact::ContactSet;
-use dlo_rod::{Compliance, HessianSink, PositionTerm, Rod, SolverHooks, Stiffening, Term};
+use dlo_rod::{Compliance, HessianSink, Lagged, PositionTerm, Rod, SolverHooks, Stiffening, Term};
 use nalgebra::{Point3, Vector3};
 
 /// Wraps the contact set and counts calls and time per method (the breakdown printed before
@@ -95,18 +96,22 @@ impl SolverHooks for Timed {
     fn check_clamp(&self, end: dlo_rod::End, nodes: [Point3<f64>; 2]) -> Result<(), String> {
         self.inner.check_clamp(end, nodes)
     }
+    fn lagged_term(&self, start: &[Point3<f64>], at: &[Point3<f64>]) -> Option<Lagged> {
+        self.inner.lagged_term(start, at)
+    }
 }
 
-fn scene(pegs: &[(f64, f64)], contact: bool) -> Rod {
+fn scene(pegs: &[(f64, f64)], contact: bool, mu: f64) -> Rod {
     let bare = |set: ContactSet| -> Arc<dyn Term> { Arc::new(set) };
-    contact_scene(
+    contact_scene_with_friction(
         pegs,
         contact.then_some(&bare as &dyn Fn(ContactSet) -> Arc<dyn Term>),
+        mu,
     )
 }
 
 /// The contact scene with the set wrapped in a [`Timed`].
-fn timed_scene(pegs: &[(f64, f64)]) -> (Rod, Arc<Timed>) {
+fn timed_scene(pegs: &[(f64, f64)], mu: f64) -> (Rod, Arc<Timed>) {
     let timer: std::cell::RefCell<Option<Arc<Timed>>> = std::cell::RefCell::new(None);
     let wrap = |set: ContactSet| -> Arc<dyn Term> {
         let t = Arc::new(Timed {
@@ -117,15 +122,15 @@ fn timed_scene(pegs: &[(f64, f64)]) -> (Rod, Arc<Timed>) {
         *timer.borrow_mut() = Some(t.clone());
         t
     };
-    let rod = contact_scene(pegs, Some(&wrap));
+    let rod = contact_scene_with_friction(pegs, Some(&wrap), mu);
     let t = timer.borrow_mut().take().unwrap();
     (rod, t)
 }
 
 /// Where the time of a 1 mm re-solve goes: Newton iterations, calls into the contact term and
 /// their time, over 200 alternating re-solves after 200 to warm up.
-fn breakdown(name: &str, pegs: &[(f64, f64)]) {
-    let (mut rod, timer) = timed_scene(pegs);
+fn breakdown(name: &str, pegs: &[(f64, f64)], mu: f64) {
+    let (mut rod, timer) = timed_scene(pegs, mu);
     let solves = 200;
     let (mut shuttle, mut iterations) = (Shuttle::new(WORK), 0);
     // Warm up (caches, allocations) as criterion does before it measures.
@@ -168,21 +173,22 @@ fn breakdown(name: &str, pegs: &[(f64, f64)]) {
     );
 }
 
-/// A bench case: name, peg axes, whether the contact term is added.
-type Case = (&'static str, &'static [(f64, f64)], bool);
+/// A bench case: name, peg axes, whether the contact term is added, the board's friction.
+type Case = (&'static str, &'static [(f64, f64)], bool, f64);
 
 fn bench(c: &mut Criterion) {
     let mut group = c.benchmark_group("contact_increment");
-    let cases: [Case; 3] = [
-        ("task_c_pegs", &TASK_C_PEGS, true),
-        ("board_only", &[], true),
-        ("no_contact", &[], false),
+    let cases: [Case; 4] = [
+        ("task_c_pegs", &TASK_C_PEGS, true, 0.0),
+        ("task_c_pegs_friction", &TASK_C_PEGS, true, 0.3),
+        ("board_only", &[], true, 0.0),
+        ("no_contact", &[], false, 0.0),
     ];
-    for (name, pegs, contact) in cases {
+    for (name, pegs, contact, mu) in cases {
         if contact {
-            breakdown(name, pegs);
+            breakdown(name, pegs, mu);
         }
-        let mut rod = scene(pegs, contact);
+        let mut rod = scene(pegs, contact, mu);
         // Newton iterations per 1 mm re-solve (the counter behind the timing).
         let mut shuttle = Shuttle::new(WORK);
         let its: Vec<usize> = (0..4).map(|_| shuttle.step(&mut rod).iterations).collect();

@@ -8,13 +8,16 @@
 //! `N=85 board+2 pegs`: the same cable at N = 85 on the Task C board against its pegs
 //! (`dlo_benches::contact_scene`), the left gripper moved by +1 / -1 mm in x from its
 //! working pose; `contact_increment` has the same case with a breakdown and two more.
+//! `N=85 board(mu 0.3)+2 pegs`: the same with friction μ = 0.3 on the board.
 
 use std::hint::black_box;
 
 use std::sync::Arc;
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use dlo_benches::{Shuttle, TASK_C_PEGS, WORK, contact_scene, pose, task_c_cable};
+use dlo_benches::{
+    Shuttle, TASK_C_PEGS, WORK, contact_scene, contact_scene_with_friction, pose, task_c_cable,
+};
 use dlo_rod::contact::ContactSet;
 use dlo_rod::{End, Rod, Term};
 use nalgebra::{Point3, Vector3};
@@ -43,6 +46,11 @@ fn bench(c: &mut Criterion) {
     let mut rod = contact_scene(&TASK_C_PEGS, Some(&bare));
     let mut shuttle = Shuttle::new(WORK);
     group.bench_function("N=85 board+2 pegs", |b| {
+        b.iter(|| black_box(shuttle.step(&mut rod)))
+    });
+    let mut rod = contact_scene_with_friction(&TASK_C_PEGS, Some(&bare), 0.3);
+    let mut shuttle = Shuttle::new(WORK);
+    group.bench_function("N=85 board(mu 0.3)+2 pegs", |b| {
         b.iter(|| black_box(shuttle.step(&mut rod)))
     });
     group.finish();

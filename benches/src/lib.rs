@@ -47,13 +47,24 @@ pub fn contact_scene(
     pegs: &[(f64, f64)],
     term: Option<&dyn Fn(ContactSet) -> Arc<dyn Term>>,
 ) -> Rod {
+    contact_scene_with_friction(pegs, term, 0.0)
+}
+
+/// [`contact_scene`] with the friction coefficient `board_friction` on the board (the pegs
+/// frictionless).
+pub fn contact_scene_with_friction(
+    pegs: &[(f64, f64)],
+    term: Option<&dyn Fn(ContactSet) -> Arc<dyn Term>>,
+    board_friction: f64,
+) -> Rod {
     let params = task_c_cable(85, TASK_C_LINEAR_DENSITY);
     let mut rod = Rod::straight(params, Point3::new(4.0, 70.0, 19.0), Vector3::x()).unwrap();
     if let Some(term) = term {
         let barrier =
             BarrierParams::for_cable(2.5, TASK_C_LINEAR_DENSITY * 981.0, params.edge_length())
                 .unwrap();
-        let mut obstacles = vec![Obstacle::table("board", 0.0).unwrap()];
+        let board = Obstacle::table("board", 0.0).unwrap();
+        let mut obstacles = vec![board.with_friction(board_friction).unwrap()];
         for (i, (x, y)) in pegs.iter().enumerate() {
             obstacles.push(
                 Obstacle::peg(
