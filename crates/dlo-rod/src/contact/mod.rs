@@ -1,5 +1,6 @@
-//! Frictionless contact between the cable and rigid obstacles, as a smooth energy term for
-//! the rod's Newton solver.
+//! Contact between the cable and rigid obstacles, as a smooth energy term for the rod's
+//! Newton solver, with optional Coulomb friction per obstacle (lagged, see
+//! [Friction](#friction)).
 //!
 //! # Model
 //! The cable is a chain of capsules of radius `r` around the segments between consecutive
@@ -88,11 +89,55 @@
 //! - [`ContactSet::report`] gives gaps, touches (gap below the touch tolerance, by default
 //!   `ĝ`) and the barrier forces; [`ContactSet::check_point`] refuses gripper positions.
 //!
+//! # Friction
+//! Each obstacle has a Coulomb coefficient μ ([`Obstacle::with_friction`], default 0, at
+//! most [`MAX_FRICTION`]). With any μ > 0 the set gives every increment of a solve a
+//! friction term ([`SolverHooks::lagged_term`]), lagged IPC friction (Li et al. 2020):
+//!
+//! `D(x) = Σ_pairs μ λ_k f0(|P_k (p_k(x) - p_k(x_start))|)`,
+//!
+//! over the pairs in the activation band of the lagged state, where `λ_k = -b'(g_k)` is the
+//! pair's normal force there, `P_k = I - n_k n_kᵀ` projects on the tangent plane of its
+//! normal there, `p_k` is the contact point (the node for a half-space, `(1 - s) x_k +
+//! s x_{k+1}` with the lagged `s` for a segment) and `x_start` is the state the increment
+//! starts from (the last converged one). `f0` is IPC's mollifier with the displacement
+//! scale `ε_d` ([`ContactSet::with_friction_scale`], in the scene's length unit, mm for the
+//! shipped scenes; default [`DEFAULT_FRICTION_SCALE_FRACTION`] `ĝ`, 0.0125 mm for the
+//! shipped cable): `f0(y) = -y³/(3ε_d²) + y²/ε_d + ε_d/3` for `y < ε_d`, `y` beyond, so
+//! the friction force `μ λ f1(y)`, `f1 = f0'`, `f1(y) = 2y/ε_d - y²/ε_d²`, grows from 0 to
+//! `μ λ` over the first `ε_d` of tangential motion in an increment and is `μ λ`
+//! against the motion beyond (sliding). A contact under a tangential load `F < μ λ`
+//! therefore creeps by `ε_d (1 - sqrt(1 - F / (μ λ)))` in each increment that loads it
+//! (static friction, regularised); `ε_d` must stay well below the increments' motion for
+//! sliding to be Coulomb's. `f0(|u|)` is convex and C² in the tangential displacement `u`,
+//! which is linear in the nodes, so the term's exact Hessian (block-tridiagonal, like the
+//! barrier's) is positive semi-definite: nothing is projected.
+//!
+//! The lagged iterations ([`ContactSet::with_lag_iterations`], default
+//! [`DEFAULT_LAG_ITERATIONS`] with the tolerance [`DEFAULT_LAG_TOLERANCE`]): the first Newton
+//! solve of an increment takes `λ`, `n` and `s` at its start; after it converges they are
+//! taken at its solution and the increment is solved again (from the start's `x_start`),
+//! until no `λ` changes by more than the tolerance times the largest one. One that still
+//! changes after the most iterations fails the solve with
+//! [`SolveError::LagNotConverged`](crate::SolveError::LagNotConverged) naming the obstacle
+//! and element, after the rod tried finer increments; the rod is then as it was. With
+//! `max_iterations = 0` the forces of the increment's start are kept (IPC's single lag).
+//!
+//! **With friction the equilibrium depends on the path**, and the path is the solver's
+//! increments: each increment measures the motion from its own start, so the same gripper
+//! move reaches different states in one increment or in ten, and a cable loaded
+//! tangentially below `μ λ` creeps by up to `ε_d` per increment. The rod's increments are
+//! those of [`Rod::equilibrate`](crate::Rod::equilibrate) (set by
+//! [`SolverSettings`](crate::SolverSettings)), so a caller who wants a path solves along
+//! it in steps. After a solve, the friction term of its last increment stays part of the
+//! rod's energy, residual and reactions until the next solve.
+//!
+//! With friction the secant stiffening of [`SolverHooks::stiffen_step`] is off (measured:
+//! no Newton iteration saved, tens of pairs per step). Without friction
+//! ([`ContactSet::lagged_term`](SolverHooks::lagged_term) gives `None`) the solve is
+//! exactly the frictionless one, bit for bit.
+//!
 //! # Extending
-//! - Friction: add another [`Term`] (lagged IPC friction: the normal forces of the
-//!   last [`ContactReport`] and the contact bases `normal` fixed over a Newton solve, and a
-//!   smoothed tangential dissipation potential of the tangential displacement of the
-//!   contact point `(1 - s) x_k + s x_{k+1}`), built from this module's pair query.
 //! - Self-contact: another pair query, segment vs non-adjacent segment (edge-edge distance,
 //!   same barrier). Its Hessian couples non-adjacent nodes, so the rod's Hessian sink would
 //!   need general (sparse) blocks instead of `|i - j| <= 1`.
@@ -103,7 +148,8 @@
 //! caches them) and evaluates the barrier over them; `term.rs` makes the set a [`Term`]:
 //! its energy ([`PositionTerm`]) and its [`SolverHooks`] (step bounds, the predictor
 //! correction, the secant stiffness, the clamp check);
-//! `report.rs` is the contact report. Below them: `obstacle.rs` the obstacles,
+//! `report.rs` is the contact report; `friction.rs` the lagged friction term. Below them:
+//! `obstacle.rs` the obstacles,
 //! `feature.rs` and `segment.rs` the closest features and segment distances, `barrier.rs`
 //! the barrier, `convert.rs` the one place parry's types meet nalgebra's, `error.rs`.
 
