@@ -88,7 +88,8 @@ pub struct EnergyBreakdown {
     pub twist: f64,
     /// Gravitational energy `-Σ m g · x`.
     pub gravity: f64,
-    /// Sum of the extra [`Term`]s.
+    /// Sum of the extra [`Term`]s, with the lagged terms (friction) of the last increment
+    /// ([`SolverHooks::lagged_term`]).
     pub terms: f64,
 }
 
@@ -118,7 +119,8 @@ pub struct SolveReport {
     pub force_tolerance: f64,
     /// Largest moment tolerance used by the convergence test of the last increment.
     pub moment_tolerance: f64,
-    /// Total energy at the solution.
+    /// Total energy at the solution (with friction, its last increment's friction potential
+    /// included).
     pub energy: f64,
     /// Newton steps that reused the rod's elastic Hessian instead of assembling it (see
     /// [`SolverSettings::hessian_reuse_drift`]), over all increments of the last attempt;

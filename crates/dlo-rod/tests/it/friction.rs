@@ -270,3 +270,35 @@ fn unsettled_friction_fails_naming_the_contact_and_changes_nothing() {
     assert!(err.to_string().contains("`peg`"), "{err}");
     assert_eq!(rod.nodes(), &before[..]);
 }
+
+/// μ = 0 set on every obstacle solves the Task C scene bit for bit as the frictionless
+/// set does (no lagged term, no lagged iteration, the secant stiffening on).
+#[test]
+fn zero_friction_is_the_frictionless_solve_bit_for_bit() {
+    let params = crate::scene::cable(85).with_held_ends(HeldEnds::BOTH);
+    let solve = |mu: Option<f64>| {
+        let set = crate::scene::contacts(&params, &crate::scene::PEGS);
+        let obstacles = set
+            .obstacles()
+            .iter()
+            .map(|o| match mu {
+                Some(mu) => o.clone().with_friction(mu).unwrap(),
+                None => o.clone(),
+            })
+            .collect();
+        let set = ContactSet::new(RADIUS, *set.params(), obstacles).unwrap();
+        let [x, y, z] = crate::scene::LEFT_START;
+        let mut rod = Rod::straight(params, Point3::new(x, y, z), Vector3::x()).unwrap();
+        rod.add_shared_term(Arc::new(set));
+        rod.clamp(End::Start, pose(x, y, z, 0.0)).unwrap();
+        let [rx, ry, rz] = crate::scene::RIGHT_CLAMP;
+        rod.solve_to(&[(End::End, pose(rx, ry, rz, 0.0))]).unwrap();
+        for k in 1..=5 {
+            let t = f64::from(k) * 8.0;
+            rod.solve_to(&[(End::Start, pose(x + t, y - 0.5 * t, z + 0.2 * t, 0.0))])
+                .unwrap();
+        }
+        rod.nodes().to_vec()
+    };
+    assert_eq!(solve(Some(0.0)), solve(None));
+}
