@@ -1,7 +1,13 @@
 //! The regularised factorisation of the Newton matrix: the band Cholesky of the Hessian,
 //! and where it is not positive definite, in turn, the whole Hessian in place of a reused
 //! elastic one, the stretch projection, the modified Cholesky (Gill, Murray and Wright) and a
-//! growing diagonal shift `λ diag|H|`.
+//! growing diagonal shift `λ diag|H|`. With lagged terms (friction) a projected factor
+//! counts as a shifted one for the slow-step switch, and a run switched to the modified
+//! Cholesky tries it before the projection: friction holds a compressed cable in place
+//! where it would buckle without, and the projection of its compressed edges then made
+//! Newton converge linearly (rate about 0.8, 60 to 80 iterations a solve on the Task C
+//! teaching path with μ = 0.3; 10 to 20 with the modified Cholesky). Without lagged terms
+//! the order is as it was.
 
 use tracing::trace;
 
@@ -36,6 +42,7 @@ impl Rod {
         let mut projected = false;
         let mut modified = false;
         let mut gmw_tried = false;
+        let lagged = !self.lagged.is_empty();
         loop {
             if self.shifted_cholesky(lambda) {
                 break;
@@ -49,6 +56,16 @@ impl Rod {
                 continue;
             }
             trace!(projected, lambda, "Cholesky failed: regularising");
+            // With lagged terms (friction) a slow run goes to the modified Cholesky of the
+            // exact Hessian before the stretch projection (see `NewtonRun::record`).
+            if lagged && !gmw_tried && run.use_gmw {
+                gmw_tried = true;
+                self.ws.hess_saved.clone_from(&self.ws.hess);
+                if self.modified_cholesky() {
+                    modified = true;
+                    break;
+                }
+            }
             if !projected {
                 projected = true;
                 if self.project_stretch() {
@@ -79,7 +96,7 @@ impl Rod {
             self.ws.hess.clone_from(&self.ws.hess_saved);
         }
         run.lambda_prev = lambda;
-        run.shifted = lambda > 0.0;
+        run.shifted = lambda > 0.0 || (lagged && projected);
         self.ws.factor_ok = lambda == 0.0 && !modified;
         Ok(())
     }

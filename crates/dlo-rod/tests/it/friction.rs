@@ -302,3 +302,51 @@ fn zero_friction_is_the_frictionless_solve_bit_for_bit() {
     };
     assert_eq!(solve(Some(0.0)), solve(None));
 }
+
+/// The Task C teaching path of `pressed_on_board` (the left gripper from (4, 70, 19) to
+/// (80, 70, 30) in 200 steps, the cable pressed onto the board on the way) with μ = 0.3 on
+/// the board and the pegs: every step solves, to the tolerances, without penetration, and
+/// no increment needs more than 100 Newton iterations with its lagged iterations (the
+/// bound of `pressed_on_board`; 34 measured, 292 before slow stretch-projected steps went to
+/// the modified Cholesky with friction).
+#[test]
+fn task_c_path_with_friction_solves_every_step() {
+    let params = crate::scene::cable_of(176.1, 85, LINEAR_DENSITY).with_held_ends(HeldEnds::BOTH);
+    let set = crate::scene::contacts(&params, &crate::scene::PEGS);
+    let obstacles = set
+        .obstacles()
+        .iter()
+        .map(|o| o.clone().with_friction(MU).unwrap())
+        .collect();
+    let set = Arc::new(ContactSet::new(RADIUS, *set.params(), obstacles).unwrap());
+    let mut rod = Rod::straight(params, Point3::new(4.0, 70.0, 19.0), Vector3::x()).unwrap();
+    rod.add_shared_term(set.clone());
+    rod.clamp(End::Start, pose(4.0, 70.0, 19.0, 0.0)).unwrap();
+    rod.clamp_here(End::End).unwrap();
+    rod.solve_to(&[(End::End, pose(178.5, 70.0, 19.0, 0.0))])
+        .unwrap();
+    let (from, to) = ([4.0, 70.0, 19.0], [80.0, 70.0, 30.0]);
+    let (mut total, mut worst) = (0, 0);
+    for j in 1..=200 {
+        let t = f64::from(j) / 200.0;
+        let p: Vec<f64> = (0..3).map(|k| from[k] + (to[k] - from[k]) * t).collect();
+        let rep = rod
+            .solve_to(&[(End::Start, pose(p[0], p[1], p[2], 0.0))])
+            .unwrap_or_else(|e| panic!("step {j} at {p:?}: {e}"));
+        assert!(
+            rep.force_residual <= rep.force_tolerance,
+            "step {j}: {rep:?}"
+        );
+        assert!(
+            set.report(rod.nodes()).unwrap().min_gap.unwrap() > 0.0,
+            "step {j}"
+        );
+        total += rep.iterations;
+        worst = worst.max(rep.max_increment_iterations);
+    }
+    eprintln!(
+        "task C path with friction: {total} Newton iterations over 200 steps, max {worst} per \
+         increment"
+    );
+    assert!(worst <= 100, "an increment needed {worst} iterations");
+}
