@@ -319,24 +319,10 @@ fn task_c_path_with_friction_solves_every_step() {
         .map(|o| o.clone().with_friction(MU).unwrap())
         .collect();
     let set = Arc::new(ContactSet::new(RADIUS, *set.params(), obstacles).unwrap());
-    let mut rod = Rod::straight(params, Point3::new(4.0, 70.0, 19.0), Vector3::x()).unwrap();
-    rod.add_shared_term(set.clone());
-    rod.clamp(End::Start, pose(4.0, 70.0, 19.0, 0.0)).unwrap();
-    rod.clamp_here(End::End).unwrap();
-    rod.solve_to(&[(End::End, pose(178.5, 70.0, 19.0, 0.0))])
-        .unwrap();
-    let (from, to) = ([4.0, 70.0, 19.0], [80.0, 70.0, 30.0]);
+    let mut rod = crate::scene::teaching_rod(params, set.clone());
     let (mut total, mut worst) = (0, 0);
     for j in 1..=200 {
-        let t = f64::from(j) / 200.0;
-        let p: Vec<f64> = (0..3).map(|k| from[k] + (to[k] - from[k]) * t).collect();
-        let rep = rod
-            .solve_to(&[(End::Start, pose(p[0], p[1], p[2], 0.0))])
-            .unwrap_or_else(|e| panic!("step {j} at {p:?}: {e}"));
-        assert!(
-            rep.force_residual <= rep.force_tolerance,
-            "step {j}: {rep:?}"
-        );
+        let rep = crate::scene::teaching_step(&mut rod, j);
         assert!(
             set.report(rod.nodes()).unwrap().min_gap.unwrap() > 0.0,
             "step {j}"

@@ -7,11 +7,11 @@
 //! convergence with a rate near 1, 200 iterations at 2e-4 > 4e-6); the modified Cholesky
 //! factorisation now keeps the exact step in the in-plane modes.
 
-use dlo_rod::{End, HeldEnds, Rod};
-use nalgebra::{Point3, Vector3};
+use dlo_rod::HeldEnds;
 
-use crate::common::pose;
-use crate::scene::{LINEAR_DENSITY, PEGS, cable_of, contacts, weight_per_length};
+use crate::scene::{
+    LINEAR_DENSITY, PEGS, cable_of, contacts, teaching_rod, teaching_step, weight_per_length,
+};
 
 #[test]
 fn horizontally_clamped_end_pressing_the_cable_onto_the_board_solves_every_step() {
@@ -19,30 +19,12 @@ fn horizontally_clamped_end_pressing_the_cable_onto_the_board_solves_every_step(
     // board and pegs.
     let length = 176.1;
     let params = cable_of(length, 85, LINEAR_DENSITY).with_held_ends(HeldEnds::BOTH);
-    let mut rod = Rod::straight(params, Point3::new(4.0, 70.0, 19.0), Vector3::x()).unwrap();
     let set = contacts(&params, &PEGS);
-    rod.add_shared_term(set.clone());
-    rod.clamp(End::Start, pose(4.0, 70.0, 19.0, 0.0)).unwrap();
-    rod.clamp_here(End::End).unwrap();
-    rod.solve_to(&[(End::End, pose(178.5, 70.0, 19.0, 0.0))])
-        .unwrap();
+    let mut rod = teaching_rod(params, set.clone());
     let weight = weight_per_length() * length;
-    let (from, to) = ([4.0, 70.0, 19.0], [80.0, 70.0, 30.0]);
     let (mut total, mut worst, mut max_board) = (0, 0, 0.0f64);
     for j in 1..=200 {
-        let t = j as f64 / 200.0;
-        let p: Vec<f64> = (0..3).map(|k| from[k] + (to[k] - from[k]) * t).collect();
-        let rep = rod
-            .solve_to(&[(End::Start, pose(p[0], p[1], p[2], 0.0))])
-            .unwrap_or_else(|e| panic!("step {j} at {p:?}: {e}"));
-        assert!(
-            rep.force_residual <= rep.force_tolerance,
-            "step {j}: {rep:?}"
-        );
-        assert!(
-            rep.moment_residual <= rep.moment_tolerance,
-            "step {j}: {rep:?}"
-        );
+        let rep = teaching_step(&mut rod, j);
         total += rep.iterations;
         worst = worst.max(rep.max_increment_iterations);
         let report = set.report(rod.nodes()).unwrap();

@@ -5,7 +5,7 @@ use std::f64::consts::PI;
 use std::sync::Arc;
 
 use dlo_rod::contact::{BarrierParams, ContactSet, Obstacle};
-use dlo_rod::{End, HeldEnds, Rod, RodParams};
+use dlo_rod::{End, HeldEnds, Rod, RodParams, SolveReport};
 use nalgebra::{Point3, Vector3};
 
 use crate::common::pose;
@@ -126,4 +126,38 @@ pub(crate) fn axis_clearance(x: &[Point3<f64>], c: (f64, f64)) -> f64 {
             (a + e * s - p).norm()
         })
         .fold(f64::INFINITY, f64::min)
+}
+
+/// The rod of the Task C teaching path (`pressed_on_board`): `params` held at both ends
+/// with the contact set `set`, released straight at the left gripper (4, 70, 19) and its
+/// other end driven to the right clamp (178.5, 70, 19).
+pub(crate) fn teaching_rod(params: RodParams, set: Arc<ContactSet>) -> Rod {
+    let mut rod = Rod::straight(params, Point3::new(4.0, 70.0, 19.0), Vector3::x()).unwrap();
+    rod.add_shared_term(set);
+    rod.clamp(End::Start, pose(4.0, 70.0, 19.0, 0.0)).unwrap();
+    rod.clamp_here(End::End).unwrap();
+    rod.solve_to(&[(End::End, pose(178.5, 70.0, 19.0, 0.0))])
+        .unwrap();
+    rod
+}
+
+/// Step `j` of the 200 equal steps of the teaching path: the left gripper, held
+/// horizontally, from (4, 70, 19) towards (80, 70, 30); the solve must succeed and meet
+/// its tolerances.
+pub(crate) fn teaching_step(rod: &mut Rod, j: u32) -> SolveReport {
+    let (from, to) = ([4.0, 70.0, 19.0], [80.0, 70.0, 30.0]);
+    let t = f64::from(j) / 200.0;
+    let p: Vec<f64> = (0..3).map(|k| from[k] + (to[k] - from[k]) * t).collect();
+    let rep = rod
+        .solve_to(&[(End::Start, pose(p[0], p[1], p[2], 0.0))])
+        .unwrap_or_else(|e| panic!("step {j} at {p:?}: {e}"));
+    assert!(
+        rep.force_residual <= rep.force_tolerance,
+        "step {j}: {rep:?}"
+    );
+    assert!(
+        rep.moment_residual <= rep.moment_tolerance,
+        "step {j}: {rep:?}"
+    );
+    rep
 }
