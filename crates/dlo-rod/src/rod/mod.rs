@@ -17,7 +17,9 @@ use nalgebra::{Isometry3, Point3, Rotation3, Translation3, UnitQuaternion, Vecto
 use crate::energy::{Frame, Model, Parts, State, assemble, base_frames, gravity_energy_abs};
 use crate::error::RodError;
 use crate::params::{RodParams, SolverSettings};
-use crate::term::Term;
+#[cfg(doc)]
+use crate::term::SolverHooks;
+use crate::term::{Lagged, Term};
 use workspace::Workspace;
 
 mod assembly;
@@ -26,6 +28,7 @@ mod chord;
 mod clamp;
 mod factor;
 mod increment;
+mod lag;
 mod newton;
 mod predict;
 mod stiffen;
@@ -37,6 +40,15 @@ mod workspace;
 /// Half-bandwidth of the interleaved DOF layout `[x0, θ0, x1, θ1, ..., x_{N-1}]`: a bending /
 /// twisting stencil spans 11 consecutive DOFs.
 pub(crate) const HALF_BANDWIDTH: usize = 10;
+
+/// The terms `terms` and the terms of `lagged` (for the assemblies, which borrow the
+/// workspace besides).
+fn with_lagged<'a>(
+    terms: &'a [Arc<dyn Term>],
+    lagged: &'a [Lagged],
+) -> impl Iterator<Item = &'a Arc<dyn Term>> {
+    terms.iter().chain(lagged.iter().map(|l| &l.term))
+}
 
 /// One end of the rod.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -76,7 +88,8 @@ pub struct EnergyBreakdown {
     pub twist: f64,
     /// Gravitational energy `-Σ m g · x`.
     pub gravity: f64,
-    /// Sum of the extra [`Term`]s.
+    /// Sum of the extra [`Term`]s, with the lagged terms (friction) of the last increment
+    /// ([`SolverHooks::lagged_term`]).
     pub terms: f64,
 }
 
@@ -106,7 +119,8 @@ pub struct SolveReport {
     pub force_tolerance: f64,
     /// Largest moment tolerance used by the convergence test of the last increment.
     pub moment_tolerance: f64,
-    /// Total energy at the solution.
+    /// Total energy at the solution (with friction, its last increment's friction potential
+    /// included).
     pub energy: f64,
     /// Newton steps that reused the rod's elastic Hessian instead of assembling it (see
     /// [`SolverSettings::hessian_reuse_drift`]), over all increments of the last attempt;
@@ -125,6 +139,11 @@ pub struct Rod {
     state: State,
     clamps: [Option<Isometry3<f64>>; 2],
     terms: Vec<Arc<dyn Term>>,
+    /// The terms' lagged terms of the last increment ([`SolverHooks::lagged_term`]), part
+    /// of the energy until the next increment starts.
+    lagged: Vec<Lagged>,
+    /// Where the last increment with lagged terms started.
+    lag_start: Vec<Point3<f64>>,
     ws: Workspace,
 }
 
@@ -214,12 +233,19 @@ impl Rod {
         self.ws.tangent_valid = false;
         self.ws.factor_ok = false;
         self.terms.clear();
+        self.lagged.clear();
     }
 
     /// Removes and returns the extra term at `index`, if any.
     pub fn remove_term(&mut self, index: usize) -> Option<Arc<dyn Term>> {
         self.ws.tangent_valid = false;
+        self.lagged.clear();
         (index < self.terms.len()).then(|| self.terms.remove(index))
+    }
+
+    /// The extra terms and the lagged terms of the last increment.
+    fn all_terms(&self) -> impl Iterator<Item = &Arc<dyn Term>> {
+        with_lagged(&self.terms, &self.lagged)
     }
 
     /// The pose the gripper at `end` is set to, if that end is clamped.
@@ -283,7 +309,7 @@ impl Rod {
                 &mut grad,
             ),
             gravity: gravity_energy_abs(&self.model, &self.state.x),
-            terms: self.terms.iter().map(|t| t.energy(&self.state.x)).sum(),
+            terms: self.all_terms().map(|t| t.energy(&self.state.x)).sum(),
         }
     }
 
