@@ -130,6 +130,10 @@ struct RunArgs {
     /// working area) or `off` (no camera).
     #[arg(long)]
     camera: Option<CameraArg>,
+    /// The Coulomb friction coefficient between the cable and the table, in place
+    /// of the scenario's `table.friction` (0 to 10; 0 is frictionless).
+    #[arg(long, value_name = "MU")]
+    friction: Option<f64>,
     /// Let the simulated gripper slide along an obstacle it is driven into,
     /// instead of refusing the move (`simulator.slide_along_obstacles`).
     #[arg(long)]
@@ -273,6 +277,7 @@ fn run(args: RunArgs) -> Result<ExitCode, CliError> {
         travel,
         recovery,
         camera,
+        friction,
         slide,
         no_animation,
         #[cfg(feature = "rerun")]
@@ -310,6 +315,7 @@ fn run(args: RunArgs) -> Result<ExitCode, CliError> {
             CameraArg::Top => dlo_scenario::CameraChoice::Top,
             CameraArg::Off => dlo_scenario::CameraChoice::Off,
         }),
+        friction,
         ..RunOptions::default()
     };
     let mut loaded = dlo_scenario::load(&scenario)?;

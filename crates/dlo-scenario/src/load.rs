@@ -227,6 +227,7 @@ pub fn validate(s: &Scenario) -> Result<(), ScenarioError> {
     validate_reach(s)?;
     if let Some(t) = &s.table {
         finite("table.height", t.height)?;
+        validate_friction("table.friction", t.friction)?;
     }
     at_most(
         "obstacles",
@@ -539,8 +540,22 @@ fn validate_entity_name(field: &str, name: &str) -> Result<(), ScenarioError> {
     Ok(())
 }
 
+/// A Coulomb friction coefficient: finite, in `[0, MAX_FRICTION]`.
+pub(crate) fn validate_friction(field: &str, mu: f64) -> Result<(), ScenarioError> {
+    let max = dlo_rod::contact::MAX_FRICTION;
+    if !(0.0..=max).contains(&mu) {
+        return Err(invalid(
+            field,
+            mu,
+            format!("must be a friction coefficient in [0, {max}]"),
+        ));
+    }
+    Ok(())
+}
+
 fn validate_obstacle(i: usize, o: &ObstacleSpec) -> Result<(), ScenarioError> {
     let f = format!("obstacles[{i}]");
+    validate_friction(&format!("{f}.friction"), o.friction)?;
     validate_entity_name(&format!("{f}.name"), &o.name)?;
     validate_pose(&format!("{f}.pose"), &o.pose)?;
     match &o.shape {

@@ -58,6 +58,8 @@ pub struct RunOptions {
     pub recovery: Option<crate::spec::RecoverySpec>,
     /// The depth camera, in place of the scenario's `camera`.
     pub camera: Option<CameraChoice>,
+    /// The table's Coulomb friction coefficient, in place of `table.friction`.
+    pub friction: Option<f64>,
 }
 
 /// A run's depth camera, in place of the scenario's ([`RunOptions::camera`]).
@@ -648,6 +650,7 @@ pub fn run(
     opts.validate()?;
     let s = with_noise(&loaded.scenario, opts.noise)?;
     let s = with_camera(&s, opts.camera.as_ref())?;
+    let s = with_table_friction(&s, opts.friction)?;
     let s = &*s;
     let seed = opts.seed.unwrap_or(s.seed);
     let initial = Simulation::new(s, seed)?;
@@ -761,6 +764,32 @@ fn with_noise(
     crate::load::validate_noise(&noise)?;
     Ok(std::borrow::Cow::Owned(Scenario {
         noise: Some(noise),
+        ..scenario.clone()
+    }))
+}
+
+/// `scenario` with the table's friction `mu` in place of its own, checked.
+fn with_table_friction(
+    scenario: &Scenario,
+    mu: Option<f64>,
+) -> Result<std::borrow::Cow<'_, Scenario>, ScenarioError> {
+    let Some(mu) = mu else {
+        return Ok(std::borrow::Cow::Borrowed(scenario));
+    };
+    crate::load::validate_friction("friction", mu)?;
+    let Some(table) = &scenario.table else {
+        return Err(ScenarioError::Invalid {
+            field: "friction".into(),
+            value: mu.to_string(),
+            rule: "the scenario has no table to give it to".into(),
+        });
+    };
+    let table = crate::spec::TableSpec {
+        friction: mu,
+        ..table.clone()
+    };
+    Ok(std::borrow::Cow::Owned(Scenario {
+        table: Some(table),
         ..scenario.clone()
     }))
 }

@@ -212,7 +212,7 @@ fn contact_set(s: &Scenario) -> Result<Option<Arc<ContactSet>>, ScenarioError> {
     let mut obstacles = Vec::new();
     if let Some(t) = &s.table {
         let table = Obstacle::table("table", t.height).map_err(|e| scene(&e))?;
-        obstacles.push(if t.forbidden {
+        let table = if t.forbidden {
             Obstacle::from_spec(dlo_rod::contact::ObstacleSpec {
                 forbidden: true,
                 ..table.spec()
@@ -220,16 +220,12 @@ fn contact_set(s: &Scenario) -> Result<Option<Arc<ContactSet>>, ScenarioError> {
             .map_err(|e| scene(&e))?
         } else {
             table
-        });
+        };
+        obstacles.push(table.with_friction(t.friction).map_err(|e| scene(&e))?);
     }
     for (i, o) in s.obstacles.iter().enumerate() {
-        obstacles.push(obstacle_from_spec(
-            i,
-            &o.name,
-            &o.shape,
-            &o.pose,
-            o.forbidden,
-        )?);
+        let obstacle = obstacle_from_spec(i, &o.name, &o.shape, &o.pose, o.forbidden)?;
+        obstacles.push(obstacle.with_friction(o.friction).map_err(|e| scene(&e))?);
     }
     if obstacles.is_empty() {
         return Ok(None);

@@ -206,6 +206,10 @@ pub struct TableSpec {
     /// Whether touching the table fails the task (normally false).
     #[serde(default)]
     pub forbidden: bool,
+    /// Coulomb friction coefficient between the cable and the table, in `[0, 10]`
+    /// (0: frictionless). With friction the cable's equilibrium depends on its path.
+    #[serde(default)]
+    pub friction: f64,
 }
 
 /// A rigid obstacle.
@@ -221,6 +225,10 @@ pub struct ObstacleSpec {
     /// Whether the cable touching it fails the task.
     #[serde(default)]
     pub forbidden: bool,
+    /// Coulomb friction coefficient between the cable and the obstacle, in
+    /// `[0, 10]` (0: frictionless).
+    #[serde(default)]
+    pub friction: f64,
 }
 
 /// Obstacle shapes, in their local frame (centred at the pose).

@@ -5,6 +5,7 @@ mod common;
 
 mod auto_goals;
 mod camera;
+mod friction;
 mod mutations;
 mod names;
 mod noise;

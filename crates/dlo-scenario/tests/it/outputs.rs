@@ -193,6 +193,7 @@ fn shapes_svg_draws_every_obstacle_kind_in_every_panel() {
             shape,
             pose: pose(20.0 * k as f64, 150.0, 30.0),
             forbidden: false,
+            friction: 0.0,
         });
     }
     let record = run(&loaded, &RunOptions::default(), &mut |_| {}).expect("runs");

@@ -1,0 +1,78 @@
+//! Friction in scenarios: `table.friction` and `obstacles[i].friction` checked by
+//! field, `RunOptions::friction` (`dlo run --friction`) on the table, and a run
+//! that touches the board changed by it.
+
+use crate::common::first_goals;
+use dlo_scenario::{RunOptions, ScenarioError, load, run, validate};
+
+#[test]
+fn friction_coefficients_out_of_range_are_refused_naming_the_field() {
+    for mu in [-0.1, f64::NAN, 10.5] {
+        let mut s = load("task-b").unwrap().scenario;
+        s.table.as_mut().unwrap().friction = mu;
+        match validate(&s) {
+            Err(ScenarioError::Invalid { field, .. }) => assert_eq!(field, "table.friction"),
+            other => panic!("{mu}: expected Invalid, got {other:?}"),
+        }
+        let mut s = load("task-b").unwrap().scenario;
+        s.obstacles[0].friction = mu;
+        match validate(&s) {
+            Err(ScenarioError::Invalid { field, .. }) => {
+                assert_eq!(field, "obstacles[0].friction");
+            }
+            other => panic!("{mu}: expected Invalid, got {other:?}"),
+        }
+    }
+    let mut s = load("task-b").unwrap().scenario;
+    s.table.as_mut().unwrap().friction = 10.0;
+    s.obstacles[0].friction = 0.3;
+    validate(&s).unwrap();
+}
+
+#[test]
+fn run_options_friction_is_checked_and_needs_a_table() {
+    let opts = RunOptions {
+        friction: Some(-1.0),
+        ..RunOptions::default()
+    };
+    match run(&load("task-a").unwrap(), &opts, &mut |_| {}) {
+        Err(ScenarioError::Invalid { field, .. }) => assert_eq!(field, "friction"),
+        other => panic!("expected Invalid, got {:?}", other.map(|r| r.summary)),
+    }
+    let mut loaded = load("task-a").unwrap();
+    loaded.scenario.table = None;
+    let opts = RunOptions {
+        friction: Some(0.3),
+        ..RunOptions::default()
+    };
+    match run(&loaded, &opts, &mut |_| {}) {
+        Err(ScenarioError::Invalid { field, rule, .. }) => {
+            assert_eq!(field, "friction");
+            assert!(rule.contains("no table"), "{rule}");
+        }
+        other => panic!("expected Invalid, got {:?}", other.map(|r| r.summary)),
+    }
+}
+
+#[test]
+fn friction_on_the_board_changes_a_run_that_drags_the_cable_over_it() {
+    // Task C's first goal: the cable lies on the board (its smallest gap is the
+    // barrier's rest gap), so the board's friction changes its equilibria.
+    let loaded = first_goals("task-c", 1);
+    let free = run(&loaded, &RunOptions::default(), &mut |_| {}).unwrap();
+    let opts = RunOptions {
+        friction: Some(0.3),
+        ..RunOptions::default()
+    };
+    let rough = run(&loaded, &opts, &mut |_| {}).unwrap();
+    assert!(free.summary.min_gap < 0.01, "{}", free.summary.min_gap);
+    assert!(rough.summary.success, "{:?}", rough.summary.failure);
+    assert_ne!(free.trace_csv(), rough.trace_csv());
+    // μ = 0 is the frictionless run, bit for bit.
+    let zero = RunOptions {
+        friction: Some(0.0),
+        ..RunOptions::default()
+    };
+    let zero = run(&loaded, &zero, &mut |_| {}).unwrap();
+    assert_eq!(zero.trace_csv(), free.trace_csv());
+}
