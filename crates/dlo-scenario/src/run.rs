@@ -786,7 +786,7 @@ fn with_table_friction(
     };
     let table = crate::spec::TableSpec {
         friction: mu,
-        ..table.clone()
+        ..*table
     };
     Ok(std::borrow::Cow::Owned(Scenario {
         table: Some(table),
