@@ -448,6 +448,8 @@ fn run_cell_inner(
         // travel window would cap both.
         travel: Some(TravelSpec::Off),
         recovery: (!extras.recovery).then_some(RecoverySpec::Off),
+        camera: None,
+        friction: None,
     };
     let record = dlo_scenario::run(&loaded, &opts, &mut |_| {})?;
     let s: &Summary = &record.summary;
