@@ -8,8 +8,8 @@ use crate::candidates::Candidates;
 use crate::coherence::Coherence;
 use crate::config::TrackerConfig;
 use crate::edges::EdgeProjector;
+use crate::ends::{end_bias, end_slide, slide_along};
 use crate::estep::{Mixture, Posteriors};
-use crate::slide::{end_slide, slide_along};
 use crate::surface::View;
 
 /// A held node's weight in the coherence solve, per point of the busiest node:
@@ -91,6 +91,14 @@ impl FitBuffers {
         Some(out)
     }
 
+    /// Takes `y0` as the result unchanged, with no posterior mass.
+    pub(crate) fn keep(&mut self, y0: &[Vector3<f64>]) {
+        self.y.clear();
+        self.y.extend_from_slice(y0);
+        self.post.p1.clear();
+        self.post.p1.resize(y0.len(), 0.0);
+    }
+
     /// Sizes the buffers for `y0`'s chain and marks the held nodes.
     fn start(&mut self, y0: &[Vector3<f64>], held: &[(usize, Vector3<f64>)]) {
         let n = y0.len();
@@ -155,6 +163,20 @@ impl FitBuffers {
         delta.abs()
     }
 
+    /// Moves the free ends' targets outward by their one-sided bias
+    /// ([`end_bias`]): `b_end += P1_end · bias · outward`.
+    fn correct_end_bias(&mut self, rest: &[f64], sigma2: f64) {
+        let n = self.y.len();
+        for (end, inner, edge) in [(0, 1, rest[0]), (n - 1, n - 2, rest[n - 2])] {
+            if !self.movable[end] || !(self.post.p1[end] > 0.0) {
+                continue;
+            }
+            if let Some(out) = (self.centroids[end] - self.centroids[inner]).try_normalize(1e-12) {
+                self.b[end] += out * (self.post.p1[end] * end_bias(sigma2, edge));
+            }
+        }
+    }
+
     /// The coherent M-step: `V` from the posteriors and the held nodes.
     fn m_step(&mut self, chain: &Chain<'_>, coherence: &mut Coherence, sigma2: f64) -> Option<()> {
         let y0 = &self.base;
@@ -169,6 +191,7 @@ impl FitBuffers {
                 self.b[i] += (h - y0[i]) * wh;
             }
         }
+        self.correct_end_bias(chain.rest, sigma2);
         let mu = chain.config.lambda * sigma2;
         coherence
             .solve(&self.p1, &self.b, mu, &mut self.v)

@@ -9,6 +9,11 @@ use crate::error::TrackError;
 /// Occupied voxels above which the voxel edge is doubled (Prim's tree is O(V²)).
 const MAX_VOXELS: usize = 4096;
 
+/// Smoothing passes over the resampled chain: the voxel centroids zigzag at the
+/// voxels' scale, a few nodes, and a chain that starts wiggly stays so (CPD's
+/// coherence keeps the template's shape below the kernel's width).
+const SMOOTHING_PASSES: usize = 10;
+
 /// A voxel's centroid and point count.
 type Voxel = (Vector3<f64>, usize);
 
@@ -38,7 +43,11 @@ pub(crate) fn chain_from_cloud(
             reason: "no two voxels of the largest tree are neighbours",
         });
     }
-    Ok(resample(&smooth(&path), n, length))
+    let mut chain = resample(&smooth(&path), n, length);
+    for _ in 0..SMOOTHING_PASSES {
+        chain = smooth(&chain);
+    }
+    Ok(chain)
 }
 
 /// Voxel centroids and counts, in the order of their integer keys.

@@ -22,6 +22,12 @@ pub const MAX_NODES: usize = 1000;
 /// times in a row on the same cloud: the skeleton is coarse.
 const REFINE_ROUNDS: usize = 3;
 
+/// The kernel width of those fits, in mean edge lengths. A skeleton's chain
+/// wiggles at the voxels' scale, and CPD's coherence keeps whatever the template
+/// holds at scales below β (a Gaussian kernel's field cannot express them), so the
+/// first fits use a local kernel, then the configured one takes over.
+const REFINE_BETA_EDGES: f64 = 1.5;
+
 /// Tracks a cable as an ordered chain of nodes through a sequence of point clouds.
 ///
 /// Build it from a known chain ([`Tracker::new`]) or from a first cloud
@@ -134,9 +140,12 @@ impl Tracker {
         }
         let rest = vec![expected_length.unwrap_or(total) / (n_nodes - 1) as f64; n_nodes - 1];
         let mut tracker = Self::build(chain, rest, config);
+        let local = tracker.local_kernel();
+        let global = std::mem::replace(&mut tracker.coherence, local);
         for _ in 0..REFINE_ROUNDS {
             tracker.update(cloud, &[])?;
         }
+        tracker.coherence = global;
         Ok(tracker)
     }
 
@@ -339,7 +348,17 @@ impl Tracker {
             return Ok(());
         }
         self.load_previous_chain();
-        let outcome = self.run_fit(false)?;
+        // Without held nodes the prediction is the last chain itself.
+        let outcome = if self.work.held.is_empty() {
+            self.work.fit.keep(&self.work.y0);
+            FitOutcome {
+                sigma2: self.state.sigma2,
+                iterations: 0,
+                last_step: 0.0,
+            }
+        } else {
+            self.run_fit(false)?
+        };
         self.work.next.visibility.fill(0.0);
         let measures = Measures {
             points: self.work.points.len(),
@@ -362,6 +381,22 @@ impl Tracker {
         Ok(())
     }
 
+    /// The coherence kernel of the fits of a new chain (see [`REFINE_BETA_EDGES`]).
+    fn local_kernel(&self) -> Coherence {
+        let mean_edge = self.rest.iter().sum::<f64>() / self.rest.len() as f64;
+        Coherence::new(&self.rest, REFINE_BETA_EDGES * mean_edge)
+    }
+
+    /// [`REFINE_ROUNDS`] fits in a row from `y0` to the gathered points.
+    fn refine(&mut self) -> Result<FitOutcome, TrackError> {
+        let mut outcome = self.run_fit(true)?;
+        for _ in 1..REFINE_ROUNDS {
+            std::mem::swap(&mut self.work.y0, &mut self.work.fit.y);
+            outcome = self.run_fit(true)?;
+        }
+        Ok(outcome)
+    }
+
     /// The chain rebuilt from the gathered points' skeleton, oriented like the
     /// previous one, and fitted; `true` (and `next` written) if it is not lost.
     fn reinitialise(&mut self) -> Result<bool, TrackError> {
@@ -372,20 +407,18 @@ impl Tracker {
         else {
             return Ok(false);
         };
+        // Oriented like the previous chain: end-to-end vectors in the same sense.
         let prev = &self.state.nodes;
-        let same = (chain[0] - prev[0].coords).norm() + (chain[n - 1] - prev[n - 1].coords).norm();
-        let swapped =
-            (chain[0] - prev[n - 1].coords).norm() + (chain[n - 1] - prev[0].coords).norm();
-        if swapped < same {
+        if (chain[n - 1] - chain[0]).dot(&(prev[n - 1] - prev[0])) < 0.0 {
             chain.reverse();
         }
         self.work.y0.clear();
         self.work.y0.extend_from_slice(&chain);
-        let mut outcome = self.run_fit(true)?;
-        for _ in 1..REFINE_ROUNDS {
-            std::mem::swap(&mut self.work.y0, &mut self.work.fit.y);
-            outcome = self.run_fit(true)?;
-        }
+        let local = self.local_kernel();
+        let global = std::mem::replace(&mut self.coherence, local);
+        let refined = self.refine();
+        self.coherence = global;
+        let outcome = refined?;
         let measures = self.judge();
         if quality::lost_reason(&measures, &self.config).is_some() {
             return Ok(false);

@@ -3,3 +3,5 @@
 
 mod accuracy;
 mod common;
+mod init;
+mod robustness;

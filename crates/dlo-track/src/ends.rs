@@ -1,4 +1,13 @@
-//! The one motion the mixture barely sees: the chain sliding along itself. Points
+//! The chain's two ends, where a mixture of evenly spaced Gaussians is biased.
+//!
+//! **End bias.** An end node has cable on one side only, so its posterior mean
+//! lies inside the cable even when the node is at the end; pulled there, the two
+//! ends would compress the inextensible chain until it buckles. The bias is that of
+//! points spread evenly from an end past nodes spaced `ℓ` apart under Gaussians of
+//! variance σ², a one-dimensional integral ([`end_bias`]); the M-step moves the end
+//! nodes' targets outward by it.
+//!
+//! **Slide.** The one motion the mixture barely sees is the chain sliding along itself. Points
 //! spread evenly along the cable explain a slid chain as well as the true one,
 //! except at the two ends, and the coherence prior resists the slide as it resists
 //! any motion, so a cable moving along its length would be followed late.
@@ -91,8 +100,41 @@ pub(crate) fn slide_along(nodes: &[Vector3<f64>], delta: f64, out: &mut Vec<Vect
     }
 }
 
+/// Samples of the end-bias integral.
+const BIAS_SAMPLES: usize = 64;
+
+/// How far inside the cable the end node's posterior mean lies when the node is
+/// at the end (metres): `∫ u p₀(u) du / ∫ p₀(u) du` over points at arclength `u`
+/// from the end, `p₀` node 0's share among nodes `0..4` spaced `edge` apart.
+pub(crate) fn end_bias(sigma2: f64, edge: f64) -> f64 {
+    let span = 2.0 * edge + 3.0 * sigma2.sqrt();
+    let (mut mass, mut moment) = (0.0_f64, 0.0);
+    for k in 0..BIAS_SAMPLES {
+        let u = span * (k as f64 + 0.5) / BIAS_SAMPLES as f64;
+        // p₀ = 1 / (1 + Σ_j exp((u² − (u − jℓ)²) / 2σ²)), without underflow.
+        let others: f64 = (1..4)
+            .map(|j| {
+                let j = f64::from(j);
+                ((2.0 * u * j * edge - j * j * edge * edge) / (2.0 * sigma2)).exp()
+            })
+            .sum();
+        let p = 1.0 / (1.0 + others);
+        mass += p;
+        moment += p * u;
+    }
+    if mass > 0.0 { moment / mass } else { 0.0 }
+}
+
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn the_end_bias_is_a_quarter_edge_for_sharp_gaussians_and_grows_with_sigma() {
+        let edge = 0.006;
+        let sharp = super::end_bias(1e-10, edge);
+        assert!((sharp - edge / 4.0).abs() < 0.05 * edge, "{sharp}");
+        assert!(super::end_bias(4e-6, edge) > sharp);
+    }
+
     use super::*;
 
     #[test]
