@@ -5,8 +5,8 @@
 //! Cells have edge `2 r`, so the ball of radius `r` about a point meets at most the
 //! 2 × 2 × 2 cells nearest to it. Cells are hashed into a fixed table of buckets
 //! (a counting sort of the nodes, no allocation after the first build); a bucket
-//! shared by two cells only costs distance checks, and a per-node stamp keeps a
-//! node from being listed twice for one point.
+//! shared by two cells only costs distance checks, and each of a point's buckets
+//! is visited once, so no node is listed twice.
 
 use nalgebra::Vector3;
 
@@ -27,8 +27,6 @@ pub(crate) struct Candidates {
     bucket_start: Vec<u32>,
     bucket_nodes: Vec<u32>,
     node_bucket: Vec<u32>,
-    stamp: Vec<u64>,
-    generation: u64,
 }
 
 fn cell_of(p: &Vector3<f64>, h: f64) -> ([i64; 3], [i64; 3]) {
@@ -36,10 +34,12 @@ fn cell_of(p: &Vector3<f64>, h: f64) -> ([i64; 3], [i64; 3]) {
     let mut side = [0_i64; 3];
     for k in 0..3 {
         let f = p[k] / h;
-        let c = f.floor();
-        // `as` saturates for huge or infinite quotients: never a panic.
-        cell[k] = c as i64;
-        side[k] = if f - c < 0.5 { -1 } else { 1 };
+        // floor without a libm call; `as` saturates for huge or infinite
+        // quotients (never a panic).
+        let t = f as i64;
+        let c = if (t as f64) > f { t.wrapping_sub(1) } else { t };
+        cell[k] = c;
+        side[k] = if f - (c as f64) < 0.5 { -1 } else { 1 };
     }
     (cell, side)
 }
@@ -68,18 +68,22 @@ impl Candidates {
         self.offsets.push(0);
         let r2 = radius * radius;
         for p in points {
-            self.generation += 1;
             let (cell, side) = cell_of(p, 2.0 * radius);
+            // Each node is in one bucket: visiting each of the point's buckets once
+            // lists each node once.
+            let mut seen = [usize::MAX; 8];
             for corner in 0..8 {
                 let c = [0, 1, 2]
                     .map(|k| cell[k].wrapping_add(if corner >> k & 1 == 1 { side[k] } else { 0 }));
                 let b = bucket(c);
+                if seen[..corner].contains(&b) {
+                    continue;
+                }
+                seen[corner] = b;
                 for &node in &self.bucket_nodes
                     [self.bucket_start[b] as usize..self.bucket_start[b + 1] as usize]
                 {
-                    let i = node as usize;
-                    if self.stamp[i] != self.generation && (centroids[i] - p).norm_squared() <= r2 {
-                        self.stamp[i] = self.generation;
+                    if (centroids[node as usize] - p).norm_squared() <= r2 {
                         self.nodes.push(node);
                     }
                 }
@@ -91,7 +95,6 @@ impl Candidates {
     /// The counting sort of the nodes into the buckets of cells of edge `h`.
     fn hash_nodes(&mut self, centroids: &[Vector3<f64>], h: f64) {
         let n = centroids.len();
-        self.stamp.resize(n, 0);
         self.node_bucket.clear();
         self.node_bucket
             .extend(centroids.iter().map(|c| bucket(cell_of(c, h).0) as u32));
@@ -113,19 +116,56 @@ impl Candidates {
         }
     }
 
+    /// Shrinks the lists to the nodes now within `radius` of their point, if the
+    /// old lists are known to hold all of them (`radius` plus the centroids' motion
+    /// since the build within the old radius); `false` (lists unchanged) if not.
+    pub(crate) fn shrink(
+        &mut self,
+        centroids: &[Vector3<f64>],
+        points: &[Vector3<f64>],
+        radius: f64,
+    ) -> bool {
+        if radius + self.moved(centroids) > self.radius {
+            return false;
+        }
+        let r2 = radius * radius;
+        let mut kept = 0;
+        for m in 0..points.len() {
+            let (a, b) = (self.offsets[m] as usize, self.offsets[m + 1] as usize);
+            self.offsets[m] = kept as u32;
+            for k in a..b {
+                let node = self.nodes[k];
+                if (centroids[node as usize] - points[m]).norm_squared() <= r2 {
+                    self.nodes[kept] = node;
+                    kept += 1;
+                }
+            }
+        }
+        self.offsets[points.len()] = kept as u32;
+        self.nodes.truncate(kept);
+        self.radius = radius;
+        self.built_at.clear();
+        self.built_at.extend_from_slice(centroids);
+        true
+    }
+
+    /// The largest distance a centroid moved since the lists were built.
+    fn moved(&self, centroids: &[Vector3<f64>]) -> f64 {
+        centroids
+            .iter()
+            .zip(&self.built_at)
+            .map(|(c, b)| (c - b).norm_squared())
+            .fold(0.0, f64::max)
+            .sqrt()
+    }
+
     /// Whether the lists still hold every node within `needed` of every point: the
     /// centroids moved less than `radius − needed` since they were built.
     pub(crate) fn still_cover(&self, centroids: &[Vector3<f64>], needed: f64) -> bool {
         if self.built_at.len() != centroids.len() {
             return false;
         }
-        let moved = centroids
-            .iter()
-            .zip(&self.built_at)
-            .map(|(c, b)| (c - b).norm_squared())
-            .fold(0.0, f64::max)
-            .sqrt();
-        needed + moved <= self.radius
+        needed + self.moved(centroids) <= self.radius
     }
 }
 

@@ -66,28 +66,27 @@ impl Posteriors {
         let inv2s2 = 0.5 / mix.sigma2;
         for (m, x) in points.iter().enumerate() {
             let range = cand.offsets[m] as usize..cand.offsets[m + 1] as usize;
-            let mut sum = 0.0;
-            let mut sum_wd2 = 0.0;
-            for k in range.clone() {
-                let d2 = (x - mix.centroids[cand.nodes[k] as usize]).norm_squared();
-                let e = if d2 <= cut2 {
+            let nodes = &cand.nodes[range.clone()];
+            let weights = &mut self.weights[range];
+            let (mut sum, mut sum_wd2) = (0.0, 0.0);
+            for (w, &i) in weights.iter_mut().zip(nodes) {
+                let d2 = (x - mix.centroids[i as usize]).norm_squared();
+                *w = if d2 <= cut2 {
                     exp_neg(d2 * inv2s2)
                 } else {
                     0.0
                 };
-                self.weights[k] = e;
-                sum += e;
-                sum_wd2 += e * d2;
+                sum += *w;
+                sum_wd2 += *w * d2;
             }
             if !(sum > 0.0) {
                 continue;
             }
             let inv = 1.0 / (sum + c_out);
-            for k in range {
-                let p = self.weights[k] * inv;
-                let i = cand.nodes[k] as usize;
-                self.p1[i] += p;
-                self.px[i] += x * p;
+            for (&w, &i) in weights.iter().zip(nodes) {
+                let p = w * inv;
+                self.p1[i as usize] += p;
+                self.px[i as usize] += x * p;
             }
             self.inliers += sum * inv;
             self.sum_d2 += sum_wd2 * inv;

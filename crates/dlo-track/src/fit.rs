@@ -17,6 +17,13 @@ use crate::surface::View;
 /// constraint) before they are set exactly.
 const HELD_WEIGHT: f64 = 100.0;
 
+/// The candidate lists' radius, in cut-off distances: the margin the chain may
+/// move within before the lists are rebuilt.
+const LIST_MARGIN: f64 = 1.5;
+
+/// The lists are shrunk when the radius they need falls below this share of theirs.
+const SHRINK_BELOW: f64 = 0.75;
+
 /// What the fit needs of the chain besides its start: rest lengths and kernel.
 pub(crate) struct Chain<'a> {
     pub(crate) rest: &'a [f64],
@@ -138,7 +145,12 @@ impl FitBuffers {
         }
         let cutoff = cfg.truncation * sigma2.sqrt();
         if !self.cand.still_cover(&self.centroids, cutoff) {
-            self.cand.build(&self.centroids, points, 1.5 * cutoff);
+            self.cand
+                .build(&self.centroids, points, LIST_MARGIN * cutoff);
+        } else if LIST_MARGIN * cutoff < SHRINK_BELOW * self.cand.radius {
+            // σ fell: shorter lists for the iterations left (kept if not provable).
+            self.cand
+                .shrink(&self.centroids, points, LIST_MARGIN * cutoff);
         }
         let mix = Mixture {
             centroids: &self.centroids,
