@@ -4,6 +4,9 @@
 //! the yardsticks the medians are reported against, the per-update cost of only
 //! computing all N × P squared distances, and of the same update with an
 //! untruncated (dense) E-step.
+//!
+//! Report the update against the baselines of the same run: machines differ, and
+//! shared ones differ from run to run.
 
 use std::hint::black_box;
 
@@ -96,21 +99,25 @@ fn bench_update(
 ) {
     let frames = frames(points, hidden);
     let mut tracker = Tracker::new(&chain(0.0), config).expect("a valid chain");
+    let mut iterations = 0;
     for (cloud, held) in &frames {
-        tracker.update(cloud, held).expect("a valid frame");
+        iterations += tracker
+            .update(cloud, held)
+            .expect("a valid frame")
+            .iterations();
     }
+    println!(
+        "{group}/{id}: {:.1} EM iterations per update",
+        iterations as f64 / frames.len() as f64
+    );
     let mut k = 0;
     c.benchmark_group(group)
         .bench_function(BenchmarkId::from_parameter(id), |b| {
             b.iter(|| {
                 let (cloud, held) = &frames[k % frames.len()];
                 k += 1;
-                black_box(
-                    tracker
-                        .update(black_box(cloud), held)
-                        .map(|s| s.sigma2())
-                        .ok(),
-                )
+                let state = tracker.update(black_box(cloud), held);
+                black_box(state.map(|s| s.sigma2()).ok())
             })
         });
 }

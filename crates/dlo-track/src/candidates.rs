@@ -190,11 +190,24 @@ mod tests {
         let mut c = Candidates::default();
         let r = 0.004;
         c.build(&centroids, &points, r);
+        assert_exact(&c, &centroids, &points, r);
+        // Moved by 0.5 mm, the lists shrink to 2 mm and stay exact; to 3.8 mm they
+        // cannot be proved complete and are kept.
+        let moved: Vec<Vector3<f64>> = centroids
+            .iter()
+            .map(|c| c + Vector3::new(0.0005, 0.0, 0.0))
+            .collect();
+        assert!(!c.shrink(&moved, &points, 0.0038));
+        assert!(c.shrink(&moved, &points, 0.002));
+        assert_exact(&c, &moved, &points, 0.002);
+    }
+
+    fn assert_exact(c: &Candidates, centroids: &[Vector3<f64>], points: &[Vector3<f64>], r: f64) {
         for (m, p) in points.iter().enumerate() {
             let mut got: Vec<u32> =
                 c.nodes[c.offsets[m] as usize..c.offsets[m + 1] as usize].to_vec();
             got.sort_unstable();
-            let want: Vec<u32> = (0..40)
+            let want: Vec<u32> = (0..centroids.len() as u32)
                 .filter(|&i| (centroids[i as usize] - p).norm() <= r)
                 .collect();
             assert_eq!(got, want, "point {m}");

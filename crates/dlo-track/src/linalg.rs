@@ -55,12 +55,14 @@ pub(crate) fn cholesky_solve(l: &[f64], n: usize, b: &mut [f64]) {
         let row = &l[i * n..i * n + i];
         b[i] = (b[i] - dot(row, &b[..i])) / l[i * n + i];
     }
+    // Lᵀ x = y by columns of Lᵀ (rows of L): contiguous, no reduction.
     for i in (0..n).rev() {
-        let mut s = b[i];
-        for k in i + 1..n {
-            s -= l[k * n + i] * b[k];
+        let row = &l[i * n..i * n + i];
+        let x = b[i] / l[i * n + i];
+        b[i] = x;
+        for (bk, lik) in b[..i].iter_mut().zip(row) {
+            *bk -= lik * x;
         }
-        b[i] = s / l[i * n + i];
     }
 }
 
