@@ -77,6 +77,8 @@ impl Vision {
             camera_position: Some(spec.eye.map(|v| v / scale)),
             surface_offset: std::f64::consts::FRAC_PI_4 * radius / scale,
             reinit_on_lost: true,
+            tolerance: 5e-6,
+            max_iterations: 30,
             ..TrackerConfig::default()
         };
         let chain: Vec<Point3<f64>> = initial.iter().map(|p| to_metres(p, scale)).collect();
