@@ -177,3 +177,17 @@ fn the_default_kernel_width_and_coherence_beat_their_neighbours_under_occlusion(
         );
     }
 }
+
+#[test]
+fn a_perspective_camera_above_the_cable_tracks_as_well() {
+    // The synthetic camera looks straight down; a perspective camera 1 m above the
+    // cable's middle sees it from up to 14° off that, and the surface offset
+    // follows its rays.
+    let config = TrackerConfig {
+        camera_position: Some([0.0, 0.0, 1.1]),
+        ..TrackerConfig::default()
+    };
+    let frames = track(&Camera::default(), config, true);
+    let w = worst(&frames, |f| f.rms);
+    assert!(w <= 1e-3, "worst RMS with a perspective camera {w}");
+}

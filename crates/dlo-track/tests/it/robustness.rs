@@ -360,3 +360,45 @@ fn bad_initial_chains_are_refused() {
         })
     ));
 }
+
+#[test]
+fn an_update_cut_short_by_max_iterations_says_so() {
+    let config = TrackerConfig {
+        max_iterations: 1,
+        ..TrackerConfig::default()
+    };
+    let mut tracker = Tracker::new(&truth(0), config).unwrap();
+    let t = truth(1);
+    let s = tracker
+        .update(&cloud(&t, &Camera::default(), 1), &ends(&t))
+        .unwrap();
+    assert_eq!(s.iterations(), 1);
+    assert!(
+        s.events()
+            .iter()
+            .any(|e| matches!(e, TrackEvent::NotConverged { last_step } if *last_step > 5e-5)),
+        "{:?}",
+        s.events()
+    );
+}
+
+#[test]
+fn a_jump_of_twenty_millimetres_is_followed_and_one_beyond_the_cut_off_is_lost() {
+    // Frames 0 to 6 move the nodes by 20 mm RMS, 0 to 8 by 27 mm, far beyond the
+    // 7.5 mm first cut-off (3 · 2.5 mm): without held nodes the cloud is then
+    // outliers only.
+    let start = truth(0);
+    for (frame, followed) in [(6, true), (8, false)] {
+        let mut tracker = Tracker::new(&start, TrackerConfig::default()).unwrap();
+        let t = truth(frame);
+        let s = tracker
+            .update(&cloud(&t, &Camera::default(), 1), &[])
+            .unwrap();
+        assert_eq!(!s.is_lost(), followed, "frame {frame}: {:?}", s.events());
+        if followed {
+            assert!(rms(s.nodes(), &t, 0..N) < 1e-3);
+        } else {
+            assert_eq!(s.nodes(), &start[..]);
+        }
+    }
+}
