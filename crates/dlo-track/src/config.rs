@@ -52,9 +52,9 @@ pub struct TrackerConfig {
     /// Fast-projection steps of the edge lengths per EM iteration, 0..=1000.
     /// Default 4.
     pub edge_iterations: usize,
-    /// Soft limit on the points used, >= 1: a larger cloud is subsampled by a fixed
-    /// stride, with a [`TrackEvent::Subsampled`](crate::TrackEvent::Subsampled).
-    /// Default 20 000.
+    /// Soft limit on the points used, in `1..=1 000 000`: a larger cloud is
+    /// subsampled by a fixed stride, with a
+    /// [`TrackEvent::Subsampled`](crate::TrackEvent::Subsampled). Default 20 000.
     pub max_points: usize,
     /// Hard limit on the cloud's length, >= `max_points` and <= 100 000 000: a
     /// longer cloud is refused before anything sized by it is allocated.
@@ -110,6 +110,11 @@ impl Default for TrackerConfig {
 
 /// The largest `max_input_points` a config may set.
 pub const MAX_INPUT_POINTS_CEILING: usize = 100_000_000;
+
+/// The largest `max_points` a config may set: the candidate lists hold at most
+/// `max_points · N` node indices (`u32`, so `1e6 · MAX_NODES` fits), typically a
+/// few per point.
+pub const MAX_POINTS_CEILING: usize = 1_000_000;
 
 fn bad(field: &'static str, value: impl std::fmt::Display, rule: &'static str) -> ConfigError {
     ConfigError {
@@ -232,8 +237,8 @@ impl TrackerConfig {
             "max_points",
             self.max_points,
             1,
-            MAX_INPUT_POINTS_CEILING,
-            "must be in 1..=100000000",
+            MAX_POINTS_CEILING,
+            "must be in 1..=1000000",
         )?;
         count(
             "max_input_points",

@@ -72,7 +72,7 @@ mod state;
 mod surface;
 mod tracker;
 
-pub use config::{MAX_INPUT_POINTS_CEILING, TrackerConfig};
+pub use config::{MAX_INPUT_POINTS_CEILING, MAX_POINTS_CEILING, TrackerConfig};
 pub use error::{ConfigError, TrackError};
 pub use event::{LostReason, TrackEvent};
 pub use quality::HELD_VARIANCE;

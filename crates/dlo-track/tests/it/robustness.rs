@@ -300,6 +300,13 @@ fn every_config_rule_names_its_field_and_a_partial_config_takes_the_defaults() {
             },
         ),
         (
+            "max_points",
+            TrackerConfig {
+                max_points: 2_000_000,
+                ..TrackerConfig::default()
+            },
+        ),
+        (
             "lost_max_strain",
             TrackerConfig {
                 lost_max_strain: -1.0,
