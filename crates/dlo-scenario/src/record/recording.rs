@@ -445,10 +445,11 @@ mod tests {
 
     #[test]
     fn a_camera_run_records_the_tracked_chain_and_the_cloud() {
-        // A short run: the first 200 samples of Task A's initial motions.
+        // A short run: the first 50 samples of Task A's initial motions (the
+        // recording profile is unoptimised).
         let opts = crate::RunOptions {
             camera: Some(crate::CameraChoice::Top),
-            max_samples_total: Some(200),
+            max_samples_total: Some(50),
             ..crate::RunOptions::default()
         };
         let record = crate::run(
