@@ -381,17 +381,23 @@ impl Simulation {
     }
 
     /// The tracking points the grippers hold (the clamp points at the held ends),
-    /// with their positions: a robot knows them from its grippers' poses.
-    fn held_tracking_points(&self, truth: &[[f64; 3]]) -> Vec<(usize, [f64; 3])> {
+    /// with their positions and the unit direction along the cable into it (the
+    /// gripper's axis): a robot knows both from its grippers' poses.
+    fn held_tracking_points(&self, truth: &[[f64; 3]]) -> Vec<vision::Held> {
         let last = truth.len().saturating_sub(1);
-        let mut held = Vec::new();
+        let mut held: Vec<vision::Held> = Vec::new();
         for g in &self.grippers {
-            let i = match g.end {
-                End::Start => 0,
-                End::End => last,
+            let axis = isometry(&g.pose).rotation * Vector3::x();
+            let (i, inward) = match g.end {
+                End::Start => (0, axis),
+                End::End => (last, -axis),
             };
-            if let Some(p) = truth.get(i).filter(|_| !held.iter().any(|(j, _)| *j == i)) {
-                held.push((i, *p));
+            if let Some(p) = truth.get(i).filter(|_| !held.iter().any(|h| h.index == i)) {
+                held.push(vision::Held {
+                    index: i,
+                    position: *p,
+                    inward: [inward.x, inward.y, inward.z],
+                });
             }
         }
         held

@@ -18,6 +18,24 @@ use crate::spec::CameraSpec;
 /// recording), evenly strided: the tracker sees them all.
 pub const CLOUD_KEPT: usize = 500;
 
+/// The tracker's kernel width per metre of cable: its default (0.2 m) was chosen
+/// on a 0.5 m cable (`docs/tracking.md`'s grid), and a kernel as wide as the whole
+/// cable holds its bends stiff (Task B's 0.1 m cable tracked at 1.24 mm RMS with
+/// 0.2 m, 0.66 mm with 0.4 of its length).
+const BETA_PER_LENGTH: f64 = 0.4;
+
+/// A tracking point a gripper holds, as the robot knows it from the gripper's pose.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Held {
+    /// The tracking point's index.
+    pub index: usize,
+    /// Its position, scene units.
+    pub position: [f64; 3],
+    /// The unit direction along the cable from it into the cable (the gripper's
+    /// axis, signed).
+    pub inward: [f64; 3],
+}
+
 /// How well the tracker followed the cable over a run (`summary.json`'s
 /// `tracking`): per frame, the RMS over the tracking points of the tracked minus the
 /// true position.
@@ -79,6 +97,7 @@ impl Vision {
             reinit_on_lost: true,
             tolerance: 5e-6,
             max_iterations: 30,
+            beta: BETA_PER_LENGTH * chain_length(initial) / scale,
             ..TrackerConfig::default()
         };
         let chain: Vec<Point3<f64>> = initial.iter().map(|p| to_metres(p, scale)).collect();
@@ -110,7 +129,7 @@ impl Vision {
         &mut self,
         scene: &CameraScene<'_>,
         truth: &[[f64; 3]],
-        held: &[(usize, [f64; 3])],
+        held: &[Held],
     ) -> Vec<[f64; 3]> {
         if self.observations.is_multiple_of(self.every) {
             let cloud = self.camera.capture(scene, &mut self.rng);
@@ -122,13 +141,10 @@ impl Vision {
     }
 
     /// One tracker update on `cloud`.
-    fn track(&mut self, cloud: &Cloud, held: &[(usize, [f64; 3])]) {
+    fn track(&mut self, cloud: &Cloud, held: &[Held]) {
         let scale = self.scale;
         let points: Vec<[f64; 3]> = cloud.points.iter().map(|p| p.map(|v| v / scale)).collect();
-        let held: Vec<(usize, Point3<f64>)> = held
-            .iter()
-            .map(|(i, p)| (*i, to_metres(p, scale)))
-            .collect();
+        let held = self.held_nodes(held);
         match self.tracker.update(&points, &held) {
             Ok(state) => {
                 if state
@@ -151,6 +167,34 @@ impl Vision {
         }
         let stride = cloud.points.len().div_ceil(CLOUD_KEPT).max(1);
         self.last_cloud = cloud.points.iter().step_by(stride).copied().collect();
+    }
+
+    /// The tracker's held nodes, metres: each clamped tracking point, and the one
+    /// next to it one rest length along the gripper's axis (the clamp fixes the
+    /// cable's direction; the gripper hides both from the camera).
+    fn held_nodes(&self, held: &[Held]) -> Vec<(usize, Point3<f64>)> {
+        let scale = self.scale;
+        let rest = self.tracker.rest_lengths();
+        let mut nodes: Vec<(usize, Point3<f64>)> = held
+            .iter()
+            .map(|h| (h.index, to_metres(&h.position, scale)))
+            .collect();
+        for h in held {
+            let next = if h.index == 0 {
+                rest.first().map(|&l| (1, l))
+            } else {
+                h.index
+                    .checked_sub(1)
+                    .and_then(|j| rest.get(j).map(|&l| (j, l)))
+            };
+            let Some((j, length)) = next.filter(|(j, _)| !nodes.iter().any(|(k, _)| k == j)) else {
+                continue;
+            };
+            let p = to_metres(&h.position, scale);
+            let d = nalgebra::Vector3::from(h.inward);
+            nodes.push((j, p + d * length));
+        }
+        nodes
     }
 
     /// The frame's statistics.
@@ -185,6 +229,15 @@ impl Vision {
     pub(crate) fn last_frame(&self) -> (&[[f64; 3]], &[[f64; 3]]) {
         (&self.last_cloud, &self.last)
     }
+}
+
+/// The length of the polyline `points`.
+fn chain_length(points: &[[f64; 3]]) -> f64 {
+    points.windows(2).map(|w| distance(&w[0], &w[1])).sum()
+}
+
+fn distance(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    (0..3).map(|i| (a[i] - b[i]).powi(2)).sum::<f64>().sqrt()
 }
 
 fn to_metres(p: &[f64; 3], scale: f64) -> Point3<f64> {
