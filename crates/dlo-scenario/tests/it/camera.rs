@@ -108,3 +108,32 @@ fn the_top_camera_sees_the_whole_working_area_from_above() {
         assert!(v.abs() < 0.9 * c.height as f64 / 2.0, "{v}");
     }
 }
+
+#[test]
+fn task_b_through_the_top_camera_is_tracked_within_a_millimetre_and_declares_every_goal() {
+    // The cable is routed around a peg, which hides part of it from the camera, and
+    // the grippers' balls hide both ends (a third of the cable's pixels).
+    let record = through_the_camera("task-b");
+    let s = &record.summary;
+    let t = s
+        .tracking
+        .as_ref()
+        .expect("a camera run reports its tracking");
+    assert!(t.rms_error_mean <= 1.0, "{t:?}");
+    assert_eq!((t.lost_events, t.failed_updates), (0, 0), "{t:?}");
+    assert!(t.mean_occluded > 0.2, "{t:?}");
+    // Every goal is declared on the tracked shape; judged on the truth, the
+    // remaining tracking error leaves some a little above their threshold
+    // (docs/results.md, "Point clouds"), so this bounds the miss rather than
+    // asserting success.
+    for g in &s.goals {
+        let mse = g
+            .final_true_mse
+            .expect("a camera run judges each goal on the truth");
+        assert!(
+            g.declared && mse <= 1.25 * g.threshold,
+            "goal {}: {g:?}",
+            g.index
+        );
+    }
+}
