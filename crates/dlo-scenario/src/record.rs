@@ -197,11 +197,17 @@ impl Default for WriteOptions {
 
 impl RunRecord {
     /// Builds the summary fields that come from the trace.
-    /// `true_mse[g]` is the simulator's MSE when goal `g` was declared reached.
-    pub(crate) fn goal_summaries(trace: &Trace, true_mse: &[Option<f64>]) -> Vec<GoalSummary> {
+    /// `true_mse[g]` is the simulator's MSE when goal `g` was declared reached;
+    /// `thresholds[g]` the goal's threshold as the user gave it (the planner may
+    /// test a tighter one on a tracked shape, `tracked_threshold`).
+    pub(crate) fn goal_summaries(
+        trace: &Trace,
+        true_mse: &[Option<f64>],
+        thresholds: &[f64],
+    ) -> Vec<GoalSummary> {
         let rows = trace.goal_rows();
         let mut out = Vec::new();
-        for (goal, &eps) in trace.eps.iter().enumerate() {
+        for (goal, &eps) in thresholds.iter().enumerate() {
             let row = rows.iter().find(|r| r.goal == goal);
             let decisions: Vec<(usize, f64)> = trace
                 .events

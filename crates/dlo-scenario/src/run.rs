@@ -367,6 +367,19 @@ pub fn teach(
 }
 
 /// The planner for a scenario, with its goals.
+/// With a camera, the tracking error the planner's goal test allows for, in cable
+/// radii: the point-cloud tracker's node RMS on the shipped tasks is 0.1 to 0.3
+/// radii (docs/results.md, "Point clouds").
+pub const CAMERA_MARGIN_RADII: f64 = 0.2;
+
+/// The threshold the planner tests on a tracked shape so that the true shape meets
+/// `eps` when the tracking error is at most `e` (an RMS over the points): by the
+/// triangle inequality `√MSE_true <= √MSE_tracked + e`, so `(√eps - e)²`; at least
+/// a quarter of `eps`, for thresholds of the tracking error's size.
+pub fn tracked_threshold(eps: f64, e: f64) -> f64 {
+    (eps.sqrt() - e).max(0.5 * eps.sqrt()).powi(2)
+}
+
 fn planner_for(
     s: &Scenario,
     sim: &Simulation,
@@ -375,11 +388,15 @@ fn planner_for(
 ) -> Result<Planner, ScenarioError> {
     let p = &s.planner;
     let rotations = sim.rotation_dofs();
+    let margin = s.camera.as_ref().map(|_| CAMERA_MARGIN_RADII * s.cable.radius);
     let goals: Vec<Goal> = goals
         .shapes
         .iter()
         .zip(&goals.thresholds)
-        .map(|(g, eps)| Goal::new(g.iter().flatten().copied().collect::<Vec<f64>>(), *eps))
+        .map(|(g, eps)| {
+            let eps = margin.map_or(*eps, |e| tracked_threshold(*eps, e));
+            Goal::new(g.iter().flatten().copied().collect::<Vec<f64>>(), eps)
+        })
         .collect();
     let motions = if opts.skip_initial_motions {
         &[][..]
@@ -677,7 +694,8 @@ pub fn run(
     let failure = planner.failure().map(|f| failure_message(s, f));
     let trace = planner.into_trace();
     seen.finish(&trace, &sim);
-    let goal_summaries = RunRecord::goal_summaries(&trace, &seen.achieved_true_mse);
+    let goal_summaries =
+        RunRecord::goal_summaries(&trace, &seen.achieved_true_mse, &goals.thresholds);
     let summary = Summary {
         scenario: s.name.clone(),
         success: failure.is_none() && trace.is_done() && goal_summaries.iter().all(|g| g.reached),

@@ -110,7 +110,7 @@ fn the_top_camera_sees_the_whole_working_area_from_above() {
 }
 
 #[test]
-fn task_b_through_the_top_camera_is_tracked_within_a_millimetre_and_declares_every_goal() {
+fn task_b_through_the_top_camera_reaches_every_goal_tracked_within_a_millimetre() {
     // The cable is routed around a peg, which hides part of it from the camera, and
     // the grippers' balls hide both ends (a third of the cable's pixels).
     let record = through_the_camera("task-b");
@@ -122,18 +122,25 @@ fn task_b_through_the_top_camera_is_tracked_within_a_millimetre_and_declares_eve
     assert!(t.rms_error_mean <= 1.0, "{t:?}");
     assert_eq!((t.lost_events, t.failed_updates), (0, 0), "{t:?}");
     assert!(t.mean_occluded > 0.2, "{t:?}");
-    // Every goal is declared on the tracked shape; judged on the truth, the
-    // remaining tracking error leaves some a little above their threshold
-    // (docs/results.md, "Point clouds"), so this bounds the miss rather than
-    // asserting success.
+    // Every goal reached judged on the truth: the planner tests the tracked shape
+    // against the threshold less the tracking margin (`tracked_threshold`).
+    assert!(s.success, "{:?}", s.failure);
     for g in &s.goals {
-        let mse = g
-            .final_true_mse
-            .expect("a camera run judges each goal on the truth");
-        assert!(
-            g.declared && mse <= 1.25 * g.threshold,
-            "goal {}: {g:?}",
-            g.index
-        );
+        let mse = g.final_true_mse.expect("judged on the truth");
+        assert!(g.reached && mse <= g.threshold, "goal {}: {g:?}", g.index);
     }
+}
+
+#[test]
+fn the_tracked_threshold_keeps_the_true_shape_within_the_users() {
+    // √MSE_true <= √MSE_tracked + e: testing (√eps - e)² keeps the true MSE <= eps.
+    let (eps, e) = (3.0, 0.5);
+    let tight = dlo_scenario::tracked_threshold(eps, e);
+    assert!((tight - (3f64.sqrt() - 0.5).powi(2)).abs() < 1e-12);
+    assert!(((tight.sqrt() + e).powi(2) - eps).abs() < 1e-12);
+    // A threshold of the margin's size is halved in RMS, not driven to zero.
+    assert_eq!(dlo_scenario::tracked_threshold(0.25, 0.5), 0.25 / 4.0);
+    // The summary keeps the user's thresholds.
+    let record = through_the_camera("task-a");
+    assert_eq!(record.summary.goals[0].threshold, 3.0);
 }
