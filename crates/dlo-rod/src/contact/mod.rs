@@ -117,7 +117,14 @@
 //! [`DEFAULT_LAG_ITERATIONS`] with the tolerance [`DEFAULT_LAG_TOLERANCE`]): the first Newton
 //! solve of an increment takes `λ`, `n` and `s` at its start; after it converges they are
 //! taken at its solution and the increment is solved again (from the start's `x_start`),
-//! until no `λ` changes by more than the tolerance times the largest one. One that still
+//! until no `λ` changes by more than the tolerance times the largest one. When the change
+//! flips sign between iterations (measured on Task B: a cable pressed onto the board between
+//! nodes 25 and 26 with about 2000 force units, 45 node weights, put the load on node 25
+//! (1509, 756) and on node 26 (194, 1790) in alternate iterations, for ever) the next
+//! solve takes `λ` relaxed, `(1 - ω) λ_old + ω λ(x)`, with Aitken's `ω` (at least 0.1; 1,
+//! the plain iteration, when the change does not flip): the term is linear in `λ`, so this
+//! is the blend of the two terms, and the fixed point it finds is the plain iteration's.
+//! One that still
 //! changes after the most iterations fails the solve with
 //! [`SolveError::LagNotConverged`](crate::SolveError::LagNotConverged) naming the obstacle
 //! and element, after the rod tried finer increments; the rod is then as it was. With

@@ -2,11 +2,12 @@
 //! increment's start, and the Newton solves repeated until their lagged values settle.
 
 use super::Rod;
+use super::relax::{Relaxation, merge, residual};
 use crate::error::SolveError;
 use crate::term::{Lagged, LaggedValue};
 
 /// The value of `new` (or of `old` for one that went) that changed the most from `old`
-/// beyond `tolerance` times the largest value of either, with that change.
+/// beyond `tolerance` times the largest value of either, with that change and the limit.
 fn worst_change(old: &Lagged, new: &Lagged) -> Option<(LaggedValue, f64, f64)> {
     let scale = old
         .values
@@ -15,36 +16,13 @@ fn worst_change(old: &Lagged, new: &Lagged) -> Option<(LaggedValue, f64, f64)> {
         .map(|v| v.value.abs())
         .fold(0.0, f64::max);
     let limit = new.tolerance * scale;
-    let key = |v: &LaggedValue| (v.source, v.element);
-    let (mut i, mut j) = (0, 0);
     let mut worst: Option<(LaggedValue, f64)> = None;
-    let mut note = |v: LaggedValue, change: f64| {
+    merge(&old.values, &new.values, |v, a, b| {
+        let change = (b - a).abs();
         if change > limit && worst.is_none_or(|w| change > w.1) {
             worst = Some((v, change));
         }
-    };
-    // Both are ordered by key: a merge.
-    while i < old.values.len() || j < new.values.len() {
-        match (old.values.get(i), new.values.get(j)) {
-            (Some(a), Some(b)) if key(a) == key(b) => {
-                note(*b, (b.value - a.value).abs());
-                (i, j) = (i + 1, j + 1);
-            }
-            (Some(a), Some(b)) if key(a) < key(b) => {
-                note(*a, a.value.abs());
-                i += 1;
-            }
-            (Some(a), None) => {
-                note(*a, a.value.abs());
-                i += 1;
-            }
-            (_, Some(b)) => {
-                note(*b, b.value.abs());
-                j += 1;
-            }
-            (None, None) => break,
-        }
-    }
+    });
     worst.map(|(v, c)| (v, c, limit))
 }
 
@@ -74,6 +52,10 @@ impl Rod {
     /// After the first Newton solve of increment `inc` (`it` iterations, residual `res`):
     /// the lagged terms rebuilt at the solution and Newton again, until no lagged value
     /// changes beyond its tolerance (the state then solves the lagged terms it ends with).
+    /// Each solve after the second takes the blend of the last term and the rebuilt one
+    /// that Aitken's factor picks ([`Relaxation`]): a contact that a node takes over from
+    /// its neighbour and gives back in alternate iterations (a cable pressed onto the
+    /// board between two nodes, Task B with μ = 0.3) settles instead of flipping.
     /// Returns the iterations of all solves and the last residual.
     ///
     /// # Errors
@@ -90,6 +72,7 @@ impl Rod {
         let Some(max) = max.filter(|m| *m > 0) else {
             return Ok((it, res));
         };
+        let mut relax: Vec<Relaxation> = self.lagged.iter().map(|_| Relaxation::new()).collect();
         for done in 0..=max {
             let fresh = self.relag();
             let worst = self
@@ -115,7 +98,16 @@ impl Rod {
                     tolerance,
                 });
             }
-            self.lagged = fresh;
+            self.lagged = self
+                .lagged
+                .iter()
+                .zip(fresh)
+                .zip(&mut relax)
+                .map(|((old, new), r)| {
+                    let res = residual(old, &new);
+                    r.next(old, new, res)
+                })
+                .collect();
             let (more, r) = self.newton(inc, n_inc, None).inspect_err(|e| {
                 if let SolveError::NotConverged { iterations, .. } = e {
                     self.ws.budget = self.ws.budget.saturating_sub((*iterations).max(1));

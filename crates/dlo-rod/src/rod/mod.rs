@@ -31,6 +31,7 @@ mod increment;
 mod lag;
 mod newton;
 mod predict;
+mod relax;
 mod stiffen;
 #[cfg(test)]
 mod tests;
