@@ -78,6 +78,10 @@ pub(crate) struct Cell {
     /// The prior: `none` or `diminishing-rigidity` (then without initial motions).
     #[serde(default = "no_prior")]
     pub(crate) prior: String,
+    /// The table's Coulomb friction coefficient (`dlo run --friction`; 0: the
+    /// scenario's frictionless board).
+    #[serde(default)]
+    pub(crate) friction: Level,
 }
 
 fn no_prior() -> String {
@@ -92,20 +96,23 @@ fn fixed() -> String {
     FIXED.into()
 }
 
-/// A noise level, ordered by value (a grid axis).
+/// A real grid coordinate (a noise level, a friction coefficient), ordered by value.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 #[serde(transparent)]
-pub(crate) struct Noise(pub(crate) f64);
+pub(crate) struct Level(pub(crate) f64);
 
-impl Eq for Noise {}
+/// A noise level (a grid axis).
+pub(crate) type Noise = Level;
 
-impl PartialOrd for Noise {
+impl Eq for Level {}
+
+impl PartialOrd for Level {
     fn partial_cmp(&self, other: &Self) -> Option<std::cmp::Ordering> {
         Some(self.cmp(other))
     }
 }
 
-impl Ord for Noise {
+impl Ord for Level {
     fn cmp(&self, other: &Self) -> std::cmp::Ordering {
         self.0.total_cmp(&other.0)
     }
@@ -153,6 +160,9 @@ impl Cell {
         if self.prior != NO_PRIOR {
             id = format!("{id}__prior-{}", self.prior);
         }
+        if self.friction.0 != 0.0 {
+            id = format!("{id}__mu{}", self.friction.0);
+        }
         id
     }
 
@@ -182,11 +192,14 @@ impl Cell {
         if self.prior != NO_PRIOR {
             label = format!("{label}, prior {}", self.prior);
         }
+        if self.friction.0 != 0.0 {
+            label = format!("{label}, mu {}", self.friction.0);
+        }
         label
     }
 
-    /// The cell's seed: FNV-1a of its id without the decision (both rules see the
-    /// same noise) mixed with the scenario's seed.
+    /// The cell's seed: FNV-1a of its id without the decision, window, prior and
+    /// friction (all see the same noise) mixed with the scenario's seed.
     pub(crate) fn seed(&self, scenario_seed: u64) -> u64 {
         let mut h: u64 = 0xcbf2_9ce4_8422_2325;
         for b in self.base_id().bytes() {
@@ -265,6 +278,8 @@ pub(crate) struct Axes {
     pub(crate) priors: Vec<String>,
     /// Noise levels.
     pub(crate) noise: Vec<f64>,
+    /// The table's friction coefficients.
+    pub(crate) friction: Vec<f64>,
     /// Seeds per cell.
     pub(crate) repeats: usize,
 }
@@ -283,6 +298,7 @@ impl Axes {
             windows: vec![FIXED.into()],
             priors: vec![NO_PRIOR.into()],
             noise: vec![0.0],
+            friction: vec![0.0],
             repeats: 1,
         }
     }
@@ -307,7 +323,11 @@ impl Axes {
                     .flat_map(|n| self.t_max.iter().map(move |t| (n, t)))
                 {
                     for (decision, window, prior) in self.rules() {
-                        for &sigma in &self.noise {
+                        for (&sigma, &mu) in self
+                            .noise
+                            .iter()
+                            .flat_map(|s| self.friction.iter().map(move |m| (s, m)))
+                        {
                             for repeat in 0..self.repeats.max(1) {
                                 cells.push(Cell {
                                     task: task.clone(),
@@ -317,8 +337,9 @@ impl Axes {
                                     decision: decision.clone(),
                                     window: window.clone(),
                                     prior: prior.clone(),
-                                    noise: Noise(sigma),
+                                    noise: Level(sigma),
                                     repeat,
+                                    friction: Level(mu),
                                 });
                             }
                         }
@@ -448,6 +469,8 @@ fn run_cell_inner(
         // travel window would cap both.
         travel: Some(TravelSpec::Off),
         recovery: (!extras.recovery).then_some(RecoverySpec::Off),
+        friction: (cell.friction.0 != 0.0).then_some(cell.friction.0),
+        camera: None,
     };
     let record = dlo_scenario::run(&loaded, &opts, &mut |_| {})?;
     let s: &Summary = &record.summary;
@@ -584,6 +607,7 @@ pub(crate) fn cells_csv(results: &[CellResult]) -> String {
         "decision",
         "window",
         "prior",
+        "friction",
         "success",
         "failure",
     ]
@@ -614,6 +638,7 @@ pub(crate) fn cells_csv(results: &[CellResult]) -> String {
             r.cell.decision.clone(),
             r.cell.window.clone(),
             r.cell.prior.clone(),
+            r.cell.friction.0.to_string(),
             r.success.to_string(),
             r.failure.clone().unwrap_or_default(),
         ];
@@ -712,6 +737,66 @@ pub(crate) fn table_md(results: &[CellResult]) -> String {
     if !noisy.is_empty() {
         // Every cell, the noise-free ones too, so that sigma = 0 is a column.
         out.push_str(&success_rates_md(&results.iter().collect::<Vec<_>>()));
+    }
+    if results.iter().any(|r| r.cell.friction.0 != 0.0) {
+        out.push_str(&friction_md(results));
+    }
+    out
+}
+
+/// The friction section of `table.md`: per task, estimator (without friction), n_max,
+/// t_max, noise and seed, one column per friction coefficient, `result, samples,
+/// refits`.
+fn friction_md(results: &[CellResult]) -> String {
+    type Key = (String, String, usize, usize, Noise, usize);
+    let mut rows: BTreeMap<Key, BTreeMap<Level, &CellResult>> = BTreeMap::new();
+    for r in results {
+        let c = Cell {
+            friction: Level(0.0),
+            ..r.cell.clone()
+        };
+        let key = (
+            c.task.clone(),
+            c.variant(),
+            c.n_max,
+            c.t_max,
+            c.noise,
+            c.repeat,
+        );
+        rows.entry(key).or_default().insert(r.cell.friction, r);
+    }
+    let mut levels: Vec<Level> = results.iter().map(|r| r.cell.friction).collect();
+    levels.sort();
+    levels.dedup();
+    let mut out = String::from(
+        "\n# Friction on the board\n\n\
+         Each entry is the run's result (success or fail), its samples and its refits, for\n\
+         the table's Coulomb coefficient mu (`dlo run --friction`).\n\n\
+         | task | estimator | n_max | t_max | sigma | seed |",
+    );
+    for l in &levels {
+        out.push_str(&format!(" mu = {} |", l.0));
+    }
+    out.push_str("\n|---|---|---|---|---|---|");
+    out.push_str(&"---|".repeat(levels.len()));
+    out.push('\n');
+    for ((task, est, n, t, sigma, repeat), by_level) in &rows {
+        out.push_str(&format!(
+            "| {task} | {est} | {n} | {t} | {} | {repeat} |",
+            sigma.0
+        ));
+        for l in &levels {
+            match by_level.get(l) {
+                Some(r) => out.push_str(&format!(
+                    " {}, {}, {} |",
+                    if r.success { "success" } else { "fail" },
+                    r.samples,
+                    r.refits
+                )),
+                None => out.push_str(" — |"),
+            }
+        }
+        out.push('\n');
     }
     out
 }

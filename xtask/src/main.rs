@@ -84,6 +84,10 @@ struct AblationArgs {
     /// [default: 0, the noise-free grid].
     #[arg(long, value_delimiter = ',')]
     noise: Vec<f64>,
+    /// The table's Coulomb friction coefficients as a grid axis (`dlo run
+    /// --friction`), e.g. `0,0.3,0.6` [default: 0, the frictionless board].
+    #[arg(long, value_delimiter = ',')]
+    friction: Vec<f64>,
     /// Seeds per cell (a grid axis) [default: 1].
     #[arg(long, default_value_t = 1)]
     seeds: usize,
@@ -160,6 +164,11 @@ fn run_ablation(args: AblationArgs) -> Result<()> {
     if let Some(bad) = noise.iter().find(|s| !(s.is_finite() && **s >= 0.0)) {
         bail!("--noise {bad}: every level must be finite and >= 0");
     }
+    let friction = or_default(args.friction, [0.0]);
+    // (The run checks the upper bound and names the field.)
+    if let Some(bad) = friction.iter().find(|m| !(m.is_finite() && **m >= 0.0)) {
+        bail!("--friction {bad}: every coefficient must be finite and >= 0");
+    }
     if args.seeds == 0 || args.seeds > 1000 {
         bail!("--seeds {}: must be in 1..=1000", args.seeds);
     }
@@ -198,6 +207,7 @@ fn run_ablation(args: AblationArgs) -> Result<()> {
         windows,
         priors,
         noise,
+        friction,
         repeats: args.seeds,
     }
     .cells();

@@ -93,7 +93,8 @@ fn a_failing_or_panicking_cell_does_not_stop_the_grid() {
         estimator: "no-such-estimator".into(),
         n_max: 300,
         t_max: 200,
-        noise: Noise(0.0),
+        noise: Level(0.0),
+        friction: Level(0.0),
         repeat: 0,
         decision: CONSTRAINED.into(),
         window: FIXED.into(),
@@ -145,7 +146,8 @@ fn an_unknown_task_is_a_failed_cell() {
             estimator: "forward-ls".into(),
             n_max: 10,
             t_max: 10,
-            noise: Noise(0.0),
+            noise: Level(0.0),
+            friction: Level(0.0),
             repeat: 0,
             decision: CONSTRAINED.into(),
             window: FIXED.into(),
@@ -243,4 +245,63 @@ fn shard_parsing_and_seeds() {
     let c = &small_grid()[0];
     assert_eq!(c.seed(42), c.clone().seed(42));
     assert_ne!(c.seed(42), small_grid()[1].seed(42));
+}
+
+#[test]
+fn friction_is_a_grid_axis_with_its_own_ids_the_same_seeds_and_a_table() {
+    let base = Axes::one("task-a", "forward-ls", 2000, 1000);
+    let cells = Axes {
+        friction: vec![0.0, 0.3, 0.6],
+        ..base.clone()
+    }
+    .cells();
+    assert_eq!(cells.len(), 3);
+    // mu = 0 keeps the frictionless cell's id; the others name mu and see its noise.
+    assert_eq!(cells[0], base.cells()[0]);
+    assert_eq!(cells[1].id(), "task-a__forward-ls__n2000__t1000__mu0.3");
+    assert_eq!(cells[2].variant(), "forward-ls, mu 0.6");
+    assert!(cells.iter().all(|c| c.seed(42) == cells[0].seed(42)));
+    let results: Vec<CellResult> = cells
+        .iter()
+        .map(|c| CellResult {
+            success: c.friction.0 < 0.5,
+            samples: (10.0 * c.friction.0) as usize + 1,
+            refits: 2,
+            ..failed(c, String::new())
+        })
+        .collect();
+    let md = table_md(&results);
+    assert!(
+        md.contains(
+            "| task-a | forward-ls | 2000 | 1000 | 0 | 0 | success, 1, 2 | success, 4, 2 | fail, 7, 2 |"
+        ),
+        "{md}"
+    );
+    let csv = cells_csv(&results);
+    assert!(
+        csv.lines()
+            .next()
+            .unwrap()
+            .contains(",prior,friction,success,"),
+        "{csv}"
+    );
+    assert!(csv.contains(",0.3,true,"), "{csv}");
+    // A frictionless grid has no friction section.
+    assert!(!table_md(&results[..1]).contains("Friction"));
+}
+
+#[test]
+fn a_cell_with_friction_runs_with_it_on_the_board() {
+    // Task C touches the board from its first goal: friction changes the run.
+    let cell = |mu| Cell {
+        friction: Level(mu),
+        ..Axes::one("task-c", "forward-ls", 2000, 1000).cells()[0].clone()
+    };
+    let run = |mu| run_cell(&cell(mu), Some(300), None, SharedSettings::default());
+    let (free, rough) = (run(0.0), run(0.3));
+    assert_eq!(free.samples, 300, "{:?}", free.failure);
+    assert_ne!(free.trend, rough.trend);
+    // An out-of-range coefficient is a failed cell naming the option.
+    let bad = run(11.0);
+    assert!(bad.failure.unwrap().contains("friction"));
 }
