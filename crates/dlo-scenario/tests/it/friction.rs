@@ -76,3 +76,34 @@ fn friction_on_the_board_changes_a_run_that_drags_the_cable_over_it() {
     let zero = run(&loaded, &zero, &mut |_| {}).unwrap();
     assert_eq!(zero.trace_csv(), free.trace_csv());
 }
+
+/// `task` with μ = `mu` on the board, run noise-free.
+fn rough_run(task: &str, mu: f64) -> dlo_scenario::Summary {
+    let opts = RunOptions {
+        friction: Some(mu),
+        ..RunOptions::default()
+    };
+    run(&load(task).unwrap(), &opts, &mut |_| {})
+        .unwrap()
+        .summary
+}
+
+#[test]
+fn task_a_with_friction_on_the_board_reaches_its_goal() {
+    let s = rough_run("task-a", 0.3);
+    assert!(s.success, "{:?}", s.failure);
+    assert!(s.goals.iter().all(|g| g.reached));
+}
+
+#[test]
+fn task_b_with_friction_on_the_board_runs_without_a_plant_error() {
+    // Before the lagged iterations were relaxed, the cable pressed onto the board
+    // between nodes 25 and 26 flipped its load between them and failed the solve after
+    // 2225 samples (`LagNotConverged`). Task B does not yet reach its first goal with
+    // mu = 0.3 (a zero step at MSE 10.4, eps 3): what fails is the planner, not the
+    // plant.
+    let s = rough_run("task-b", 0.3);
+    let failure = s.failure.unwrap_or_default();
+    assert!(!failure.contains("plant error"), "{failure}");
+    assert!(s.total_samples > 2225, "{}", s.total_samples);
+}
