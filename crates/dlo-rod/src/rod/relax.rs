@@ -232,4 +232,50 @@ mod tests {
             ]
         );
     }
+
+    /// A lagged term of one dead load on node 0 with its value.
+    fn lagged(fx: f64) -> Lagged {
+        Lagged {
+            term: Arc::new(crate::term::PointLoad {
+                node: 0,
+                force: Vector3::new(fx, 0.0, 0.0),
+            }),
+            values: values(&[(0, fx)]),
+            sources: vec!["load".into()],
+            tolerance: 1e-2,
+            max_iterations: 8,
+        }
+    }
+
+    struct Sum;
+
+    impl HessianSink for Sum {
+        fn add_block(&mut self, _: usize, _: usize, _: &Matrix3<f64>) {}
+    }
+
+    #[test]
+    fn a_flip_is_answered_with_the_blend_of_the_terms_and_of_their_values() {
+        let mut relax = Relaxation::new();
+        let (a, b) = (lagged(10.0), lagged(-10.0));
+        // The first step is the plain iteration.
+        let first = relax.next(&a, b.clone(), residual(&a, &b));
+        assert_eq!(first.values, b.values);
+        // The residual flips: the blend of b and a, half each.
+        let next = relax.next(&first, a.clone(), residual(&first, &a));
+        assert_eq!(next.values, values(&[(0, 0.0)]));
+        let x = [Point3::new(2.0, 0.0, 0.0)];
+        assert!(next.term.energy(&x).abs() < 1e-12);
+        let mut grad = [Vector3::zeros()];
+        next.term.accumulate(&x, &mut grad, &mut Sum);
+        assert!(grad[0].norm() < 1e-12, "{grad:?}");
+        // A third step blends the blend: its energy is that of its blended value.
+        let c = lagged(20.0);
+        let third = relax.next(&next, c.clone(), residual(&next, &c));
+        let e = third.term.energy(&x);
+        assert!(
+            (e - (-2.0 * third.values[0].value)).abs() < 1e-9,
+            "{e} {:?}",
+            third.values
+        );
+    }
 }
