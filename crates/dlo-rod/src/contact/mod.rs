@@ -236,8 +236,11 @@ pub const DEFAULT_FRICTION_SCALE_FRACTION: f64 = 0.1;
 pub const DEFAULT_LAG_TOLERANCE: f64 = 1e-2;
 
 /// Default most lagged solves per increment after the first
-/// ([`ContactSet::with_lag_iterations`]).
-pub const DEFAULT_LAG_ITERATIONS: usize = 8;
+/// ([`ContactSet::with_lag_iterations`]). Measured: a node pressed onto the board with
+/// about 1600 force units (Task A's teaching with μ = 0.6) loses 20 to 65 of it per
+/// lagged iteration for tens of iterations before it settles (8 failed that teaching,
+/// 40 passes it); a solve that settles takes no more iterations than it needs.
+pub const DEFAULT_LAG_ITERATIONS: usize = 40;
 
 /// Maximum conservative-advancement iterations per segment in [`SolverHooks::max_step`].
 const MAX_ADVANCE_ITER: usize = 64;

@@ -90,9 +90,13 @@ fn rough_run(task: &str, mu: f64) -> dlo_scenario::Summary {
 
 #[test]
 fn task_a_with_friction_on_the_board_reaches_its_goal() {
-    let s = rough_run("task-a", 0.3);
-    assert!(s.success, "{:?}", s.failure);
-    assert!(s.goals.iter().all(|g| g.reached));
+    // With mu = 0.6 the teaching presses a node onto the board whose lagged normal force
+    // settles only after tens of lagged iterations (8 failed the teaching).
+    for mu in [0.3, 0.6] {
+        let s = rough_run("task-a", mu);
+        assert!(s.success, "mu {mu}: {:?}", s.failure);
+        assert!(s.goals.iter().all(|g| g.reached));
+    }
 }
 
 #[test]
