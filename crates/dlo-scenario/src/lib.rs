@@ -51,8 +51,8 @@ pub use record::{
 pub use record::{RERUN_APPLICATION_ID, RERUN_TIMELINE};
 pub use route::{GeneratedGoal, PlannedWay, Planning};
 pub use run::{
-    CAMERA_MARGIN_RADII, CameraChoice, EVERY_SAMPLE_GOAL_CONFIDENCE, Equilibrium, OUTPUT_FILES, Progress, RunOptions,
-    check, equilibrium, prepare_out_dir, run, teach, tracked_threshold,
+    CAMERA_MARGIN_RADII, CameraChoice, EVERY_SAMPLE_GOAL_CONFIDENCE, Equilibrium, OUTPUT_FILES,
+    Progress, RunOptions, check, equilibrium, prepare_out_dir, run, teach, tracked_threshold,
 };
 pub use sim::{
     CLOUD_KEPT, CameraFrame, DEFAULT_CLEARANCE_FRACTION, DEFAULT_CONSTRAINT_RADII,

@@ -388,7 +388,10 @@ fn planner_for(
 ) -> Result<Planner, ScenarioError> {
     let p = &s.planner;
     let rotations = sim.rotation_dofs();
-    let margin = s.camera.as_ref().map(|_| CAMERA_MARGIN_RADII * s.cable.radius);
+    let margin = s
+        .camera
+        .as_ref()
+        .map(|_| CAMERA_MARGIN_RADII * s.cable.radius);
     let goals: Vec<Goal> = goals
         .shapes
         .iter()
