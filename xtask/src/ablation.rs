@@ -964,7 +964,12 @@ pub(crate) fn write_outputs(out: &Path, results: &[CellResult]) -> Result<()> {
             })
             .collect();
         plot::heat_map(
-            &out.join(format!("heatmap_{task}_{}.svg", est.replace(", ", "_"))),
+            // A file name without spaces: `forward-ls, adaptive, mu 0.3` gives
+            // `forward-ls_adaptive_mu-0.3`.
+            &out.join(format!(
+                "heatmap_{task}_{}.svg",
+                est.replace(", ", "_").replace(' ', "-")
+            )),
             &format!("{task}, {est}: samples to success (grey: failed)"),
             "n_max",
             "t_max",
