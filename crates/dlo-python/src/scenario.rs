@@ -35,13 +35,15 @@ fn spec_str(task: &Path) -> String {
 /// does.
 ///
 /// task: a built-in task ("task-a", "task-b", "task-c") or a scenario file (RON).
-/// The keywords override the scenario's settings. A failed task is not an
+/// The keywords override the scenario's settings: `camera` is "top" (a simulated
+/// depth camera and the point-cloud tracker, as `dlo run --camera top`) or "off";
+/// `friction` the table's Coulomb coefficient (`dlo run --friction`). A failed task is not an
 /// exception: `success` is False and `failure` says why; a scenario that cannot be
 /// read or is invalid raises OSError or ValueError.
 #[pyfunction]
 #[pyo3(signature = (
     task, out=None, *, n_max=None, t_max=None, estimator=None, estimator_options=None,
-    seed=None, max_samples_total=None
+    seed=None, max_samples_total=None, camera=None, friction=None
 ))]
 pub(crate) fn run<'py>(
     py: Python<'py>,
@@ -53,7 +55,19 @@ pub(crate) fn run<'py>(
     estimator_options: Option<&Bound<'_, PyDict>>,
     seed: Option<u64>,
     max_samples_total: Option<usize>,
+    camera: Option<&str>,
+    friction: Option<f64>,
 ) -> PyResult<Bound<'py, PyAny>> {
+    let camera = match camera {
+        None => None,
+        Some("top") => Some(dlo_scenario::CameraChoice::Top),
+        Some("off") => Some(dlo_scenario::CameraChoice::Off),
+        Some(other) => {
+            return Err(errors::value_error(format!(
+                "invalid parameter `camera` = {other:?}: must be \"top\" or \"off\""
+            )));
+        }
+    };
     let estimator = match (estimator, estimator_options) {
         (Some(name), options) => Some(spec_of(estimator_config(name, options)?)),
         (None, Some(_)) => {
@@ -69,6 +83,8 @@ pub(crate) fn run<'py>(
         estimator,
         seed,
         max_samples_total,
+        camera,
+        friction,
         ..RunOptions::default()
     };
     let spec = spec_str(&task);

@@ -1,4 +1,5 @@
-"""dlo.Tracker: a user's own camera and segmentation into the point-cloud tracker.
+"""dlo.Tracker: a user's own camera and segmentation into the point-cloud tracker;
+and dlo.run's camera and friction, as `dlo run --camera`, `--friction`.
 
 A synthetic cable (a sagging arc of 0.3 m, radius 2.5 mm) seen from above: points
 on its upper surface, moved a few millimetres per frame; the tracked chain must stay
@@ -117,3 +118,21 @@ def test_a_first_cloud_gives_an_ordered_chain():
     rms = np.sqrt(np.mean(np.sum((chain - truth) ** 2, axis=1)))
     assert rms < 3e-3, rms
     assert "Tracker(nodes=31" in repr(tracker)
+
+
+def test_a_run_through_the_camera_reports_its_tracking():
+    summary = dlo.run("task-a", camera="top")
+    assert summary["success"], summary["failure"]
+    tracking = summary["tracking"]
+    assert tracking["frames"] == summary["observations"]
+    assert tracking["rms_error_mean"] < 1.0 and tracking["lost_events"] == 0
+    assert "tracking" not in dlo.run("task-a", camera="off", max_samples_total=100)
+    with pytest.raises(ValueError, match="camera"):
+        dlo.run("task-a", camera="side")
+
+
+def test_friction_on_the_table_is_checked():
+    summary = dlo.run("task-a", friction=0.3)
+    assert summary["success"], summary["failure"]
+    with pytest.raises(ValueError, match="friction"):
+        dlo.run("task-a", friction=-1.0)

@@ -472,12 +472,16 @@ def run(
     estimator_options: dict[str, Any] | None = None,
     seed: int | None = None,
     max_samples_total: int | None = None,
+    camera: Literal["top", "off"] | None = None,
+    friction: float | None = None,
 ) -> dict[str, Any]:
     """Runs a scenario (a built-in task or a RON file) and returns ``summary.json``'s content.
 
     With ``out``, writes ``trace.csv``, ``summary.json``, ``mse.svg`` and
     ``shapes.svg`` there. A failed task is not an exception: ``success`` is False
-    and ``failure`` says why.
+    and ``failure`` says why. ``camera="top"`` observes the cable through a
+    simulated depth camera and the point-cloud tracker (the summary then has
+    ``tracking``); ``friction`` is the table's Coulomb coefficient.
     """
 
 def check(task: str | os.PathLike[str]) -> str:
