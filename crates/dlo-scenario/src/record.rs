@@ -553,7 +553,7 @@ impl RunRecord {
         }
         crate::taught::TaughtGoals {
             goals: self.goals.clone(),
-            thresholds: self.trace.eps.clone(),
+            thresholds: self.thresholds(),
         }
         .write(dir)
         .map(drop)
@@ -581,7 +581,7 @@ impl RunRecord {
             &format!("{}: MSE trend", self.summary.scenario),
             &series,
             &markers,
-            &self.trace.eps,
+            &self.thresholds(),
         )?;
         let outlines: Vec<Vec<(f64, f64)>> =
             self.scene.obstacles.iter().map(|o| o.outline()).collect();
@@ -605,6 +605,13 @@ impl RunRecord {
             })?;
         }
         Ok(())
+    }
+
+    /// Each goal's MSE threshold as the scenario gives it (with a camera the planner
+    /// tests a tighter one on the tracked shape, `tracked_threshold`; the outputs
+    /// show the user's).
+    pub fn thresholds(&self) -> Vec<f64> {
+        self.summary.goals.iter().map(|g| g.threshold).collect()
     }
 
     /// With a camera, `tracked.csv` and `cloud.csv`; without, an earlier run's are
@@ -638,7 +645,7 @@ impl RunRecord {
                 title: &self.summary.scenario,
                 scene: &self.scene,
                 goals: &self.goals,
-                thresholds: &self.trace.eps,
+                thresholds: &self.thresholds(),
                 snapshots: &self.snapshots,
             },
         )

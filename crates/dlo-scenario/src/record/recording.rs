@@ -218,6 +218,7 @@ impl RunRecord {
     }
 
     fn log_scalars(&self, rec: &rerun::RecordingStream) -> rerun::RecordingStreamResult<()> {
+        let thresholds = self.thresholds();
         for (k, s) in self.trace.samples.iter().enumerate() {
             // A sample's values hold after it: at `index + 1` samples executed.
             rec.set_time_sequence(RERUN_TIMELINE, s.index as i64 + 1);
@@ -225,7 +226,7 @@ impl RunRecord {
             if let Some(sim) = self.sim.get(k) {
                 rec.log("mse/true", &rerun::Scalars::new([sim.true_mse]))?;
             }
-            if let Some(eps) = self.trace.eps.get(s.goal) {
+            if let Some(eps) = thresholds.get(s.goal) {
                 rec.log("mse/threshold", &rerun::Scalars::new([*eps]))?;
             }
         }

@@ -140,7 +140,11 @@ fn the_tracked_threshold_keeps_the_true_shape_within_the_users() {
     assert!(((tight.sqrt() + e).powi(2) - eps).abs() < 1e-12);
     // A threshold of the margin's size is halved in RMS, not driven to zero.
     assert_eq!(dlo_scenario::tracked_threshold(0.25, 0.5), 0.25 / 4.0);
-    // The summary keeps the user's thresholds.
+    // The planner tested the tighter threshold; the summary and the outputs keep
+    // the user's.
     let record = through_the_camera("task-a");
     assert_eq!(record.summary.goals[0].threshold, 3.0);
+    assert_eq!(record.thresholds(), vec![3.0]);
+    let tight = dlo_scenario::tracked_threshold(3.0, dlo_scenario::CAMERA_MARGIN_RADII * 2.5);
+    assert_eq!(record.trace.eps, vec![tight]);
 }
