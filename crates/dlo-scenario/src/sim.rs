@@ -361,6 +361,11 @@ impl Simulation {
     /// The tracked tracking points of a new camera frame (or the last one between
     /// frames); `truth` is the simulator's, for the statistics.
     fn observe_camera(&mut self, truth: &[[f64; 3]]) -> Option<Vec<f64>> {
+        // No camera, or no frame due: nothing of the scene is read.
+        if !self.vision.as_ref()?.frame_due() {
+            let again = self.vision.as_mut()?.repeat();
+            return Some(again.into_iter().flatten().collect());
+        }
         let nodes = self.nodes();
         let grippers: Vec<[f64; 3]> = self
             .grippers

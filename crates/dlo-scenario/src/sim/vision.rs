@@ -121,6 +121,17 @@ impl Vision {
         })
     }
 
+    /// Whether the next observation takes a new frame (one every `every`).
+    pub(crate) fn frame_due(&self) -> bool {
+        self.observations.is_multiple_of(self.every)
+    }
+
+    /// An observation between frames: the last tracked chain again.
+    pub(crate) fn repeat(&mut self) -> Vec<[f64; 3]> {
+        self.observations += 1;
+        self.last.clone()
+    }
+
     /// The tracked tracking points of this observation: a new frame every `every`
     /// observations (the previous chain in between). `truth` is the simulator's
     /// tracking points, for the statistics only; `held` the tracking points the
@@ -131,13 +142,12 @@ impl Vision {
         truth: &[[f64; 3]],
         held: &[Held],
     ) -> Vec<[f64; 3]> {
-        if self.observations.is_multiple_of(self.every) {
+        if self.frame_due() {
             let cloud = self.camera.capture(scene, &mut self.rng);
             self.track(&cloud, held);
             self.count(&cloud, truth);
         }
-        self.observations += 1;
-        self.last.clone()
+        self.repeat()
     }
 
     /// One tracker update on `cloud`.
